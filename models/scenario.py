@@ -1,0 +1,164 @@
+"""The scenario: every value the papers leave open, in one documented object.
+
+Ishkov & Sheynikov (2009) give neither the masses, the friction tension T1, the
+first-stage length r0 nor the entry interface.  Each default below carries its
+reason.  The object is frozen, validates itself on construction (naming the
+field and its valid range), loads from a flat TOML file and takes ``key=value``
+overrides from the command line.  Keys carry their units; inside the package
+everything is converted to SI by the properties at the end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+def _key(default: float, lo: float, hi: float, reason: str, *, lo_open=True, hi_open=False):
+    """A scenario field with its valid range and the reason for its default."""
+    return field(
+        default=default,
+        metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "reason": reason},
+    )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Open parameters of the tether deorbit study (units in the names)."""
+
+    capsule_mass_kg: float = _key(
+        15.8512, 0.0, 1e4,
+        "Calibrated (study `calibration`) with T1_N and r0_m so that the 400 km row of "
+        "Table 1 (r_n = 26034 m, T2 = 1.5037 N at L = 31200 m) and fit (7) "
+        "(theta_max = -57.44 deg) hold; the dynamics see only T / m_A.",
+    )
+    base_mass_kg: float = _key(
+        6500.0, 0.0, 1e6,
+        "A Foton-class recoverable spacecraft (YES2 flew from Foton-M3, about 6.5 t); "
+        "it only enters through the reduced mass and the centre-of-mass offset.",
+    )
+    T1_N: float = _key(
+        0.022134, 0.0, 100.0, "Calibrated with capsule_mass_kg and r0_m (study `calibration`).",
+        lo_open=False,
+    )
+    Tmax_N: float = _key(
+        2.5, 0.0, 1000.0,
+        "Upper end of the tensions the paper reports (0.9-2.5 N, fig. 5); the bound of "
+        "the free optimal control problem.",
+    )
+    r0_m: float = _key(
+        3055.71, 0.0, 2e5,
+        "Length at the end of the first (stabilisation) stage, L_first of the paper; "
+        "calibrated with capsule_mass_kg and T1_N (study `calibration`).",
+    )
+    Vr0_m_s: float = _key(
+        0.0, -100.0, 100.0,
+        "The paper starts the boundary value problem at rest on the vertical (V_r = 0).",
+        lo_open=False, hi_open=False,
+    )
+    interface_altitude_km: float = _key(
+        120.0, 0.0, 1000.0,
+        "Conventional entry interface for capsules; with it the capsule's two-body "
+        "entry speeds match Table 1 to about 1 m/s.",
+    )
+    earth_radius_km: float = _key(
+        6378.137, 1000.0, 10000.0,
+        "WGS-84 equatorial radius: orbit altitudes and the interface are measured from it.",
+    )
+    mu_earth_m3_s2: float = _key(
+        3.986004e14, 1e13, 1e16, "Earth's gravitational parameter (value printed in Avdeev 2009)."
+    )
+    entry_angle_target_deg: float = _key(
+        -1.5, -90.0, 0.0, "The paper's target flight-path angle at the interface.",
+        lo_open=True, hi_open=True,
+    )
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise TypeError(f"scenario key {f.name!r} must be a number, got {value!r}")
+            m = f.metadata
+            lo_ok = value > m["lo"] if m["lo_open"] else value >= m["lo"]
+            hi_ok = value < m["hi"] if m["hi_open"] else value <= m["hi"]
+            if not (lo_ok and hi_ok and math.isfinite(value)):
+                raise ValueError(
+                    f"scenario key {f.name!r} = {value} is outside its valid range "
+                    f"{'(' if m['lo_open'] else '['}{m['lo']}, {m['hi']}{')' if m['hi_open'] else ']'}"
+                )
+        if not self.Tmax_N > self.T1_N:
+            raise ValueError(
+                f"scenario key 'Tmax_N' = {self.Tmax_N} must exceed 'T1_N' = {self.T1_N}"
+            )
+
+    # --- construction from files and command lines ---------------------------------
+    @classmethod
+    def keys(cls) -> list[str]:
+        """Names of all scenario keys."""
+        return [f.name for f in dataclasses.fields(cls)]
+
+    def replace(self, **changes: float) -> "Scenario":
+        """A copy with some keys changed (validated); unknown keys are refused."""
+        unknown = sorted(set(changes) - set(self.keys()))
+        if unknown:
+            raise ValueError(
+                f"unknown scenario key(s) {', '.join(unknown)}; valid keys: {', '.join(self.keys())}"
+            )
+        return dataclasses.replace(self, **{k: float(v) for k, v in changes.items()})
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Scenario":
+        """Scenario from a flat TOML file of ``key = value`` lines."""
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise ValueError(f"scenario file {str(path)!r} does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+        return cls().replace(**data)
+
+    def with_assignments(self, assignments: list[str]) -> "Scenario":
+        """Apply ``key=value`` strings from the command line."""
+        changes = {}
+        for item in assignments:
+            key, sep, text = item.partition("=")
+            if not sep:
+                raise ValueError(f"--set expects key=value, got {item!r}")
+            try:
+                changes[key.strip()] = float(text)
+            except ValueError:
+                raise ValueError(f"--set {key.strip()}: {text!r} is not a number") from None
+        return self.replace(**changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """Flat dict of all keys, as written into manifests."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def reasons(cls) -> dict[str, str]:
+        """The documented reason for every default."""
+        return {f.name: f.metadata["reason"] for f in dataclasses.fields(cls)}
+
+    # --- SI views ------------------------------------------------------------------
+    @property
+    def earth_radius(self) -> float:
+        """Earth radius, m."""
+        return self.earth_radius_km * 1e3
+
+    @property
+    def interface_radius(self) -> float:
+        """Radius of the entry interface, m."""
+        return (self.earth_radius_km + self.interface_altitude_km) * 1e3
+
+    @property
+    def inverse_reduced_mass(self) -> float:
+        """M2 = (M_s + m_A) / (M_s m_A), 1/kg (the paper's 'reduced mass')."""
+        return 1.0 / self.capsule_mass_kg + 1.0 / self.base_mass_kg
+
+    @property
+    def capsule_fraction(self) -> float:
+        """M_s / (M_s + m_A): the capsule's distance from the centre of mass per unit tether length."""
+        return self.base_mass_kg / (self.base_mass_kg + self.capsule_mass_kg)

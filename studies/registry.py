@@ -1,0 +1,107 @@
+"""Study and case-command registries: what ``python -m studies`` can run.
+
+A study is a function ``run(ctx: StudyContext) -> StudyOutput`` registered with
+:func:`study`; it declares its grid, calls library functions and returns tables
+and figures.  It does not write files: the runner does (:mod:`studies.output`).
+A case command is a single-case CLI verb (``python -m studies case NAME``)
+registered with :func:`case_command`; it returns one JSON-ready dict with a
+``converged`` key.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import pandas as pd
+
+from models.scenario import Scenario
+
+
+@dataclass
+class StudyOutput:
+    """What a study hands back to the runner.
+
+    tables : name -> DataFrame, written as CSV, Markdown and LaTeX.
+    figures : name -> matplotlib Figure, written as PNG and PDF.
+    cases : one record per solved case (status, iterations, residual, wall time, ...),
+        copied into the manifest.
+    summary : Markdown text shown in the study's README and the index.
+    """
+
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    figures: dict[str, Any] = field(default_factory=dict)
+    cases: list[dict] = field(default_factory=list)
+    summary: str = ""
+
+
+@dataclass(frozen=True)
+class StudyContext:
+    """What a running study may use: scenario, grid size, case engine, progress."""
+
+    scenario: Scenario
+    quick: bool
+    engine: Any  # studies.engine.CaseEngine
+    study_name: str
+
+    def map(self, fn: Callable[[dict, dict], dict], cases: Iterable[dict], *, desc: str = "") -> list[dict]:
+        """Run ``fn(scenario_dict, case)`` for every case through the case engine.
+
+        Results come back in the order of ``cases``; finished cases are stored and
+        reused when the study is run again with the same scenario and code.
+        """
+        return self.engine.map(self.study_name, fn, self.scenario, list(cases), desc=desc or self.study_name)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A registered study: name, one-line title, what of the papers it reproduces."""
+
+    name: str
+    title: str
+    reproduces: str
+    run: Callable[[StudyContext], StudyOutput]
+
+
+@dataclass(frozen=True)
+class CaseCommand:
+    """A registered single-case command of ``python -m studies case``."""
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace, Scenario], dict]
+
+
+STUDIES: dict[str, Study] = {}
+CASE_COMMANDS: dict[str, CaseCommand] = {}
+
+
+def study(name: str, title: str, reproduces: str):
+    """Decorator registering ``run(ctx) -> StudyOutput`` as study ``name``."""
+
+    def register(run):
+        if name in STUDIES:
+            raise RuntimeError(f"study {name!r} registered twice")
+        STUDIES[name] = Study(name, title, reproduces, run)
+        return run
+
+    return register
+
+
+def case_command(name: str, help: str, add_arguments: Callable[[argparse.ArgumentParser], None]):
+    """Decorator registering ``run(args, scenario) -> dict`` as ``case NAME``."""
+
+    def register(run):
+        CASE_COMMANDS[name] = CaseCommand(name, help, add_arguments, run)
+        return run
+
+    return register
+
+
+def get_study(name: str) -> Study:
+    """The study called ``name``; a ValueError lists the valid names otherwise."""
+    if name not in STUDIES:
+        raise ValueError(f"unknown study {name!r}; valid studies: {', '.join(sorted(STUDIES))}")
+    return STUDIES[name]
