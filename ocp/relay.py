@@ -288,46 +288,72 @@ def _guess_z(guess, n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Calibration:
-    """Capsule mass, T1 and r0 that make one relay case hit given (r_n, T2, theta_K)."""
+    """Scenario values that make one relay case hit a given (r_n, T2[, theta_K]).
+
+    ``physical`` is False (with ``reason``) when the answer needs T1 < 0 or r0 <= 0.
+    """
 
     capsule_mass_kg: float
     T1_N: float
     r0_m: float
     solve: RootResult
+    physical: bool
+    reason: str
+
+    @property
+    def success(self) -> bool:
+        """Converged and physical."""
+        return self.solve.success and self.physical
 
 
 @lru_cache(maxsize=None)
-def _calibration_solver(options: RelayOptions) -> RootSolver:
-    """Unknowns y = (m_A / 10 kg, T1 / 0.1 N, r0 / 10 km, t1 w, t2 w, ts w); 6 residuals."""
-    y = ca.SX.sym("y", 6)
-    # c = (q with the calibrated entries as placeholders, M_s, T2, r_n, theta_K)
+def _calibration_solver(options: RelayOptions, with_theta: bool) -> RootSolver:
+    """Unknowns y = ([m_A / 10 kg,] T1 / 0.1 N, r0 / 10 km, t1 w, t2 w, ts w).
+
+    With ``with_theta`` the capsule mass is an unknown too and theta_K a target.
+    """
+    n = 6 if with_theta else 5
+    y = ca.SX.sym("y", n)
+    # c = (q, M_s, T2, r_n, theta_K); the calibrated entries of q are replaced by y
     c = ca.SX.sym("c", _NQ + 4)
     q = c[:_NQ]
     base_mass, t2_target, r_n_target, theta_target = c[_NQ], c[_NQ + 1], c[_NQ + 2], c[_NQ + 3]
-    m2 = 1 / (10 * y[0]) + 1 / base_mass
-    q_sym = ca.vertcat(q[0:3], m2, q[4:6], LENGTH_SCALE * y[2], q[7:9], 0.1 * y[1], q[10:])
-    z = ca.vertcat(t2_target, y[3], y[4], y[5])
+    m2 = 1 / (10 * y[0]) + 1 / base_mass if with_theta else q[3]
+    t1_n, r0_s, taus = (y[1], y[2], y[3:6]) if with_theta else (y[0], y[1], y[2:5])
+    q_sym = ca.vertcat(q[0:3], m2, q[4:6], LENGTH_SCALE * r0_s, q[7:9], 0.1 * t1_n, q[10:])
+    z = ca.vertcat(t2_target, taus)
     (x1, x2, x3), _ = _phases(z, q_sym, options.steps_per_phase)
     w_ref, length = q[_Q["w_ref"]], q[_Q["L"]]
-    res = ca.vertcat(
-        (x2[R] - length) / LENGTH_SCALE, x2[V_R] / (w_ref * LENGTH_SCALE), x2[V_THETA] / w_ref,
-        x3[THETA], (x1[R] - r_n_target) / LENGTH_SCALE, x2[THETA] - theta_target,
-    )
-    residual = ca.Function("relay_calibration", [y, c], [res], ["y", "c"], ["res"])
-    lower = np.array([1e-3, 0.0, 1e-3, 0.0, 0.0, 0.0])
-    return RootSolver(residual, lower, np.full(6, np.inf), options.tol, options.max_iter)
+    res = [(x2[R] - length) / LENGTH_SCALE, x2[V_R] / (w_ref * LENGTH_SCALE), x2[V_THETA] / w_ref,
+           x3[THETA], (x1[R] - r_n_target) / LENGTH_SCALE]
+    if with_theta:
+        res.append(x2[THETA] - theta_target)
+    residual = ca.Function(f"relay_calibration_{n}", [y, c], [ca.vertcat(*res)], ["y", "c"], ["res"])
+    lower = np.zeros(n)
+    lower[n - 4] = 1e-3  # r0 > 0
+    return RootSolver(residual, lower, np.full(n, np.inf), options.tol, options.max_iter)
 
 
-def calibrate(problem, length_m: float, r_n_m: float, T2_N: float, theta_K: float, *,
+def calibrate(problem, length_m: float, r_n_m: float, T2_N: float, theta_K: float | None = None, *,
               options: RelayOptions = RelayOptions()) -> Calibration:
-    """Solve the 3x3 inverse problem in (capsule mass, T1, r0) for one relay case.
+    """Inverse problem: scenario values that make the relay case (L, r_n, T2) come out.
 
-    The problem's scenario supplies the starting values and everything else; the
-    relay solution at that scenario warm-starts the phase durations.
+    With ``theta_K`` (rad): the 3x3 problem in (capsule mass, T1, r0).  Without: the
+    2x2 problem in (T1, r0) at the scenario's capsule mass.  The problem's scenario
+    supplies the starting values; its relay solution warm-starts the phase durations.
     """
     s = problem.scenario
     start = solve_relay(problem, length_m, options=options)
-    y0 = np.concatenate([[s.capsule_mass_kg / 10, s.T1_N / 0.1, s.r0_m / LENGTH_SCALE], start.z[1:4]])
-    c = np.concatenate([_q(problem, length_m, None), [s.base_mass_kg, T2_N, r_n_m, theta_K]])
-    res = _calibration_solver(options).solve(y0, c)
-    return Calibration(10 * res.z[0], 0.1 * res.z[1], LENGTH_SCALE * res.z[2], res)
+    with_theta = theta_K is not None
+    y0 = np.concatenate([[s.capsule_mass_kg / 10] if with_theta else [],
+                         [s.T1_N / 0.1, s.r0_m / LENGTH_SCALE], start.z[1:4]])
+    c = np.concatenate([_q(problem, length_m, None),
+                        [s.base_mass_kg, T2_N, r_n_m, theta_K if with_theta else 0.0]])
+    res = _calibration_solver(options, with_theta).solve(y0, c)
+    mass = 10 * res.z[0] if with_theta else s.capsule_mass_kg
+    t1_n, r0_s = res.z[-5], res.z[-4]
+    physical = bool(t1_n >= 0 and r0_s > 0 and mass > 0)
+    reason = "converged" if res.success and physical else (
+        f"not converged ({res.method}: {res.status})" if not res.success
+        else f"unphysical: needs T1 = {0.1 * t1_n:.4f} N, r0 = {LENGTH_SCALE * r0_s:.0f} m, m_A = {mass:.3f} kg")
+    return Calibration(float(mass), float(0.1 * t1_n), float(LENGTH_SCALE * r0_s), res, physical, reason)

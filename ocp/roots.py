@@ -53,15 +53,24 @@ class RootSolver:
             f"{residual.name()}_newton", "newton", residual,
             {"abstol": tol, "max_iter": max_iter, "error_on_fail": False},
         )
-        z = ca.MX.sym("z", residual.size1_in(0))
-        q = ca.MX.sym("q", residual.size1_in(1))
-        nlp = {"x": z, "p": q, "f": 0, "g": residual(z, q)}
-        self._ipopt = ca.nlpsol(
-            f"{residual.name()}_ipopt", "ipopt", nlp,
-            {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-             "ipopt.tol": tol, "ipopt.constr_viol_tol": tol, "ipopt.max_iter": 10 * max_iter,
-             "error_on_fail": False},
-        )
+        self.max_iter = max_iter
+        self._ipopt_solver = None
+
+    @property
+    def _ipopt(self) -> ca.Function:
+        """The Ipopt feasibility solver, built on first use (a quasi-Newton Hessian keeps it cheap)."""
+        if self._ipopt_solver is None:
+            z = ca.MX.sym("z", self.residual.size1_in(0))
+            q = ca.MX.sym("q", self.residual.size1_in(1))
+            nlp = {"x": z, "p": q, "f": 0, "g": self.residual(z, q)}
+            self._ipopt_solver = ca.nlpsol(
+                f"{self.residual.name()}_ipopt", "ipopt", nlp,
+                {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                 "ipopt.hessian_approximation": "limited-memory",
+                 "ipopt.tol": self.tol, "ipopt.constr_viol_tol": self.tol,
+                 "ipopt.max_iter": 10 * self.max_iter, "error_on_fail": False},
+            )
+        return self._ipopt_solver
 
     def residual_norm(self, z, q) -> float:
         """Infinity norm of G(z, q); inf when it is not finite."""

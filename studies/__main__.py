@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.command == "list":
-            width = max(len(n) for n in STUDIES)
+            width = max((len(n) for n in STUDIES), default=0)
             for st in STUDIES.values():
                 print(f"{st.name:<{width}}  {st.title}  [{st.reproduces}]")
             return 0

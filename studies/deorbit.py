@@ -1,0 +1,201 @@
+"""Tether deorbit chain on circular orbits: Table 1, the calibration, ``case deorbit``.
+
+Reference: Ishkov S.A., Sheynikov I.V. (2009), "Determination of the parameters of
+an orbital tether system for the descent of small capsules from orbit", Table 1
+and sections 1.3-1.5.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from models.deorbit import DeorbitProblem
+from models.entry import theta_max_fit_deg
+from models.scenario import Scenario
+from ocp.relay import calibrate, design_length, solve_relay
+from studies.plotting import figure, mark_failed
+from studies.registry import StudyContext, StudyOutput, case_command, study
+
+# Table 1 of the paper: (L m, altitude km, r_n m, T2 N, entry angle deg, entry speed km/s)
+TABLE1 = pd.DataFrame(
+    [(32000, 250, 25500, 1.60050, -1.51100, 7.7793),
+     (29000, 300, 22993, 0.94242, -1.51800, 7.8221),
+     (29500, 350, 22416, 0.92293, -1.51630, 7.8502),
+     (31200, 400, 26034, 1.50370, -1.50070, 7.8731),
+     (36900, 500, 34750, 1.22620, -1.50360, 7.9096)],
+    columns=["length_m", "altitude_km", "r_n_m", "T2_N", "entry_angle_deg", "entry_speed_km_s"],
+)
+CALIBRATION_ROW = 3  # the 400 km row: the issue's choice, and the one fits (12)-(13) centre on
+
+
+def deorbit_record(problem: DeorbitProblem, length_m: float | None, guess=None) -> dict:
+    """Solve one case (design mode when ``length_m`` is None) and flatten it."""
+    if length_m is None:
+        sol = design_length(problem, guess=guess)
+    else:
+        sol = solve_relay(problem, length_m, guess=guess)
+    record = sol.summary()
+    s = problem.scenario
+    record["release_altitude_km"] = (sol.release_radius_m - s.earth_radius) / 1e3
+    record["altitude_km"] = (problem.orbit.semi_major_axis - s.earth_radius) / 1e3
+    return record
+
+
+def _table1_case(scenario: dict, case: dict) -> dict:
+    """One Table 1 row: paper's L, design mode, and the row's own (T1, r0) calibration."""
+    scen = Scenario(**scenario)
+    problem = DeorbitProblem.circular(scen, case["altitude_km"])
+    at_l = deorbit_record(problem, case["length_m"])
+    design = deorbit_record(problem, None, guess=None)
+    cal = calibrate(problem, case["length_m"], case["r_n_m"], case["T2_N"])
+    row_cal = {"T1_N": cal.T1_N, "r0_m": cal.r0_m, "converged": cal.success, "reason": cal.reason,
+               "status": cal.solve.status, "iterations": cal.solve.iterations,
+               "residual_norm": cal.solve.residual_norm}
+    if cal.success:  # what the row's own parameter set gives
+        own_scen = scen.replace(T1_N=cal.T1_N, r0_m=cal.r0_m)
+        own = deorbit_record(DeorbitProblem.circular(own_scen, case["altitude_km"]), case["length_m"])
+        row_cal.update(theta_K_deg=own["theta_K_deg"], entry_angle_deg=own["entry_angle_deg"],
+                       entry_speed_km_s=own["entry_speed_km_s"])
+    reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design", design)) if not r["converged"]]
+    return {"converged": at_l["converged"] and design["converged"],
+            "reason": "; ".join(reasons) or "converged", "at_L": at_l, "design": design,
+            "calibration": row_cal}
+
+
+def _part(records: list[dict], key: str) -> pd.DataFrame:
+    """One sub-record per case; a case that raised becomes a row marked not converged."""
+    return pd.DataFrame([r.get(key) or {"converged": False, "reason": r.get("reason", "failed")}
+                         for r in records])
+
+
+@study("table1", "Table 1: relay solutions at the paper's lengths, design mode, per-row calibration",
+       "Ishkov & Sheynikov 2009, Table 1")
+def table1(ctx: StudyContext) -> StudyOutput:
+    rows = TABLE1.iloc[[CALIBRATION_ROW]] if ctx.quick else TABLE1
+    records = ctx.map(_table1_case, rows.to_dict("records"), desc="table1")
+    paper = rows.reset_index(drop=True)
+    at_l, design, cal = (_part(records, k) for k in ("at_L", "design", "calibration"))
+    compare = pd.DataFrame({
+        "altitude_km": paper.altitude_km, "L_m": paper.length_m,
+        "r_n_paper_m": paper.r_n_m, "r_n_m": at_l.r_n_m, "d_r_n_m": at_l.r_n_m - paper.r_n_m,
+        "T2_paper_N": paper.T2_N, "T2_N": at_l.T2_N, "d_T2_N": at_l.T2_N - paper.T2_N,
+        "theta_K_deg": at_l.theta_K_deg, "theta_max_fit7_deg": theta_max_fit_deg(paper.length_m),
+        "entry_angle_paper_deg": paper.entry_angle_deg, "entry_angle_deg": at_l.entry_angle_deg,
+        "d_entry_angle_deg": at_l.entry_angle_deg - paper.entry_angle_deg,
+        "entry_speed_paper_km_s": paper.entry_speed_km_s, "entry_speed_km_s": at_l.entry_speed_km_s,
+        "d_entry_speed_m_s": 1e3 * (at_l.entry_speed_km_s - paper.entry_speed_km_s),
+        "converged": at_l.converged,
+    })
+    target = ctx.scenario.entry_angle_target_deg
+    designed = pd.DataFrame({
+        "altitude_km": paper.altitude_km, "L_paper_m": paper.length_m, "L_design_m": design.length_m,
+        "d_L_m": design.length_m - paper.length_m, "r_n_m": design.r_n_m, "T2_N": design.T2_N,
+        "k": design.k, "entry_angle_deg": design.entry_angle_deg,
+        "entry_speed_km_s": design.entry_speed_km_s, "deployment_time_s": design.deployment_time_s,
+        "converged": design.converged,
+    })
+    per_row = pd.DataFrame({
+        "altitude_km": paper.altitude_km, "L_m": paper.length_m, "T1_N": cal.T1_N, "r0_m": cal.r0_m,
+        "theta_K_deg": cal.get("theta_K_deg"), "theta_max_fit7_deg": theta_max_fit_deg(paper.length_m),
+        "entry_angle_deg": cal.get("entry_angle_deg"), "entry_angle_paper_deg": paper.entry_angle_deg,
+        "converged": cal.converged, "reason": cal.reason,
+    })
+    default = ctx.scenario
+    reproducible = per_row.altitude_km[per_row.converged].tolist()
+    fig, (ax1, ax2) = figure(ncols=2, width=10)
+    ax1.plot(paper.altitude_km, paper.length_m / 1e3, "ks--", label="paper, Table 1")
+    ax1.plot(paper.altitude_km, design.length_m / 1e3, "o-", label=f"design mode, {target} deg")
+    mark_failed(ax1, paper.altitude_km, design.length_m / 1e3, design.converged)
+    ax1.set(xlabel="orbit altitude, km", ylabel="tether length L, km", title="Length for the target angle")
+    ax2.plot(paper.altitude_km, paper.entry_angle_deg, "ks--", label="paper, Table 1")
+    ax2.plot(paper.altitude_km, at_l.entry_angle_deg, "o-", label="this package at the paper's L")
+    ax2.plot(paper.altitude_km, per_row.entry_angle_deg.astype(float), "v:", label="per-row (T1, r0)")
+    mark_failed(ax2, paper.altitude_km, at_l.entry_angle_deg, at_l.converged)
+    ax2.set(xlabel="orbit altitude, km", ylabel="entry angle, deg", title="Entry angle at the interface")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    n_bad = int((~compare.converged).sum() + (~designed.converged).sum())
+    summary = "\n".join([
+        f"Default scenario: capsule {default.capsule_mass_kg} kg, T1 {default.T1_N} N, r0 {default.r0_m} m, "
+        f"interface {default.interface_altitude_km} km (calibrated on the "
+        f"{int(TABLE1.altitude_km[CALIBRATION_ROW])} km row).",
+        f"At the paper's lengths: max |d entry angle| = {compare.d_entry_angle_deg.abs().max():.3f} deg, "
+        f"max |d entry speed| = {compare.d_entry_speed_m_s.abs().max():.1f} m/s, "
+        f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N, max |d r_n| = {compare.d_r_n_m.abs().max():.0f} m.",
+        f"Design mode ({target} deg): max |L_design - L_paper| = {designed.d_L_m.abs().max():.0f} m.",
+        f"Per-row calibration ((T1, r0) solved per row for the row's r_n and T2 at the default "
+        f"capsule mass): physical (T1 >= 0) for the rows at {reproducible} km only; the others need a "
+        "negative friction tension, i.e. no passive deployer of this capsule starting at rest "
+        "produces their (r_n, T2) pair. No single parameter set reproduces all rows: the paper's rows "
+        "evidently come from different first-stage settings (its k = 0.77-0.94 family).",
+        f"Cases not converged: {n_bad}.",
+    ])
+    return StudyOutput(
+        tables={"table1_at_paper_length": compare, "table1_design": designed, "table1_row_calibration": per_row},
+        figures={"table1": fig}, cases=records, summary=summary,
+    )
+
+
+def _calibration_case(scenario: dict, case: dict) -> dict:
+    scen = Scenario(**scenario)
+    start = scen.replace(capsule_mass_kg=case["start_mass_kg"], T1_N=case["start_T1_N"], r0_m=case["start_r0_m"])
+    row = TABLE1.iloc[CALIBRATION_ROW]
+    problem = DeorbitProblem.circular(start, float(row.altitude_km))
+    theta_fit = float(np.radians(theta_max_fit_deg(row.length_m)))
+    cal = calibrate(problem, float(row.length_m), float(row.r_n_m), float(row.T2_N), theta_fit)
+    record = {"converged": cal.success, "reason": cal.reason, "method": cal.solve.method,
+              "iterations": cal.solve.iterations, "residual_norm": cal.solve.residual_norm,
+              "wall_time_s": cal.solve.wall_time_s, "capsule_mass_kg": cal.capsule_mass_kg,
+              "T1_N": cal.T1_N, "r0_m": cal.r0_m, **case}
+    if cal.success:
+        check = solve_relay(DeorbitProblem.circular(
+            scen.replace(capsule_mass_kg=cal.capsule_mass_kg, T1_N=cal.T1_N, r0_m=cal.r0_m),
+            float(row.altitude_km)), float(row.length_m))
+        record.update(check_r_n_m=check.r_n_m, check_T2_N=check.T2_N,
+                      check_theta_K_deg=float(np.degrees(check.theta_K)))
+    return record
+
+
+@study("calibration", "Calibration of capsule mass, T1 and r0 on Table 1's 400 km row and fit (7)",
+       "Ishkov & Sheynikov 2009, Table 1 row 400 km, eq. (7) of section 1.5")
+def calibration(ctx: StudyContext) -> StudyOutput:
+    d = ctx.scenario
+    starts = [(d.capsule_mass_kg, d.T1_N, d.r0_m), (10.0, 0.05, 4000.0), (25.0, 0.01, 2000.0)]
+    cases = [{"start_mass_kg": m, "start_T1_N": t, "start_r0_m": r} for m, t, r in starts[: 1 if ctx.quick else 3]]
+    records = ctx.map(_calibration_case, cases, desc="calibration")
+    row = TABLE1.iloc[CALIBRATION_ROW]
+    table = pd.DataFrame(records)[["start_mass_kg", "start_T1_N", "start_r0_m", "capsule_mass_kg", "T1_N",
+                                   "r0_m", "check_r_n_m", "check_T2_N", "check_theta_K_deg", "iterations",
+                                   "residual_norm", "converged"]]
+    targets = pd.DataFrame({
+        "quantity": ["r_n_m", "T2_N", "theta_K_deg"],
+        "target": [row.r_n_m, row.T2_N, float(theta_max_fit_deg(row.length_m))],
+        "source": ["Table 1, 400 km row", "Table 1, 400 km row", "fit (7) at L = 31200 m"],
+        "default_scenario": [table.check_r_n_m[0], table.check_T2_N[0], table.check_theta_K_deg[0]],
+    })
+    summary = (
+        "Unknowns: capsule mass, T1, r0 (V_r0 = 0), with the relay phase durations; equations: "
+        "the relay BVP's terminal conditions at L = 31200 m plus r_n = 26034 m, T2 = 1.5037 N and "
+        "theta_K = fit (7). Solved from several starts; the same answer from each shows it is "
+        "isolated. The dynamics see only T M2 with M2 = 1/m_A + 1/M_s, so mass and tensions are "
+        "fixed together by T2."
+    )
+    return StudyOutput(tables={"calibration": table, "calibration_targets": targets}, cases=records,
+                       summary=summary)
+
+
+def _deorbit_arguments(parser) -> None:
+    parser.add_argument("--altitude-km", type=float, required=True, help="circular orbit altitude, km")
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument("--length-m", type=float, help="tether length L, m")
+    group.add_argument("--design", action="store_true",
+                       help="solve for L that gives the scenario's target entry angle")
+
+
+@case_command("deorbit", "relay BVP, swing, cut and entry for one orbit and tether length",
+              _deorbit_arguments)
+def case_deorbit(args, scenario: Scenario) -> dict:
+    problem = DeorbitProblem.circular(scenario, args.altitude_km)
+    return deorbit_record(problem, None if args.design else args.length_m)

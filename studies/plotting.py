@@ -1,0 +1,25 @@
+"""Figure helpers shared by the studies: one look, failed cases always visible."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+
+def figure(nrows: int = 1, ncols: int = 1, width: float = 6.0, height: float = 4.0):
+    """A new (non-pyplot) figure and its axes, sized in inches per row."""
+    fig = Figure(figsize=(width, height * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    flat = axes.ravel().tolist()
+    return (fig, flat[0]) if len(flat) == 1 else (fig, flat)
+
+
+def mark_failed(ax, x, y, converged, label: str = "not converged") -> None:
+    """Overlay red crosses where ``converged`` is False (at y, or at the axis floor if y is NaN)."""
+    bad = ~np.asarray(converged, dtype=bool)
+    if not bad.any():
+        return
+    x = np.asarray(x, dtype=float)[bad]
+    y = np.asarray(y, dtype=float)[bad]
+    floor = ax.get_ylim()[0]
+    ax.plot(x, np.where(np.isfinite(y), y, floor), "rx", ms=9, mew=2, label=label, zorder=5)
