@@ -17,6 +17,7 @@ analytic chain, eqs. (7)-(11) of Ishkov & Sheynikov 2009, is given separately
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -49,6 +50,12 @@ class EntryConditions:
     downrange_angle: float
     perigee_radius: float
     apogee_radius: float
+
+    @classmethod
+    def missing(cls) -> "EntryConditions":
+        """No usable release state (a failed solve): nothing reaches the interface."""
+        nan = float("nan")
+        return cls(False, nan, nan, nan, nan, nan, nan)
 
     @property
     def flight_path_angle_deg(self) -> float:
@@ -83,8 +90,8 @@ def entry_conditions(radius, speed, gamma, mu, interface_radius) -> EntryConditi
     r_p = p / (1 + ecc)
     r_a = p / (1 - ecc) if ecc < 1 else np.inf
     if r_p >= interface_radius or ecc >= 1:
-        nan = float("nan")
-        return EntryConditions(False, nan, nan, nan, nan, float(r_p), float(r_a))
+        missed = EntryConditions.missing()
+        return EntryConditions(False, *dataclasses.astuple(missed)[1:5], float(r_p), float(r_a))
     v_e = np.sqrt(2 * (energy + mu / interface_radius))
     gamma_e = -np.arccos(min(1.0, h / (interface_radius * v_e)))
     # true anomalies: at release from the radial-speed sign, at entry on the descending branch

@@ -235,7 +235,10 @@ def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
     p = problem.params
     s = problem.scenario
     radius, speed, gamma = (float(v) for v in tether.capsule_inertial_state(ca.DM(x3), p, s.capsule_fraction))
-    cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
+    if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
+        cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
+    else:
+        cond = entry.EntryConditions.missing()
     if ok and not cond.reaches:
         reason = "converged, but the released capsule's perigee is above the interface"
     return RelaySolution(

@@ -51,7 +51,7 @@ class RootSolver:
         self.upper = np.asarray(upper, dtype=float)
         self._newton = ca.rootfinder(
             f"{residual.name()}_newton", "newton", residual,
-            {"abstol": tol, "max_iter": max_iter, "error_on_fail": False},
+            {"abstol": tol, "max_iter": max_iter, "error_on_fail": False, "show_eval_warnings": False},
         )
         self.max_iter = max_iter
         self._ipopt_solver = None
@@ -68,7 +68,8 @@ class RootSolver:
                 {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.hessian_approximation": "limited-memory",
                  "ipopt.tol": self.tol, "ipopt.constr_viol_tol": self.tol,
-                 "ipopt.max_iter": 10 * self.max_iter, "error_on_fail": False},
+                 "ipopt.max_iter": 10 * self.max_iter, "error_on_fail": False,
+                 "show_eval_warnings": False, "calc_lam_p": False},
             )
         return self._ipopt_solver
 

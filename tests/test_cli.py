@@ -1,0 +1,105 @@
+"""The command line (python -m studies): exit codes, messages, outputs, atomicity."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from studies import load_all
+from studies.engine import CaseEngine
+from studies.output import write_study
+from studies.registry import STUDIES, StudyContext, StudyOutput, get_study
+from models.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _cli(*args, cwd=None):
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, "-m", "studies", *args], capture_output=True, text=True,
+                          cwd=cwd or ROOT, env=env, timeout=600)
+
+
+def test_case_deorbit_json_and_exit_zero():
+    run = _cli("case", "deorbit", "--altitude-km", "400", "--length-m", "31200")
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    for key in ("r_n_m", "T2_N", "theta_K_deg", "deployment_time_s", "swing_time_s", "delta_v_m_s",
+                "entry_angle_deg", "entry_speed_km_s", "converged"):
+        assert key in out
+    assert out["converged"] is True and abs(out["r_n_m"] - 26034) < 1.0
+
+
+def test_case_not_converged_exit_one():
+    run = _cli("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "T1_N=2")
+    assert run.returncode == 1
+    assert json.loads(run.stdout)["converged"] is False
+    assert run.stderr.startswith("not converged") and "Traceback" not in run.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (("case", "deorbit", "--altitude-km", "100", "--length-m", "31200"), "altitude_km"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "500000"), "length_m"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "bogus=1"), "bogus"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "capsule_mass_kg=-1"),
+     "capsule_mass_kg"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "Tmax_N=0.01"), "Tmax_N"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", "/nonexistent.toml"),
+     "does not exist"),
+    (("run", "no_such_study"), "unknown study"),
+])
+def test_bad_input_exit_two_one_line(args, needle, tmp_path):
+    run = _cli(*args, "--out", str(tmp_path)) if args[0] == "run" else _cli(*args)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in run.stderr
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_list_names_every_study():
+    run = _cli("list")
+    assert run.returncode == 0
+    load_all()
+    for name in STUDIES:
+        assert name in run.stdout
+
+
+def test_all_quick_smoke(tmp_path):
+    """Every registered study runs headless on its small grid and writes a complete folder."""
+    run = _cli("all", "--quick", "--quiet", "--out", str(tmp_path))
+    assert run.returncode == 0, run.stderr[-3000:]
+    load_all()
+    for name in STUDIES:
+        folder = tmp_path / name
+        manifest = json.loads((folder / "manifest.json").read_text())
+        assert manifest["study"] == name and manifest["scenario"] == Scenario().to_dict()
+        for f in manifest["files"]:
+            assert (folder / f).exists(), f"{name}: {f} listed but missing"
+        assert any(f.endswith(".csv") for f in manifest["files"]), f"{name} wrote no table"
+    assert (tmp_path / "index.md").exists()
+    # a second run reuses the case store instead of recomputing
+    again = _cli("run", "table1", "--quick", "--quiet", "--out", str(tmp_path))
+    assert again.returncode == 0
+
+
+def test_interrupted_write_keeps_previous_results(tmp_path):
+    """A failure while writing a study leaves the earlier folder intact and no partial one."""
+    load_all()
+    study = get_study("calibration")
+    ctx = StudyContext(Scenario(), True, CaseEngine(None, quiet=True), study.name)
+    output = study.run(ctx)
+    write_study(tmp_path, study, output, {"study": study.name})
+    before = (tmp_path / study.name / "calibration.csv").read_text()
+
+    class Broken:
+        def savefig(self, *a, **k):
+            raise OSError("disk full")
+
+    broken = StudyOutput(tables=output.tables, figures={"bad": Broken()}, cases=output.cases)
+    with pytest.raises(OSError):
+        write_study(tmp_path, study, broken, {"study": study.name})
+    assert (tmp_path / study.name / "calibration.csv").read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == [study.name]

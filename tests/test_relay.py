@@ -1,0 +1,115 @@
+"""The relay-law BVP (ocp/relay.py): residuals, the calibrated default, design mode, methods."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from models import tether
+from models.deorbit import DeorbitProblem
+from models.entry import theta_max_fit_deg
+from models.scenario import Scenario
+from models.tether import R, THETA, V_R, V_THETA
+from ocp.relay import RelayOptions, cold_guess, design_length, solve_relay
+
+# Table 1 of Ishkov & Sheynikov 2009, 400 km row: L, r_n (printed to 1 m), T2 (printed to 1e-5 N),
+# entry speed (printed to 0.1 m/s).
+TABLE1_400 = {"length_m": 31200.0, "r_n_m": 26034.0, "T2_N": 1.50370, "entry_speed_km_s": 7.8731}
+
+
+def test_calibrated_default_reproduces_its_row(relay_400):
+    assert relay_400.converged, relay_400.reason
+    assert relay_400.r_n_m == pytest.approx(TABLE1_400["r_n_m"], abs=1.0)  # printed to 1 m
+    assert relay_400.T2_N == pytest.approx(TABLE1_400["T2_N"], abs=5e-5)  # default rounded to 5 digits
+    # fit (7) is what the default was calibrated on; the scenario's rounding moves it by < 0.01 deg
+    assert np.degrees(relay_400.theta_K) == pytest.approx(theta_max_fit_deg(31200.0), abs=0.01)
+    # entry speed is not calibrated: interface 120 km and two-body flight give it within 5 m/s
+    assert relay_400.entry.speed / 1e3 == pytest.approx(TABLE1_400["entry_speed_km_s"], abs=5e-3)
+
+
+def test_residuals_and_stats(relay_400):
+    sol = relay_400.solve
+    assert sol.success and sol.residual_norm < 1e-10 and sol.iterations >= 1 and sol.wall_time_s > 0
+    x_end = relay_400.trajectory["x"]
+    k = np.argmin(np.abs(relay_400.trajectory["t"] - relay_400.deployment_time_s))
+    assert x_end[k, R] == pytest.approx(31200.0, abs=1e-4)
+    assert abs(x_end[k, V_R]) < 1e-8 and abs(x_end[k, V_THETA]) < 1e-12
+
+
+def test_relay_program_reproduced_by_independent_integrator(relay_400, problem_400):
+    """Apply (T1, t1), (T2, t2) in scipy's DOP853: the tether stops at L at the swing's extreme."""
+    f = tether.deployment_dynamics()
+    p = problem_400.params
+    x = problem_400.x0
+    for tension, duration in ((problem_400.scenario.T1_N, relay_400.phase1_time_s),
+                              (relay_400.T2_N, relay_400.phase2_time_s)):
+        x = solve_ivp(lambda t, y: np.asarray(f(y, tension, p)).ravel(), (0, duration), x,
+                      method="DOP853", rtol=1e-11, atol=1e-10).y[:, -1]
+    # RK4 with 150 steps a phase against DOP853: agreement to centimetres and mm/s
+    assert x[R] == pytest.approx(31200.0, abs=0.05)
+    assert abs(x[V_R]) < 1e-3
+    assert abs(x[V_THETA]) < 1e-7
+    assert x[THETA] == pytest.approx(relay_400.theta_K, abs=1e-6)
+
+
+def test_warm_start_reaches_same_answer_faster(relay_400, problem_400):
+    warm = solve_relay(problem_400, 31200.0, guess=relay_400)
+    assert warm.converged and warm.solve.iterations <= 2
+    assert warm.T2_N == pytest.approx(relay_400.T2_N, abs=1e-10)
+
+
+def test_ipopt_fallback_from_a_poor_guess(problem_400, relay_400):
+    """A guess Newton cannot use is handed to Ipopt, which lands on the same root."""
+    poor = cold_guess(problem_400, 31200.0) * np.array([2.0, 0.5, 2.0, 0.5])
+    sol = solve_relay(problem_400, 31200.0, guess=poor)
+    assert sol.solve.method == "ipopt" and sol.converged, sol.reason
+    assert sol.T2_N == pytest.approx(relay_400.T2_N, rel=1e-8)
+
+
+def test_hopeless_guess_reported_as_failure(problem_400):
+    """Both methods fail from a wild guess: the result says so with the solver's status."""
+    wild = cold_guess(problem_400, 31200.0) * np.array([3.0, 0.3, 5.0, 0.3])
+    sol = solve_relay(problem_400, 31200.0, guess=wild)
+    assert not sol.converged and "did not converge" in sol.reason and sol.solve.status
+    assert not sol.entry.reaches
+
+
+def test_design_mode_hits_target(problem_400):
+    sol = design_length(problem_400)
+    assert sol.converged, sol.reason
+    assert sol.entry.flight_path_angle_deg == pytest.approx(-1.5, abs=1e-8)
+    # steeper target needs a longer tether (more braking)
+    steeper = design_length(problem_400, target_deg=-1.7, guess=sol)
+    assert steeper.converged and steeper.length_m > sol.length_m
+
+
+def test_longer_tether_steeper_entry():
+    s = Scenario()
+    problem = DeorbitProblem.circular(s, 400.0)
+    angles = [solve_relay(problem, length).entry.flight_path_angle_deg for length in (28000.0, 31200.0, 34000.0)]
+    assert angles[0] > angles[1] > angles[2]
+
+
+def test_step_refinement_converges():
+    """RK4 is 4th order: halving the step changes T2 by ~1/16 of the previous change."""
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    t2 = [solve_relay(problem, 31200.0, options=RelayOptions(steps_per_phase=n)).T2_N for n in (25, 50, 100)]
+    d1, d2 = abs(t2[1] - t2[0]), abs(t2[2] - t2[1])
+    assert d2 < d1 / 8
+
+
+@pytest.mark.parametrize("length", [1000.0, 2e6, float("nan")])
+def test_length_outside_domain_refused(problem_400, length):
+    with pytest.raises(ValueError, match="length_m"):
+        solve_relay(problem_400, length)
+
+
+def test_altitude_below_interface_refused():
+    with pytest.raises(ValueError, match="altitude_km"):
+        DeorbitProblem.circular(Scenario(), 100.0)
+
+
+def test_unphysical_friction_reported_not_hidden():
+    """T1 above the gravity-gradient pull at r0: no deployment; the result says so."""
+    problem = DeorbitProblem.circular(Scenario().replace(T1_N=2.0), 400.0)
+    sol = solve_relay(problem, 31200.0)
+    assert not sol.converged and sol.reason
