@@ -7,6 +7,7 @@ single-case commands) on import; :func:`load_all` imports them all.
 from importlib import import_module
 
 STUDY_MODULES = (
+    "studies.circular",
     "studies.deorbit",
 )
 
