@@ -515,7 +515,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     ok = sweep[sweep["converged"]]
     for h, group in ok.groupby("altitude_km"):
         axes[0].plot(group["length_m"] / 1e3, 100 * (theta_max_fit_deg(group["length_m"]) / group["theta_K_deg"] - 1),
-                     marker=".", label=f"{h:.0f} km")
+                     marker=".", label=f"printed (7), {h:.0f} km")
     axes[0].plot(L7 / 1e3, -100 * fit7.residuals / th7, "k.", ms=3, label="refit")
     axes[0].axhspan(-0.5, 0.5, color="0.9", zorder=0, label="claimed 0.5 %")
     _mark_failed(axes[0], sweep.loc[~sweep["converged"], "length_m"] / 1e3)
@@ -550,9 +550,12 @@ def fits(ctx: StudyContext) -> StudyOutput:
         f12 = coef_table[(coef_table["fit"] == "12") & (coef_table["family"] == key)]
         r13 = acc_table[(acc_table["fit"] == "13") & (acc_table["family"] == key)].iloc[0]
         c13 = coef_table[(coef_table["fit"] == "13") & (coef_table["family"] == key)].set_index("term")
+        within = bool(np.all(np.abs(f12["fitted"] - f12["printed"]) <= 2 * f12["std_error"]))
         lines.append(
-            f"family {key}: (12) c2, c1, c0 = " + ", ".join(f"{v:.3f}" for v in f12["fitted"])
-            + f" (printed 72.451, -113.23, 45.217); (13) cR = {c13.loc['cR_N_per_km', 'fitted']:.2e} "
+            f"family {key}: (12) c2, c1, c0 = " + ", ".join(
+                f"{v:.2f} +/- {e:.2f}" for v, e in zip(f12["fitted"], f12["std_error"]))
+            + f" (printed 72.451, -113.23, 45.217: {'all' if within else 'not all'} within 2 standard "
+            f"errors); (13) cR = {c13.loc['cR_N_per_km', 'fitted']:.2e} "
             f"+/- {c13.loc['cR_N_per_km', 'std_error']:.1e} N/km (printed -6.23e-04), max deviation "
             f"+{r13['refit_max_dev_plus']:.3f} / {r13['refit_max_dev_minus']:.3f} N (claimed +0.04/-0.06 N).")
     lines += [
