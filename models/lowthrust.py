@@ -1,0 +1,533 @@
+"""Orbit raising by constant low thrust along the transversal (Avdeev 2009).
+
+Two models of the same manoeuvre: a near-circular orbit of mean radius r1 is
+raised to radius r* by a thrust of constant magnitude n G0 (n the initial
+thrust-to-weight ratio, G0 = m0 g the initial weight) along the transversal,
+with specific impulse I, in one continuous burn.
+
+Analytic estimates (central field, p ~ r; Avdeev 2009, eqs. (2)-(10))
+--------------------------------------------------------------------
+With rho = r1/r*, beta = sqrt(mu)/(I g), s = beta/sqrt(r):
+
+.. math::
+
+    t_* = \\frac{I}{n}\\Bigl\\{1 - \\exp\\Bigl[-\\frac{\\sqrt{\\mu/r_1}}{I g}(1-\\sqrt\\rho)\\Bigr]\\Bigr\\}   (5)
+
+    \\Delta V = -g I \\ln(1 - n t_*/I) = \\sqrt{\\mu/r_1}\\,(1-\\sqrt\\rho)                              (6)
+
+    n_{r,\\max} = \\frac{\\mu}{8\\pi n g r_1^2}(1-\\rho^2)                                              (8)
+
+    n_r = \\frac{\\mu}{4\\pi g n} e^{-\\beta/\\sqrt{r_1}} \\int_{r_1}^{r_*} \\frac{e^{\\beta/\\sqrt r}}{r^3} dr
+        = \\frac{\\mu}{2\\pi g n} e^{-s_1}\\Bigl[\\frac{q(s_1)}{r_1^2} - \\frac{q(s_*)}{r_*^2}\\Bigr]       (9)
+
+    G_f/G_0 = n t_*/I = 1 - \\exp[-\\beta/\\sqrt{r_1}\\,(1-\\sqrt\\rho)]                                 (10)
+
+where q(s) = int_0^1 x^3 e^{s x} dx = (e^s (s^3 - 3 s^2 + 6 s - 6) + 6) / s^4 is
+the closed form of (9) (substitution s = beta/sqrt(r)).  Corrections of the print:
+
+* (4) lacks the factor 1/sqrt(mu) on its right-hand side; (5) and (6) are right.
+* The dt(r) before (9) has the ratio inverted in its exponent: it must read
+  exp[-beta/sqrt(r1) (1 - sqrt(r1/r))], the derivative of (5); (9) is right.
+* The upper limit of (9) is printed r_2; it is the target radius r*.
+
+The paper calls r1 the "mean radius of the initial orbit" without defining it;
+:data:`R1_READINGS` offers r1 = perigee radius and r1 = initial semi-major axis,
+and every estimate says which it used.
+
+Numerical model (Gauss equations, modified equinoctial elements)
+-----------------------------------------------------------------
+State x = (p, f, g, h, k, L, mu_m) with p the focal parameter (m),
+(f, g) = e (cos, sin)(omega + Omega), (h, k) = tan(i/2) (cos, sin) Omega,
+L = Omega + omega + nu the true longitude (rad) and mu_m = m/m0 = G/G0 the mass
+fraction; the set has no 1/e or 1/sin i singularity (Walker, Ireland & Owens
+1985).  With w = 1 + f cos L + g sin L, s^2 = 1 + h^2 + k^2, chi = h sin L - k cos L,
+r = p/w and the perturbing accelerations (S, T, W) along the radius, the
+transversal and the orbit normal:
+
+.. math::
+
+    \\dot p = \\frac{2p}{w}\\sqrt{\\frac{p}{\\mu}}\\,T, \\quad
+    \\dot f = \\sqrt{\\frac{p}{\\mu}}\\Bigl[S\\sin L + \\frac{(w+1)\\cos L + f}{w} T - \\frac{g\\,\\chi}{w} W\\Bigr],
+
+    \\dot g = \\sqrt{\\frac{p}{\\mu}}\\Bigl[-S\\cos L + \\frac{(w+1)\\sin L + g}{w} T + \\frac{f\\,\\chi}{w} W\\Bigr], \\quad
+    \\dot h = \\sqrt{\\frac{p}{\\mu}}\\frac{s^2 \\cos L}{2w} W, \\quad
+    \\dot k = \\sqrt{\\frac{p}{\\mu}}\\frac{s^2 \\sin L}{2w} W,
+
+    \\dot L = \\sqrt{\\mu p}\\,\\frac{w^2}{p^2} + \\sqrt{\\frac{p}{\\mu}}\\frac{\\chi}{w} W, \\quad
+    \\dot\\mu_m = -\\frac{n}{I}\\,u_{thr} .
+
+The accelerations are the paper's (1), written with sin i sin u = 2 chi/s^2,
+sin i cos u = 2 (h cos L + k sin L)/s^2, cos i = (1 - h^2 - k^2)/s^2:
+
+.. math::
+
+    S = \\frac{\\varepsilon}{r^4}(3\\sin^2 i \\sin^2 u - 1) - \\rho b V V_r, \\quad
+    T = -\\frac{\\varepsilon}{r^4}\\sin^2 i \\sin 2u - \\rho b V V_t + \\frac{n g}{\\mu_m} u_{thr}, \\quad
+    W = -\\frac{\\varepsilon}{r^4}\\sin 2i \\sin u,
+
+with V_r = sqrt(mu/p) e sin(nu) = sqrt(mu/p)(f sin L - g cos L),
+V_t = sqrt(mu/p)(1 + e cos nu) = sqrt(mu/p) w, V the inertial speed (the
+paper's drag ignores the atmosphere's rotation, and so does this model),
+rho from :mod:`models.atmosphere` at altitude r - R_EARTH, and
+b = b0/mu_m with b0 = c_x S_ref/(2 m0): the drag force is constant, the mass
+decreases.  u_thr is the throttle (1: the paper's continuous burn).
+For long spirals the independent variable is L (dL/dt > 0 on any bound
+orbit): y = (p, f, g, h, k, mu_m, t), dy/dL = ydot / Ldot.  Revolutions are
+counted, as in the paper, in the argument of latitude u = L - Omega, with
+Omega = atan2(k, h) unwrapped along the spiral (Omega = 0 on an equatorial orbit).
+
+References
+----------
+V. V. Avdeev, "Orbit height increase by low thrust in transversal direction",
+Kosmichna nauka i tekhnologiya 15(1), 2009.
+M. J. H. Walker, B. Ireland, J. Owens, "A set of modified equinoctial orbit
+elements", Celestial Mechanics 36, 409-419, 1985.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from models.atmosphere import FLOOR_ALTITUDE, density_expr
+from models.constants import G0, J2_EPS, MU_EARTH, R_EARTH, R_GEO
+from ocp.propagate import march
+
+R1_READINGS = ("perigee", "semi_major_axis")
+"""Readings of the paper's r1: the perigee radius, or the initial semi-major axis."""
+
+STOP_QUANTITIES = ("semi_major_axis", "focal_parameter", "mean_radius")
+"""Osculating quantity compared with the target radius: a, p, or the time-mean radius a(1 + e^2/2)."""
+
+
+# --- analytic estimates ----------------------------------------------------------------
+def _check_estimate_inputs(**values) -> None:
+    """Refuse, naming the parameter and its range, before any work."""
+    checks = {
+        "thrust_to_weight": (lambda v: (v > 0) & (v < 1), "(0, 1)"),
+        "isp_s": (lambda v: v > 0, "(0, inf) s"),
+        "r1": (lambda v: v > 0, "(0, inf) m"),
+    }
+    for name, value in values.items():
+        if name in checks:
+            ok, valid = checks[name]
+            v = np.asarray(value, dtype=float)
+            if not np.all(np.isfinite(v) & ok(v)):
+                raise ValueError(f"{name} must be finite and in {valid}, got {value}")
+    if "r_target" in values:
+        r1 = np.asarray(values["r1"], dtype=float)
+        rt = np.asarray(values["r_target"], dtype=float)
+        if not np.all(np.isfinite(rt) & (rt > r1)):
+            raise ValueError(f"r_target must exceed r1 (the target is below the start), "
+                             f"got r_target = {values['r_target']}, r1 = {values['r1']}")
+
+
+def duration(thrust_to_weight, isp_s, r1, r_target):
+    """Burn time to reach r_target, eq. (5), s (arrays broadcast)."""
+    _check_estimate_inputs(thrust_to_weight=thrust_to_weight, isp_s=isp_s, r1=r1, r_target=r_target)
+    n, isp = np.asarray(thrust_to_weight, float), np.asarray(isp_s, float)
+    return isp / n * propellant_fraction(isp, r1, r_target)
+
+
+def delta_v(r1, r_target):
+    """Velocity increment, eq. (6): difference of circular speeds at r1 and r_target, m/s."""
+    _check_estimate_inputs(r1=r1, r_target=r_target)
+    r1, rt = np.asarray(r1, float), np.asarray(r_target, float)
+    return np.sqrt(MU_EARTH / r1) * (1 - np.sqrt(r1 / rt))
+
+
+def propellant_fraction(isp_s, r1, r_target):
+    """Propellant used per initial weight G_f/G0, eq. (10) (independent of n)."""
+    _check_estimate_inputs(isp_s=isp_s, r1=r1, r_target=r_target)
+    return -np.expm1(-delta_v(r1, r_target) / (np.asarray(isp_s, float) * G0))
+
+
+def radius_at_time(t, thrust_to_weight, isp_s, r1):
+    """Mean radius r(t) under thrust, the inversion of (5), m (t < burn to r -> inf)."""
+    _check_estimate_inputs(thrust_to_weight=thrust_to_weight, isp_s=isp_s, r1=r1)
+    n, isp, r1 = (np.asarray(v, float) for v in (thrust_to_weight, isp_s, r1))
+    return r1 / (1 + isp * G0 * np.sqrt(r1 / MU_EARTH) * np.log1p(-n * np.asarray(t) / isp)) ** 2
+
+
+def revolutions_constant_mass(thrust_to_weight, r1, r_target):
+    """Revolutions without mass decrease, eq. (8): the paper's upper estimate n_r,max."""
+    _check_estimate_inputs(thrust_to_weight=thrust_to_weight, r1=r1, r_target=r_target)
+    n, r1, rt = (np.asarray(v, float) for v in (thrust_to_weight, r1, r_target))
+    return MU_EARTH / (8 * np.pi * n * G0 * r1**2) * (1 - (r1 / rt) ** 2)
+
+
+def _q(s):
+    """q(s) = int_0^1 x^3 exp(s x) dx, s >= 0: Taylor series for s <= 2, closed form above.
+
+    The closed form (e^s (s^3 - 3s^2 + 6s - 6) + 6)/s^4 cancels catastrophically as
+    s -> 0 (large I); the series sum_k s^k/(k! (k+4)) is exact to rounding there
+    (30 terms: remainder < 2^30/30! ~ 4e-24 at s = 2).
+    """
+    s = np.asarray(s, dtype=float)
+    small = s <= 2.0
+    ss = np.where(small, s, 0.0)
+    term, series = np.ones_like(ss), np.zeros_like(ss)
+    for k in range(30):
+        series = series + term / (k + 4)
+        term = term * ss / (k + 1)
+    sl = np.where(small, 3.0, s)
+    closed = (np.exp(sl) * (((sl - 3) * sl + 6) * sl - 6) + 6) / sl**4
+    return np.where(small, series, closed)
+
+
+def revolutions(thrust_to_weight, isp_s, r1, r_target):
+    """Revolutions with mass decrease, eq. (9) in closed form (see module doc)."""
+    _check_estimate_inputs(thrust_to_weight=thrust_to_weight, isp_s=isp_s, r1=r1, r_target=r_target)
+    n, isp, r1, rt = (np.asarray(v, float) for v in (thrust_to_weight, isp_s, r1, r_target))
+    beta = np.sqrt(MU_EARTH) / (isp * G0)
+    s1, st = beta / np.sqrt(r1), beta / np.sqrt(rt)
+    return MU_EARTH / (2 * np.pi * G0 * n) * np.exp(-s1) * (_q(s1) / r1**2 - _q(st) / rt**2)
+
+
+# --- the problem ---------------------------------------------------------------------
+def _choice(name: str, value: str, valid: tuple[str, ...]) -> None:
+    if value not in valid:
+        raise ValueError(f"{name} must be one of {', '.join(valid)}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class OrbitRaise:
+    """One orbit-raising case, SI.  Validates itself on construction.
+
+    Parameters
+    ----------
+    thrust_to_weight : float
+        n = thrust / initial weight, in (0, 1).
+    isp_s : float
+        Specific impulse I, s (> 0).
+    perigee_altitude : float
+        Initial perigee altitude above R_EARTH, m (>= the atmosphere floor, 100 km).
+    eccentricity : float
+        Initial eccentricity e0, [0, 1).
+    inclination : float
+        Inclination i, rad, [0, pi).
+    target_radius : float
+        Radius to reach, m (default: geostationary); above the start.
+    perigee_argument, true_anomaly : float
+        Initial argument of perigee and true anomaly (start phase), rad; Omega = 0.
+    stop_on : str
+        Quantity compared with the target radius, one of :data:`STOP_QUANTITIES`.
+    j2, drag : bool
+        Switch the J2 and drag accelerations of (1) on or off (thrust stays on).
+    ballistic_coefficient : float
+        b0 = c_x S_ref / (2 m0), m^2/kg, >= 0.  The paper gives no value; 0.01 is
+        c_x = 2.2 with about 0.009 m^2/kg of area per kg, an electric-propulsion
+        spacecraft with deployed solar arrays.
+    dry_mass_fraction : float
+        Mass fraction m/m0 at which the propellant is gone, (0, 1); the run stops
+        there, not converged.  0.05 is a low dry mass; the paper's cases burn at
+        most about half the initial mass.
+    """
+
+    thrust_to_weight: float
+    isp_s: float
+    perigee_altitude: float
+    eccentricity: float = 0.001
+    inclination: float = 0.0
+    target_radius: float = R_GEO
+    perigee_argument: float = 0.0
+    true_anomaly: float = 0.0
+    stop_on: str = "semi_major_axis"
+    j2: bool = True
+    drag: bool = True
+    ballistic_coefficient: float = 0.01
+    dry_mass_fraction: float = 0.05
+
+    def __post_init__(self) -> None:
+        _check_estimate_inputs(thrust_to_weight=self.thrust_to_weight, isp_s=self.isp_s)
+        ranges = {
+            "perigee_altitude": (self.perigee_altitude >= FLOOR_ALTITUDE,
+                                 f"[{FLOOR_ALTITUDE:.0f}, inf) m (the atmosphere model's floor)"),
+            "eccentricity": (0 <= self.eccentricity < 1, "[0, 1)"),
+            "inclination": (0 <= self.inclination < math.pi, "[0, pi) rad"),
+            "ballistic_coefficient": (self.ballistic_coefficient >= 0, "[0, inf) m^2/kg"),
+            "dry_mass_fraction": (0 < self.dry_mass_fraction < 1, "(0, 1)"),
+            "perigee_argument": (True, "finite rad"),
+            "true_anomaly": (True, "finite rad"),
+        }
+        for name, (ok, valid) in ranges.items():
+            value = getattr(self, name)
+            if not (math.isfinite(value) and ok):
+                raise ValueError(f"{name} must be in {valid}, got {value}")
+        _choice("stop_on", self.stop_on, STOP_QUANTITIES)
+        start = max(self.semi_major_axis, self.stop_value(self.state0))
+        if not (math.isfinite(self.target_radius) and self.target_radius > start):
+            raise ValueError(
+                f"target_radius must exceed the start ({start:.0f} m: the initial semi-major "
+                f"axis and {self.stop_on}), got {self.target_radius}"
+            )
+
+    @classmethod
+    def from_km_deg(cls, thrust_to_weight: float, isp_s: float, altitude_km: float,
+                    e0: float = 0.001, inclination_deg: float = 0.0,
+                    target_radius_km: float = R_GEO / 1e3, **options) -> "OrbitRaise":
+        """Construct from the user's units: perigee altitude and target in km, angles in degrees."""
+        return cls(thrust_to_weight, isp_s, altitude_km * 1e3, e0, math.radians(inclination_deg),
+                   target_radius_km * 1e3, **options)
+
+    # --- initial orbit ---------------------------------------------------------------
+    @property
+    def perigee_radius(self) -> float:
+        """Initial perigee radius r_p = R_EARTH + perigee altitude, m."""
+        return R_EARTH + self.perigee_altitude
+
+    @property
+    def semi_major_axis(self) -> float:
+        """Initial semi-major axis a0 = r_p / (1 - e0), m."""
+        return self.perigee_radius / (1 - self.eccentricity)
+
+    def r1(self, reading: str) -> float:
+        """The estimates' r1 under ``reading`` (one of :data:`R1_READINGS`), m."""
+        _choice("r1 reading", reading, R1_READINGS)
+        return self.perigee_radius if reading == "perigee" else self.semi_major_axis
+
+    @property
+    def state0(self) -> np.ndarray:
+        """Initial y = (p, f, g, h, k, mu_m, t) at L0 (Omega = 0), SI."""
+        e, w = self.eccentricity, self.perigee_argument
+        tan_half = math.tan(self.inclination / 2)
+        return np.array([self.perigee_radius * (1 + e), e * math.cos(w), e * math.sin(w),
+                         tan_half, 0.0, 1.0, 0.0])
+
+    @property
+    def longitude0(self) -> float:
+        """Initial true longitude L0 = omega + nu0 (Omega = 0), rad."""
+        return self.perigee_argument + self.true_anomaly
+
+    @property
+    def params(self) -> np.ndarray:
+        """Parameter vector (n, I, b0, eps, drag switch) of :func:`gauss_longitude`."""
+        return np.array([self.thrust_to_weight, self.isp_s, self.ballistic_coefficient,
+                         J2_EPS if self.j2 else 0.0, 1.0 if self.drag else 0.0])
+
+    def stop_value(self, y) -> float:
+        """The stopping quantity (``stop_on``) of state y, m."""
+        return float(np.asarray(stop_quantities()(y)).ravel()[STOP_QUANTITIES.index(self.stop_on)])
+
+    def estimates(self, reading: str) -> "Estimates":
+        """The paper's estimates (5), (6), (8), (9), (10) with r1 read as ``reading``."""
+        r1, rt, n, isp = self.r1(reading), self.target_radius, self.thrust_to_weight, self.isp_s
+        return Estimates(reading, r1, float(duration(n, isp, r1, rt)), float(delta_v(r1, rt)),
+                         float(revolutions_constant_mass(n, r1, rt)),
+                         float(revolutions(n, isp, r1, rt)),
+                         float(propellant_fraction(isp, r1, rt)))
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """The analytic estimates of one case and the r1 they used (SI)."""
+
+    r1_reading: str
+    r1: float
+    duration: float
+    delta_v: float
+    revolutions_max: float
+    revolutions: float
+    propellant_fraction: float
+
+
+# --- dynamics ------------------------------------------------------------------------
+def _rates(x, u, q):
+    """Time derivatives of (p, f, g, h, k, L, mu_m) and the accelerations (S, T, W)."""
+    p, f, g, h, k, L, mass = (x[i] for i in range(7))
+    n, isp, b0, eps, drag_on = (q[i] for i in range(5))
+    cos_l, sin_l = ca.cos(L), ca.sin(L)
+    w = 1 + f * cos_l + g * sin_l
+    s2 = 1 + h**2 + k**2
+    chi = h * sin_l - k * cos_l
+    r = p / w
+    sq = ca.sqrt(p / MU_EARTH)
+    si_su, si_cu, ci = 2 * chi / s2, 2 * (h * cos_l + k * sin_l) / s2, (1 - h**2 - k**2) / s2
+    e4 = eps / r**4
+    v_r = (f * sin_l - g * cos_l) / sq
+    v_t = w / sq
+    drag = drag_on * density_expr(r - R_EARTH) * b0 / mass * ca.sqrt(v_r**2 + v_t**2)
+    S = e4 * (3 * si_su**2 - 1) - drag * v_r
+    T = -2 * e4 * si_su * si_cu - drag * v_t + u[0] * n * G0 / mass
+    W = -2 * e4 * ci * si_su
+    rates = ca.vertcat(
+        2 * p / w * sq * T,
+        sq * (S * sin_l + ((w + 1) * cos_l + f) * T / w - g * chi * W / w),
+        sq * (-S * cos_l + ((w + 1) * sin_l + g) * T / w + f * chi * W / w),
+        sq * s2 * cos_l * W / (2 * w),
+        sq * s2 * sin_l * W / (2 * w),
+        ca.sqrt(MU_EARTH * p) * (w / p) ** 2 + sq * chi * W / w,
+        -u[0] * n / isp,
+    )
+    return rates, ca.vertcat(S, T, W)
+
+
+@lru_cache(maxsize=None)
+def gauss_rates() -> ca.Function:
+    """``f(x, u, q) -> (xdot, acc)``: the Gauss equations in time (see module doc).
+
+    x = (p, f, g, h, k, L, mu_m), u = (throttle,), q = (n, I, b0, eps, drag switch);
+    acc = (S, T, W), m/s^2.
+    """
+    x, u, q = ca.SX.sym("x", 7), ca.SX.sym("u", 1), ca.SX.sym("q", 5)
+    xdot, acc = _rates(x, u, q)
+    return ca.Function("lowthrust_gauss", [x, u, q], [xdot, acc], ["x", "u", "q"], ["xdot", "acc"])
+
+
+@lru_cache(maxsize=None)
+def gauss_longitude() -> ca.Function:
+    """``f(z, u, q) -> dz/dL``, z = (p, f, g, h, k, mu_m, t, L): the Gauss equations over L."""
+    y, u, q, L = ca.SX.sym("y", 7), ca.SX.sym("u", 1), ca.SX.sym("q", 5), ca.SX.sym("L")
+    x = ca.vertcat(y[:5], L, y[5])
+    xdot, _ = _rates(x, u, q)
+    dy = ca.vertcat(xdot[:5], xdot[6], 1) / xdot[5]
+    # the march is autonomous in its independent variable, so L rides along as z[7], dL/dL = 1
+    return ca.Function("lowthrust_gauss_L", [ca.vertcat(y, L), u, q],
+                       [ca.vertcat(dy, 1)], ["z", "u", "q"], ["dz"])
+
+
+@lru_cache(maxsize=None)
+def stop_quantities() -> ca.Function:
+    """``(y) -> (a, p, mean radius a (1 + e^2/2))`` of state y, m (order of :data:`STOP_QUANTITIES`)."""
+    y = ca.SX.sym("y", 7)
+    p, e2 = y[0], y[1] ** 2 + y[2] ** 2
+    a = p / (1 - e2)
+    return ca.Function("stop_quantities", [y], [ca.vertcat(a, p, a * (1 + e2 / 2))])
+
+
+@lru_cache(maxsize=None)
+def _monitor() -> ca.Function:
+    """(z, q) -> (a, p, mean radius, mu_m, perigee radius): watched at every RK4 node."""
+    z, q = ca.SX.sym("z", 8), ca.SX.sym("q", 5)
+    e = ca.sqrt(z[1] ** 2 + z[2] ** 2)
+    return ca.Function("lowthrust_monitor", [z, q],
+                       [ca.vertcat(stop_quantities()(z[:7]), z[5], z[0] / (1 + e))])
+
+
+# --- propagation ---------------------------------------------------------------------
+_REASONS = {0: "target reached", 1: "target reached", 2: "target reached",
+            3: "propellant exhausted", 4: "perigee below the atmosphere floor"}
+
+
+@dataclass(frozen=True)
+class RaiseResult:
+    """Outcome of :func:`raise_orbit` (SI; per-revolution samples for plots).
+
+    converged is True only when the target was reached and located; reason says
+    what ended the run otherwise ('propellant exhausted', 'perigee below the
+    atmosphere floor', 'revolution limit', 'nonfinite', 'locate failed').
+    revolutions counts the argument of latitude, (u_end - u0)/(2 pi).
+    delta_v is the velocity increment the thrust delivered, g I ln(m0/m).
+    min_perigee_altitude is the lowest osculating perigee at any RK4 node, m.
+    event_residual is |stop quantity - target|/target at the end.
+    """
+
+    converged: bool
+    reason: str
+    stop_on: str
+    time: float
+    revolutions: float
+    mass_fraction: float
+    delta_v: float
+    semi_major_axis: float
+    focal_parameter: float
+    eccentricity: float
+    inclination: float
+    min_perigee_altitude: float
+    steps: int
+    steps_per_revolution: int
+    event_residual: float
+    wall_time_s: float
+    compile_time_s: float
+    native: bool
+    samples: dict = field(repr=False, compare=False, default_factory=dict)
+
+    @property
+    def propellant_fraction(self) -> float:
+        """Propellant burnt per initial mass, 1 - m/m0."""
+        return 1.0 - self.mass_fraction
+
+    def to_record(self) -> dict:
+        """Flat dict of the scalar results, in the units of the names (days, km, deg)."""
+        return {
+            "converged": self.converged, "reason": self.reason, "stop_on": self.stop_on,
+            "t_days": self.time / 86400.0, "revolutions": self.revolutions,
+            "mass_fraction": self.mass_fraction, "fuel_fraction": self.propellant_fraction,
+            "delta_v_km_s": self.delta_v / 1e3,
+            "final_semi_major_axis_km": self.semi_major_axis / 1e3,
+            "final_focal_parameter_km": self.focal_parameter / 1e3,
+            "final_eccentricity": self.eccentricity,
+            "final_inclination_deg": math.degrees(self.inclination),
+            "min_perigee_altitude_km": self.min_perigee_altitude / 1e3,
+            "steps": self.steps, "steps_per_revolution": self.steps_per_revolution,
+            "event_residual": self.event_residual, "wall_time_s": self.wall_time_s,
+            "compile_time_s": self.compile_time_s, "native": self.native,
+        }
+
+
+def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32,
+                revolutions_per_call: int = 16, max_revolutions: float | None = None,
+                native: bool = True) -> RaiseResult:
+    """Integrate the Gauss equations over L with fixed RK4 steps until the target is reached.
+
+    Parameters
+    ----------
+    problem : OrbitRaise
+        The case.
+    steps_per_revolution : int
+        RK4 steps per 2 pi of true longitude (>= 8).
+    revolutions_per_call : int
+        Revolutions done by one call of the compiled march function.
+    max_revolutions : float, optional
+        Give up after this many revolutions (reason 'revolution limit'); default
+        twice the constant-mass estimate (8) with r1 = perigee radius, plus 50.
+    native : bool
+        Run compiled code (see :mod:`ocp.jit`); False uses CasADi's virtual machine.
+    """
+    if steps_per_revolution < 8:
+        raise ValueError(f"steps_per_revolution must be >= 8, got {steps_per_revolution}")
+    if max_revolutions is None:
+        max_revolutions = 2 * float(revolutions_constant_mass(
+            problem.thrust_to_weight, problem.perigee_radius, problem.target_radius)) + 50
+    if not max_revolutions > 0:
+        raise ValueError(f"max_revolutions must be > 0, got {max_revolutions}")
+    index = STOP_QUANTITIES.index(problem.stop_on)
+    lower = np.full(5, -np.inf)
+    upper = np.full(5, np.inf)
+    upper[index] = problem.target_radius
+    lower[3] = problem.dry_mass_fraction
+    lower[4] = R_EARTH + FLOOR_ALTITUDE
+    z0 = np.append(problem.state0, problem.longitude0)
+    step = 2 * np.pi / steps_per_revolution
+    res = march(gauss_longitude(), _monitor(), z0, [1.0], problem.params, problem.longitude0, step,
+                lower, upper, max_steps=int(math.ceil(max_revolutions * steps_per_revolution)),
+                steps_per_call=revolutions_per_call * steps_per_revolution,
+                keep_every=steps_per_revolution, native=native)
+    reached = res.success and res.event == index
+    if res.success:
+        reason = _REASONS[res.event]
+    else:
+        reason = {"max_steps": "revolution limit", "nonfinite": "nonfinite",
+                  "locate_failed": "locate failed"}[res.status]
+    z, kept = res.x_final, res.x_kept
+    omega = np.unwrap(np.arctan2(np.append(kept[4], z[4]), np.append(kept[3], z[3])))
+    e2 = z[1] ** 2 + z[2] ** 2
+    tan_half = math.hypot(z[3], z[4])
+    a_kept, e_kept = kept[0] / (1 - kept[1] ** 2 - kept[2] ** 2), np.hypot(kept[1], kept[2])
+    return RaiseResult(
+        converged=bool(reached), reason=reason, stop_on=problem.stop_on, time=float(z[6]),
+        revolutions=float((z[7] - z0[7] - (omega[-1] - omega[0])) / (2 * np.pi)),
+        mass_fraction=float(z[5]), delta_v=float(G0 * problem.isp_s * -np.log(z[5])),
+        semi_major_axis=float(z[0] / (1 - e2)), focal_parameter=float(z[0]),
+        eccentricity=float(math.sqrt(e2)), inclination=2 * math.atan(tan_half),
+        min_perigee_altitude=float(res.monitor_min[4] - R_EARTH),
+        steps=res.steps, steps_per_revolution=steps_per_revolution,
+        event_residual=res.event_residual if reached else float("nan"),
+        wall_time_s=res.wall_time_s, compile_time_s=res.compile_time_s, native=res.native,
+        samples={"t": kept[6], "semi_major_axis": a_kept, "eccentricity": e_kept,
+                 "mass_fraction": kept[5]},
+    )

@@ -1,0 +1,209 @@
+"""March an ODE with fixed RK4 steps until monitored quantities leave a box.
+
+For long propagations with a stopping condition (a spiral of thousands of
+revolutions that ends at a target radius, or when the propellant runs out):
+
+* ``rk4_march(f, monitor, steps)`` is one CasADi function
+  ``(x0, u, p, h) -> (X, M)`` doing ``steps`` classical RK4 steps of size ``h``
+  (the step of :func:`ocp.integrators.rk4`) with constant ``u``; ``X`` holds the
+  state after each step and ``M = monitor(X, p)`` the monitored quantities there.
+  It is built once per ``(f, monitor, steps)`` and compiled to native code once
+  per machine (:func:`ocp.jit.compiled`).
+* :func:`march` calls it chunk after chunk and stops at the first node where a
+  monitored quantity ``M_i`` reaches its bound (``M_i >= upper_i`` or
+  ``M_i <= lower_i``).  The crossing inside that step is then located by a root
+  solve (:class:`ocp.roots.RootSolver`) for the fraction theta of one RK4 step
+  with ``M_i(step(x, theta h)) = bound``, so the end point is an RK4 state too.
+
+The independent variable ``s`` need not be time: any monotonic variable the
+dynamics are written in (an angle, for instance) works.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ocp.integrators import rk4
+from ocp.jit import Compiled, compiled
+from ocp.roots import RootSolver
+
+
+@lru_cache(maxsize=None)
+def rk4_march(f: ca.Function, monitor: ca.Function, steps: int) -> ca.Function:
+    """``(x0, u, p, h) -> (X, M)``: ``steps`` RK4 steps and the monitor after each (see module doc)."""
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    one = rk4(f, 1)
+    x = ca.SX.sym("x", f.size1_in(0))
+    u = ca.SX.sym("u", f.size1_in(1))
+    p = ca.SX.sym("p", f.size1_in(2))
+    h = ca.SX.sym("h")
+    xn = one(x, u, p, h)[0]
+    step = ca.Function(f"step_{f.name()}", [x, u, p, h], [xn, monitor(xn, p)])
+    return step.mapaccum(f"march_{f.name()}_{monitor.name()}_{steps}", steps)
+
+
+@lru_cache(maxsize=None)
+def _native_march(f: ca.Function, monitor: ca.Function, steps: int) -> Compiled:
+    return compiled(rk4_march(f, monitor, steps))
+
+
+@lru_cache(maxsize=None)
+def _locator(f: ca.Function, monitor: ca.Function, index: int) -> RootSolver:
+    """Root solver for theta in [0, 1]: (M_index(step(x, theta h)) - bound) / scale = 0."""
+    nx, nu, n_p = (f.size1_in(i) for i in range(3))
+    theta = ca.SX.sym("theta")
+    q = ca.SX.sym("q", nx + nu + n_p + 3)
+    x, u, p = q[:nx], q[nx:nx + nu], q[nx + nu:nx + nu + n_p]
+    h, bound, scale = q[-3], q[-2], q[-1]
+    xn = rk4(f, 1)(x, u, p, theta * h)[0]
+    residual = (monitor(xn, p)[index] - bound) / scale
+    fn = ca.Function(f"locate_{f.name()}_{monitor.name()}_{index}", [theta, q], [residual])
+    return RootSolver(fn, [0.0], [1.0], tol=1e-12)
+
+
+@dataclass(frozen=True)
+class MarchResult:
+    """Outcome of :func:`march` (units of the caller's state and independent variable).
+
+    success : a monitored quantity reached its bound and the crossing was located.
+    status : 'event', 'max_steps' (no bound reached), 'nonfinite' (state blew up)
+        or 'locate_failed' (the crossing could not be located in its step).
+    event : index of the monitored quantity that ended the march, -1 if none.
+    s_final, x_final, monitor_final : end point (the located crossing on success).
+    s_kept, x_kept : the start and every ``keep_every``-th node (columns of x_kept).
+    monitor_min, monitor_max : extremes of each monitored quantity over all nodes
+        up to the end point.
+    steps : RK4 steps taken up to the end point (the partial last one included).
+    locate_iterations : Newton/Ipopt iterations of the crossing location.
+    event_residual : scaled residual |M_i - bound| / scale at the end point.
+    wall_time_s : run time of the march, s (compilation excluded).
+    compile_time_s : compilation paid in this process for the march function, s.
+    native : whether the march ran compiled code.
+    """
+
+    success: bool
+    status: str
+    event: int
+    s_final: float
+    x_final: np.ndarray
+    monitor_final: np.ndarray
+    s_kept: np.ndarray
+    x_kept: np.ndarray
+    monitor_min: np.ndarray
+    monitor_max: np.ndarray
+    steps: int
+    locate_iterations: int
+    event_residual: float
+    wall_time_s: float
+    compile_time_s: float
+    native: bool
+
+
+def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float,
+          lower, upper, *, max_steps: int, steps_per_call: int, keep_every: int,
+          native: bool = True) -> MarchResult:
+    """March ``dx/ds = f(x, u, p)`` from ``(s0, x0)`` until ``monitor(x, p)`` leaves [lower, upper].
+
+    Parameters
+    ----------
+    f : casadi.Function
+        Dynamics ``f(x, u, p) -> dx/ds``.
+    monitor : casadi.Function
+        ``monitor(x, p) -> M``, the quantities watched at every node.
+    x0, u, p : array
+        Initial state, constant control and parameters.
+    s0, step : float
+        Initial independent variable and RK4 step (> 0).
+    lower, upper : array
+        Box of M (``-inf``/``inf`` for no bound); the start must lie strictly inside.
+    max_steps : int
+        Give up (status 'max_steps') after this many steps.
+    steps_per_call : int
+        Steps done by one call of the compiled march function.
+    keep_every : int
+        Keep every ``keep_every``-th node in the result.
+    native : bool
+        Use the compiled march function (falls back to the VM without a compiler).
+    """
+    x0, u, p = (np.asarray(v, dtype=float).ravel() for v in (x0, u, p))
+    lower, upper = (np.asarray(v, dtype=float).ravel() for v in (lower, upper))
+    if not step > 0:
+        raise ValueError(f"step must be > 0, got {step}")
+    if max_steps < 1 or steps_per_call < 1 or keep_every < 1:
+        raise ValueError("max_steps, steps_per_call and keep_every must be >= 1, got "
+                         f"{max_steps}, {steps_per_call}, {keep_every}")
+    m0 = np.asarray(monitor(x0, p)).ravel()
+    if not np.all((m0 > lower) & (m0 < upper)):
+        raise ValueError(f"the start is not inside the monitor box: M(x0) = {m0}, "
+                         f"lower = {lower}, upper = {upper}")
+    if native:
+        built = _native_march(f, monitor, steps_per_call)
+        fn, compile_time, is_native = built.function, built.compile_time_s, built.native
+    else:
+        fn, compile_time, is_native = rk4_march(f, monitor, steps_per_call), 0.0, False
+    start = time.perf_counter()
+    kept_s, kept_x = [np.array([s0])], [x0[:, None]]
+    m_min, m_max = m0.copy(), m0.copy()
+    x, done = x0, 0
+    while done < max_steps:
+        X, M = (np.asarray(v) for v in fn(x, u, p, step))
+        bad = ~(np.all(np.isfinite(X), axis=0) & np.all(np.isfinite(M), axis=0))
+        out = (M >= upper[:, None]) | (M <= lower[:, None])
+        hit = np.flatnonzero(out.any(axis=0) | bad)
+        n_ok = hit[0] if hit.size else X.shape[1]
+        n_ok = min(n_ok, max_steps - done)
+        idx = np.arange(done + 1, done + n_ok + 1)
+        sel = idx % keep_every == 0
+        kept_s.append(s0 + idx[sel] * step)
+        kept_x.append(X[:, :n_ok][:, sel])
+        if n_ok:
+            m_min = np.minimum(m_min, M[:, :n_ok].min(axis=1))
+            m_max = np.maximum(m_max, M[:, :n_ok].max(axis=1))
+            x = X[:, n_ok - 1]
+        done += n_ok
+        if not hit.size or n_ok < hit[0]:
+            continue  # no bound reached in this chunk (or max_steps hit inside it)
+        j = hit[0]
+        if bad[j]:
+            return _result(False, "nonfinite", -1, s0 + done * step, x, monitor, p, kept_s, kept_x,
+                           m_min, m_max, done, 0, np.nan, start, compile_time, is_native)
+        # locate the earliest crossing among the quantities out of the box at node j
+        m_prev = np.asarray(monitor(x, p)).ravel()
+        best = None
+        for i in np.flatnonzero(out[:, j]):
+            bound = upper[i] if M[i, j] >= upper[i] else lower[i]
+            scale = abs(bound) if bound != 0 else 1.0
+            guess = np.clip((bound - m_prev[i]) / (M[i, j] - m_prev[i]), 0.0, 1.0)
+            q = np.concatenate([x, u, p, [step, bound, scale]])
+            sol = _locator(f, monitor, int(i)).solve([guess], q)
+            theta = float(sol.z[0])
+            if sol.success and -1e-9 <= theta <= 1 + 1e-9 and (best is None or theta < best[0]):
+                best = (theta, int(i), sol)
+        if best is None:
+            return _result(False, "locate_failed", int(np.flatnonzero(out[:, j])[0]),
+                           s0 + done * step, x, monitor, p, kept_s, kept_x, m_min, m_max, done, 0,
+                           np.nan, start, compile_time, is_native)
+        theta, i, sol = best
+        x_end = np.asarray(rk4(f, 1)(x, u, p, theta * step)[0]).ravel()
+        m_end = np.asarray(monitor(x_end, p)).ravel()
+        return _result(True, "event", i, s0 + (done + theta) * step, x_end, monitor, p, kept_s,
+                       kept_x, np.minimum(m_min, m_end), np.maximum(m_max, m_end), done + 1,
+                       sol.iterations, sol.residual_norm, start, compile_time, is_native)
+    return _result(False, "max_steps", -1, s0 + done * step, x, monitor, p, kept_s, kept_x,
+                   m_min, m_max, done, 0, np.nan, start, compile_time, is_native)
+
+
+def _result(success, status, event, s_final, x_final, monitor, p, kept_s, kept_x, m_min, m_max,
+            steps, iterations, residual, start, compile_time, native) -> MarchResult:
+    return MarchResult(
+        success, status, event, float(s_final), np.asarray(x_final, dtype=float),
+        np.asarray(monitor(x_final, p)).ravel(), np.concatenate(kept_s), np.hstack(kept_x),
+        m_min, m_max, int(steps), int(iterations), float(residual),
+        time.perf_counter() - start, float(compile_time), bool(native),
+    )
