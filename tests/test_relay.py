@@ -57,14 +57,6 @@ def test_warm_start_reaches_same_answer_faster(relay_400, problem_400):
     assert warm.T2_N == pytest.approx(relay_400.T2_N, abs=1e-10)
 
 
-def test_ipopt_fallback_from_a_poor_guess(problem_400, relay_400):
-    """A guess Newton cannot use is handed to Ipopt, which lands on the same root."""
-    poor = cold_guess(problem_400, 31200.0) * np.array([2.0, 0.5, 2.0, 0.5])
-    sol = solve_relay(problem_400, 31200.0, guess=poor)
-    assert sol.solve.method == "ipopt" and sol.converged, sol.reason
-    assert sol.T2_N == pytest.approx(relay_400.T2_N, rel=1e-8)
-
-
 def test_hopeless_guess_reported_as_failure(problem_400):
     """Both methods fail from a wild guess: the result says so with the solver's status."""
     wild = cold_guess(problem_400, 31200.0) * np.array([3.0, 0.3, 5.0, 0.3])

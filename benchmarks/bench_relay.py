@@ -1,0 +1,104 @@
+"""Relay BVP: this package (RK4 in CasADi + Newton) against a plain scipy implementation.
+
+Baseline: the same equations (1) written in numpy, solve_ivp(DOP853) for each phase
+and scipy.optimize.fsolve on (T2, t1, t2) for the terminal conditions.  Accuracy of
+both is measured against a reference (this package with 2000 RK4 steps a phase), and
+the baseline is timed at the loosest tolerance that is at least as accurate as the
+package's default (60 steps a phase).  Same cases, same run; medians of repeated
+solves, cold (from the Coriolis-free guess) and warm (from the solution at a
+neighbouring length, 100 m away).  Also times the whole ``table1`` study in process.
+
+Run: python benchmarks/bench_relay.py
+"""
+
+import statistics
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve
+
+from models.deorbit import DeorbitProblem
+from models.scenario import Scenario
+from ocp.relay import RelayOptions, cold_guess, solve_relay
+
+REPEATS = 15
+
+
+def _rhs(t, x, tension, mu, radius, m2):
+    theta, v_theta, r, v_r = x[:4]
+    w = np.sqrt(mu / radius**3)
+    return [v_theta,
+            -2 * (v_theta + w) * v_r / r - 3 * w**2 * np.sin(theta) * np.cos(theta),
+            v_r,
+            r * ((v_theta + w) ** 2 + w**2 * (3 * np.cos(theta) ** 2 - 1)) - m2 * tension]
+
+
+def scipy_relay(problem, length, guess, rtol=1e-10):
+    """(T2, t1, t2) by fsolve over DOP853 shooting; returns (solution, converged)."""
+    s = problem.scenario
+    args = (s.mu_earth_m3_s2, problem.orbit.semi_major_axis, s.inverse_reduced_mass)
+    x0 = problem.x0[:4]
+    w = problem.mean_motion
+
+    def residual(z):
+        t2_n, t1, t2 = z[0], z[1] / w, z[2] / w
+        x1 = solve_ivp(_rhs, (0, t1), x0, "DOP853", args=(s.T1_N, *args), rtol=rtol, atol=rtol).y[:, -1]
+        x2 = solve_ivp(_rhs, (0, t2), x1, "DOP853", args=(t2_n, *args), rtol=rtol, atol=rtol).y[:, -1]
+        return [(x2[2] - length) / 1e4, x2[3] / (w * 1e4), x2[1] / w]
+
+    z, info, ier, _ = fsolve(residual, guess, full_output=True, xtol=min(1e-10, rtol))
+    return z, ier == 1
+
+
+def median_time(fn, repeats=REPEATS):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def main():
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    build = time.perf_counter()
+    ref = solve_relay(problem, 31200.0)  # first call builds the CasADi functions
+    build = time.perf_counter() - build
+    near = solve_relay(problem, 31100.0)
+    cold_z = cold_guess(problem, 31200.0)
+    exact = solve_relay(problem, 31200.0, options=RelayOptions(steps_per_phase=2000)).T2_N
+    err_pkg = abs(ref.T2_N - exact)
+    print(f"T2 error vs reference: package (60 RK4 steps a phase) {err_pkg:.1e} N")
+    rtol = None
+    for trial in (1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+        z_sc, ok = scipy_relay(problem, 31200.0, cold_z[:3], trial)
+        err = abs(z_sc[0] - exact)
+        print(f"T2 error vs reference: scipy rtol {trial:.0e}: {err:.1e} N (converged {ok})")
+        if ok and err <= err_pkg and rtol is None:
+            rtol = trial
+    rtol = rtol or 1e-10
+    print(f"baseline timed at rtol {rtol:.0e} (first at least as accurate as the package)")
+    rows = []
+    for label, guess_pkg, guess_sc in (("cold", None, cold_z[:3]), ("warm", near, near.z[:3])):
+        t_pkg = median_time(lambda: solve_relay(problem, 31200.0, guess=guess_pkg))
+        t_sc = median_time(lambda: scipy_relay(problem, 31200.0, guess_sc, rtol), repeats=5)
+        rows.append((label, t_pkg, t_sc))
+    print(f"build of the CasADi functions (once per process): {build:.2f} s")
+    print(f"{'start':<6} {'package ms':>11} {'scipy ms':>10} {'speed-up':>9}")
+    for label, t_pkg, t_sc in rows:
+        print(f"{label:<6} {1e3 * t_pkg:>11.2f} {1e3 * t_sc:>10.1f} {t_sc / t_pkg:>8.0f}x")
+
+    from studies import load_all
+    from studies.engine import CaseEngine
+    from studies.registry import StudyContext, get_study
+
+    load_all()
+    start = time.perf_counter()
+    get_study("table1").run(StudyContext(Scenario(), False, CaseEngine(None, quiet=True), "table1"))
+    print(f"table1 study (5 rows, fixed L + design + row calibration), in process: "
+          f"{time.perf_counter() - start:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
