@@ -1,0 +1,546 @@
+"""Direct multiple shooting for any CasADi dynamics f(x, u, p) -> xdot.
+
+The problem (what) is kept apart from the method (how):
+
+* :class:`OptimalControlProblem` holds the *functions*: dynamics, Mayer objective
+  ``phi(x_f, t_f, q)``, optional terminal constraints ``psi(x_f, t_f, q)`` and path
+  constraints ``c(x, u, p)``.  It is the structure the NLP is built from.
+* :class:`ProblemData` holds the *numbers* of one case: dynamics parameters ``p``,
+  problem constants ``q``, initial state, bounds, and the scales.  They enter the
+  NLP as parameters, so one built solver serves a whole sweep.
+* :class:`ShootingOptions` is the method: intervals N, integrator, Ipopt options.
+
+Transcription.  Time is scaled, ``t = t_f tau`` with ``tau`` in [0, 1], so the
+final time is one decision variable and every interval lasts ``h = t_f / N``.  The
+control is constant on each interval; the state at node k+1 must equal the
+integrator's image of node k (continuity constraints).  The solver sees scaled
+variables ``x / x_scale``, ``u / u_scale``, ``t_f / t_scale``, a scaled objective
+``phi / objective_scale`` and continuity residuals divided by ``x_scale``, so all
+are near 1 when the scales are chosen from the problem's physics.  Decision
+vector layout: ``[x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N, t_f]``.
+
+Costates.  With the Lagrangian ``phi + sum_k lambda_{k+1}^T (F(x_k, u_k, h) - x_{k+1})
++ ...`` (CasADi's and Ipopt's convention, ``f + lam_g^T g``, with
+``g_k = F_k - x_{k+1}``), stationarity in ``x_{k+1}`` is the discrete adjoint
+equation ``lambda_{k+1} = (dF_{k+1}/dx)^T lambda_{k+2} + (bound and path terms)``
+and at the last node ``lambda_N = d phi/dx + nu^T d psi/dx``.  So the multiplier of
+continuity constraint k is the costate at t_{k+1} of Pontryagin's *minimum*
+principle for the Mayer problem: ``H = lambda^T f``, ``lambda' = -H_x``,
+``lambda(t_f) = phi_x + nu^T psi_x``, the optimal control minimises H, and
+``H = -(phi_t + nu^T psi_t)`` (zero for a free final time that the objective and
+terminal constraints do not contain).  Undoing the scaling gives
+``lambda = objective_scale * lam_g / x_scale``.  The costate at t_0 is the discrete
+adjoint ``(dF_0/dx_0)^T lambda_1`` (path-constraint terms at node 0 left out).
+
+Built once: :func:`multiple_shooting` is cached by (problem, options); the warm
+Ipopt instance (warm_start_init_point) is built on first use and cached too.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ocp.integrators import rk4
+
+INTEGRATORS = ("rk4", "cvodes")
+_FAILED_ACCEPTABLE = "Solved_To_Acceptable_Level"
+_RESTORATION = ("Restoration_Failed", "Error_In_Step_Computation")
+
+
+@dataclass(frozen=True)
+class OptimalControlProblem:
+    """Functions of an optimal control problem in Mayer form (the NLP's structure).
+
+    Parameters
+    ----------
+    dynamics : casadi.Function
+        ``f(x, u, p) -> xdot``, SI.
+    objective : casadi.Function
+        ``phi(x_f, t_f, q) -> scalar`` to be minimised (a Lagrange term is written
+        as one more state).
+    terminal : casadi.Function, optional
+        ``psi(x_f, t_f, q) -> vector``; bounds in :class:`ProblemData`.  Simple
+        terminal values are cheaper as ``ProblemData.final_lower/upper``.
+    path : casadi.Function, optional
+        ``c(x, u, p) -> vector`` imposed at every node (with the control of the
+        interval that starts there, the last node with the last control).
+    """
+
+    dynamics: ca.Function
+    objective: ca.Function
+    terminal: ca.Function | None = None
+    path: ca.Function | None = None
+
+    def __post_init__(self) -> None:
+        f = self.dynamics
+        if f.n_in() != 3 or f.n_out() != 1:
+            raise ValueError(f"dynamics must be f(x, u, p) -> xdot, got {f.n_in()} inputs, {f.n_out()} outputs")
+        if f.size1_out(0) != f.size1_in(0):
+            raise ValueError("dynamics: xdot must have as many entries as x")
+        for name in ("objective", "terminal"):
+            g = getattr(self, name)
+            if g is None:
+                continue
+            if g.n_in() != 3 or g.size1_in(0) != self.nx or g.size1_in(1) != 1:
+                raise ValueError(f"{name} must be a function of (x_f[{self.nx}], t_f, q)")
+            if g.size1_in(2) != self.nq:
+                raise ValueError(f"{name}: q has {g.size1_in(2)} entries, objective has {self.nq}")
+        if self.objective.size1_out(0) != 1:
+            raise ValueError("objective must return a scalar")
+        if self.path is not None and (self.path.n_in() != 3 or self.path.size1_in(0) != self.nx
+                                      or self.path.size1_in(1) != self.nu or self.path.size1_in(2) != self.np_):
+            raise ValueError("path must be a function of (x, u, p) with the dynamics' sizes")
+
+    @property
+    def nx(self) -> int:
+        return self.dynamics.size1_in(0)
+
+    @property
+    def nu(self) -> int:
+        return self.dynamics.size1_in(1)
+
+    @property
+    def np_(self) -> int:
+        return self.dynamics.size1_in(2)
+
+    @property
+    def nq(self) -> int:
+        return self.objective.size1_in(2)
+
+    @property
+    def n_terminal(self) -> int:
+        return 0 if self.terminal is None else self.terminal.size1_out(0)
+
+    @property
+    def n_path(self) -> int:
+        return 0 if self.path is None else self.path.size1_out(0)
+
+
+def _vec(value, n, name, default=None):
+    """value as a float array of length n (a scalar, not a 1-list, is broadcast)."""
+    if value is None:
+        value = default
+    scalar = np.ndim(value) == 0
+    arr = np.array(value, dtype=float).ravel()
+    if scalar and n != 1:
+        arr = np.full(n, arr[0])
+    if arr.size != n:
+        raise ValueError(f"{name} must have {n} entries, got {arr.size}")
+    if np.any(np.isnan(arr)):
+        raise ValueError(f"{name} must not contain NaN")
+    return arr
+
+
+@dataclass(frozen=True)
+class ProblemData:
+    """Numbers of one case (SI); all arrays, checked on construction.
+
+    ``initial_state`` fixes x(0).  ``state_lower/upper`` hold at nodes 1..N,
+    ``final_lower/upper`` additionally at node N.  ``tf_lower == tf_upper`` fixes the
+    final time.  Scales must be positive and make the scaled quantities near 1.
+    ``terminal_*`` and ``path_*`` bound and scale the problem's ``psi`` and ``c``.
+    """
+
+    problem: OptimalControlProblem
+    params: np.ndarray
+    initial_state: np.ndarray
+    control_lower: np.ndarray
+    control_upper: np.ndarray
+    tf_lower: float
+    tf_upper: float
+    q: np.ndarray = None
+    state_lower: np.ndarray = None
+    state_upper: np.ndarray = None
+    final_lower: np.ndarray = None
+    final_upper: np.ndarray = None
+    terminal_lower: np.ndarray = None
+    terminal_upper: np.ndarray = None
+    path_lower: np.ndarray = None
+    path_upper: np.ndarray = None
+    state_scale: np.ndarray = None
+    control_scale: np.ndarray = None
+    time_scale: float = 1.0
+    objective_scale: float = 1.0
+    terminal_scale: np.ndarray = None
+    path_scale: np.ndarray = None
+
+    def __post_init__(self) -> None:
+        pr = self.problem
+        nx, nu = pr.nx, pr.nu
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        set_("params", _vec(self.params, pr.np_, "params"))
+        set_("q", _vec(self.q, pr.nq, "q", np.zeros(pr.nq)))
+        set_("initial_state", _vec(self.initial_state, nx, "initial_state"))
+        if not np.all(np.isfinite(self.initial_state)):
+            raise ValueError("initial_state must be finite")
+        for lo, hi, n, default in (("control_lower", "control_upper", nu, None),
+                                   ("state_lower", "state_upper", nx, np.inf),
+                                   ("final_lower", "final_upper", nx, np.inf),
+                                   ("terminal_lower", "terminal_upper", pr.n_terminal, 0.0),
+                                   ("path_lower", "path_upper", pr.n_path, np.inf)):
+            set_(lo, _vec(getattr(self, lo), n, lo, None if default is None else -default))
+            set_(hi, _vec(getattr(self, hi), n, hi, default))
+            bad = np.flatnonzero(getattr(self, lo) > getattr(self, hi))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(f"{lo}[{i}] = {getattr(self, lo)[i]} exceeds {hi}[{i}] = {getattr(self, hi)[i]}")
+        if not (0 < self.tf_lower <= self.tf_upper and np.isfinite(self.tf_upper)):
+            raise ValueError(f"final-time bounds must satisfy 0 < tf_lower <= tf_upper < inf, "
+                             f"got [{self.tf_lower}, {self.tf_upper}]")
+        for name, n in (("state_scale", nx), ("control_scale", nu), ("terminal_scale", pr.n_terminal),
+                        ("path_scale", pr.n_path)):
+            arr = _vec(getattr(self, name), n, name, 1.0)
+            if np.any(~(arr > 0)) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be positive and finite, got {arr}")
+            set_(name, arr)
+        for name in ("time_scale", "objective_scale"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be positive and finite, got {getattr(self, name)}")
+
+    def nlp_parameters(self) -> np.ndarray:
+        """The NLP parameter vector: p, q, scales (layout of :class:`MultipleShooting`)."""
+        return np.concatenate([self.params, self.q, self.state_scale, self.control_scale,
+                               [self.time_scale, self.objective_scale], self.terminal_scale,
+                               self.path_scale])
+
+
+@dataclass(frozen=True)
+class ShootingOptions:
+    """Method settings.
+
+    Parameters
+    ----------
+    intervals : int
+        Number N of control intervals (>= 2).
+    integrator : {"rk4", "cvodes"}
+        ``rk4``: :func:`ocp.integrators.rk4` with ``substeps`` steps per interval,
+        expanded to SX with an exact Hessian.  ``cvodes``: CasADi's CVODES with
+        ``cvodes_tol``; the Hessian defaults to limited-memory (L-BFGS).
+    substeps : int
+        RK4 steps per interval (>= 1).
+    cvodes_tol : float
+        Relative and absolute tolerance of CVODES (scaled states), in (0, 1e-3).
+    ipopt : dict or tuple of pairs
+        Extra Ipopt options without the ``ipopt.`` prefix; they override the
+        defaults (tol 1e-8, max_iter 500, silent).
+    """
+
+    intervals: int = 100
+    integrator: str = "rk4"
+    substeps: int = 2
+    cvodes_tol: float = 1e-10
+    ipopt: tuple = field(default=())
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.intervals, (int, np.integer)) and self.intervals >= 2):
+            raise ValueError(f"intervals must be an integer >= 2, got {self.intervals}")
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        if not (isinstance(self.substeps, (int, np.integer)) and self.substeps >= 1):
+            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps}")
+        if not 0 < self.cvodes_tol < 1e-3:
+            raise ValueError(f"cvodes_tol must be in (0, 1e-3), got {self.cvodes_tol}")
+        items = self.ipopt.items() if isinstance(self.ipopt, dict) else self.ipopt
+        object.__setattr__(self, "ipopt", tuple(sorted((str(k), v) for k, v in items)))
+
+    def nlpsol_options(self, warm: bool) -> dict:
+        """CasADi ``nlpsol`` option dict (plugin prefix ``ipopt.``)."""
+        ipopt = {"tol": 1e-8, "max_iter": 500, "print_level": 0, "sb": "yes"}
+        if self.integrator == "cvodes":
+            ipopt["hessian_approximation"] = "limited-memory"
+        if warm:
+            ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-6,
+                          "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+                          "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+                          "warm_start_mult_bound_push": 1e-9})
+        ipopt.update(dict(self.ipopt))
+        opts = {f"ipopt.{k}": v for k, v in ipopt.items()}
+        opts.update({"print_time": False, "error_on_fail": False,
+                     "expand": self.integrator == "rk4"})
+        return opts
+
+
+@dataclass(frozen=True)
+class Guess:
+    """An initial guess on any time grid: resampled onto the solver's grid.
+
+    ``t`` (K,) increasing from 0 to ``tf``, ``x`` (K, nx), ``u`` (M, nu) with M = K
+    (sampled at ``t``) or M = K - 1 (piecewise constant on the intervals of ``t``).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float).ravel()
+        x = np.atleast_2d(np.asarray(self.x, dtype=float))
+        u = np.asarray(self.u, dtype=float)
+        u = u.reshape(len(u), -1)
+        if t.size < 2 or np.any(np.diff(t) < 0) or t[-1] <= t[0]:
+            raise ValueError("guess times t must increase, with at least two samples")
+        if x.shape[0] != t.size:
+            raise ValueError(f"guess x must have one row per time sample ({t.size}), got {x.shape[0]}")
+        if u.shape[0] not in (t.size, t.size - 1):
+            raise ValueError(f"guess u must have {t.size} or {t.size - 1} rows, got {u.shape[0]}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            raise ValueError("guess must be finite")
+        for k, v in (("t", t - t[0]), ("x", x), ("u", u)):
+            object.__setattr__(self, k, v)
+
+    @property
+    def tf(self) -> float:
+        return float(self.t[-1])
+
+    def on_grid(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """States at the n + 1 nodes and controls at the n interval midpoints."""
+        tau = np.linspace(0.0, 1.0, n + 1)
+        s = self.t / self.t[-1]
+        x = np.column_stack([np.interp(tau, s, col) for col in self.x.T])
+        mid = 0.5 * (tau[1:] + tau[:-1])
+        if self.u.shape[0] == self.t.size:
+            u = np.column_stack([np.interp(mid, s, col) for col in self.u.T])
+        else:
+            idx = np.clip(np.searchsorted(s, mid, side="right") - 1, 0, len(self.u) - 1)
+            u = self.u[idx]
+        return x, u
+
+
+@dataclass(frozen=True)
+class ShootingResult:
+    """Outcome of one multiple-shooting solve (SI).
+
+    ``t`` (N+1,) node times, ``x`` (N+1, nx) states, ``u`` (N, nu) controls
+    (constant on [t_k, t_{k+1})), ``costates`` (N+1, nx) in the minimum-principle
+    convention of the module docstring.  ``success`` is True only for Ipopt's
+    ``Solve_Succeeded``; ``acceptable_only`` flags ``Solved_To_Acceptable_Level``
+    and ``restoration_failed`` a failed restoration phase, both with
+    ``success=False``.  ``constraint_violation`` is the largest violation of the
+    scaled constraints and bounds at the answer.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    costates: np.ndarray
+    tf: float
+    objective: float
+    status: str
+    success: bool
+    acceptable_only: bool
+    restoration_failed: bool
+    iterations: int
+    wall_time_s: float
+    constraint_violation: float
+    warm: bool
+    data: ProblemData = field(repr=False)
+    options: ShootingOptions = field(repr=False)
+    w: np.ndarray = field(repr=False)
+    lam_x: np.ndarray = field(repr=False)
+    lam_g: np.ndarray = field(repr=False)
+
+    @property
+    def problem(self) -> OptimalControlProblem:
+        return self.data.problem
+
+    def control_at(self, t) -> np.ndarray:
+        """Piecewise-constant control at times t (s), shape (len(t), nu)."""
+        idx = np.clip(np.searchsorted(self.t, np.atleast_1d(t), side="right") - 1, 0, len(self.u) - 1)
+        return self.u[idx]
+
+    def as_guess(self) -> Guess:
+        """This solution as a :class:`Guess` for another grid or problem."""
+        return Guess(self.t, self.x, self.u)
+
+    def stats(self) -> dict:
+        """Solver statistics as a flat dict."""
+        return {"ipopt_status": self.status, "converged": self.success,
+                "acceptable_only": self.acceptable_only, "restoration_failed": self.restoration_failed,
+                "iterations": self.iterations, "wall_time_s": self.wall_time_s,
+                "constraint_violation": self.constraint_violation, "warm_start": self.warm,
+                "intervals": self.options.intervals, "objective": self.objective, "tf_s": self.tf}
+
+    def to_frame(self, state_names=None, control_names=None):
+        """Node table (pandas): t, states, costates, control of the interval starting there."""
+        import pandas as pd
+
+        nx, nu = self.x.shape[1], self.u.shape[1]
+        sn = list(state_names or [f"x{i}" for i in range(nx)])
+        cn = list(control_names or [f"u{i}" for i in range(nu)])
+        cols = {"t": self.t}
+        cols.update({n: self.x[:, i] for i, n in enumerate(sn)})
+        cols.update({f"lambda_{n}": self.costates[:, i] for i, n in enumerate(sn)})
+        u_nodes = np.vstack([self.u, self.u[-1:]])
+        cols.update({n: u_nodes[:, i] for i, n in enumerate(cn)})
+        return pd.DataFrame(cols)
+
+
+@lru_cache(maxsize=None)
+def _interval_map(f: ca.Function, options: ShootingOptions) -> ca.Function:
+    """F(x0, u, p, h) -> xf for one interval (RK4 or CVODES), built once."""
+    if options.integrator == "rk4":
+        step = rk4(f, options.substeps)
+        x0, u, p, h = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x0", "u", "p", "h")))
+        return ca.Function(f"interval_{step.name()}", [x0, u, p, h], [step(x0, u, p, h)[0]],
+                           ["x0", "u", "p", "h"], ["xf"])
+    nx, nu, n_p = (f.size1_in(i) for i in range(3))
+    x, u, p, h = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
+    dae = {"x": x, "p": ca.vertcat(u, p, h), "ode": h * f(x, u, p)}
+    integ = ca.integrator(f"cvodes_{f.name()}", "cvodes", dae, 0.0, 1.0,
+                          {"reltol": options.cvodes_tol, "abstol": options.cvodes_tol})
+    x0 = ca.MX.sym("x0", nx)
+    xf = integ(x0=x0, p=ca.vertcat(u, p, h))["xf"]
+    return ca.Function(f"interval_cvodes_{f.name()}", [x0, u, p, h], [xf], ["x0", "u", "p", "h"], ["xf"])
+
+
+class MultipleShooting:
+    """The NLP of one (problem, options) pair, built once and solved many times.
+
+    Use :func:`multiple_shooting` to get the cached instance.
+    """
+
+    def __init__(self, problem: OptimalControlProblem, options: ShootingOptions):
+        start = time.perf_counter()
+        self.problem, self.options = problem, options
+        pr, n = problem, options.intervals
+        nx, nu, n_p, nq = pr.nx, pr.nu, pr.np_, pr.nq
+        self._sizes = (nx, nu, n)
+        self.n_w = n * (nx + nu) + nx + 1
+        n_par = n_p + nq + nx + nu + 2 + pr.n_terminal + pr.n_path
+        w, par = ca.MX.sym("w", self.n_w), ca.MX.sym("P", n_par)
+        offs = np.cumsum([0, n_p, nq, nx, nu, 1, 1, pr.n_terminal, pr.n_path])
+        p, q, xs, us = (par[offs[i]:offs[i + 1]] for i in range(4))
+        ts, os_ = par[offs[4]], par[offs[5]]
+        ps, cs = par[offs[6]:offs[7]], par[offs[7]:offs[8]]
+        xu = ca.reshape(w[:n * (nx + nu)], nx + nu, n)
+        x_nodes = ca.horzcat(xu[:nx, :], w[n * (nx + nu):n * (nx + nu) + nx])  # scaled, (nx, n+1)
+        x_phys = x_nodes * ca.repmat(xs, 1, n + 1)
+        u_phys = xu[nx:, :] * ca.repmat(us, 1, n)
+        tf = w[-1] * ts
+        step = _interval_map(pr.dynamics, options).map(n)
+        x_next = step(x_phys[:, :n], u_phys, ca.repmat(p, 1, n), ca.repmat(tf / n, 1, n))
+        g = [ca.vec((x_next - x_phys[:, 1:]) / ca.repmat(xs, 1, n))]
+        xf = x_phys[:, n]
+        if pr.terminal is not None:
+            g.append(pr.terminal(xf, tf, q) / ps)
+        if pr.path is not None:
+            u_nodes = ca.horzcat(u_phys, u_phys[:, n - 1])
+            c = pr.path.map(n + 1)(x_phys, u_nodes, ca.repmat(p, 1, n + 1))
+            g.append(ca.vec(c / ca.repmat(cs, 1, n + 1)))
+        nlp = {"x": w, "p": par, "f": pr.objective(xf, tf, q) / os_, "g": ca.vertcat(*g)}
+        self._nlp = nlp
+        self._solvers = {False: ca.nlpsol("multiple_shooting", "ipopt", nlp, options.nlpsol_options(False))}
+        xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
+        interval = _interval_map(pr.dynamics, options)
+        self._adjoint0 = ca.Function("interval_jacobian", [xk, uk, pk, hk],
+                                     [ca.jacobian(interval(xk, uk, pk, hk), xk)])
+        self.n_g = nlp["g"].size1()
+        self.build_time_s = time.perf_counter() - start
+
+    def _solver(self, warm: bool) -> ca.Function:
+        if warm not in self._solvers:
+            self._solvers[warm] = ca.nlpsol("multiple_shooting_warm", "ipopt", self._nlp,
+                                            self.options.nlpsol_options(True))
+        return self._solvers[warm]
+
+    # --- packing ---------------------------------------------------------------------
+    def _pack(self, x_nodes, u, tf) -> np.ndarray:
+        nx, nu, n = self._sizes
+        xu = np.vstack([x_nodes[:n].T, u.T])
+        return np.concatenate([xu.T.ravel(), x_nodes[n], [tf]])
+
+    def _unpack(self, w) -> tuple[np.ndarray, np.ndarray, float]:
+        nx, nu, n = self._sizes
+        xu = w[:n * (nx + nu)].reshape(n, nx + nu)
+        x_nodes = np.vstack([xu[:, :nx], w[n * (nx + nu):n * (nx + nu) + nx]])
+        return x_nodes, xu[:, nx:], float(w[-1])
+
+    def _bounds(self, d: ProblemData):
+        nx, nu, n = self._sizes
+        xs, us = d.state_scale, d.control_scale
+        lo_nodes = np.tile(d.state_lower, (n + 1, 1))
+        hi_nodes = np.tile(d.state_upper, (n + 1, 1))
+        lo_nodes[0] = hi_nodes[0] = d.initial_state
+        lo_nodes[n] = np.maximum(lo_nodes[n], d.final_lower)
+        hi_nodes[n] = np.minimum(hi_nodes[n], d.final_upper)
+        if np.any(lo_nodes[n] > hi_nodes[n]):
+            i = int(np.flatnonzero(lo_nodes[n] > hi_nodes[n])[0])
+            raise ValueError(f"final_lower/upper[{i}] contradict state_lower/upper[{i}]")
+        ulo, uhi = np.tile(d.control_lower, (n, 1)), np.tile(d.control_upper, (n, 1))
+        lbx = self._pack(lo_nodes / xs, ulo / us, d.tf_lower / d.time_scale)
+        ubx = self._pack(hi_nodes / xs, uhi / us, d.tf_upper / d.time_scale)
+        pr = self.problem
+        lbg = np.concatenate([np.zeros(n * nx), d.terminal_lower / d.terminal_scale,
+                              np.tile(d.path_lower / d.path_scale, n + 1)])
+        ubg = np.concatenate([np.zeros(n * nx), d.terminal_upper / d.terminal_scale,
+                              np.tile(d.path_upper / d.path_scale, n + 1)])
+        assert lbg.size == self.n_g, (lbg.size, self.n_g, pr.n_path)
+        return lbx, ubx, lbg, ubg
+
+    # --- solving ---------------------------------------------------------------------
+    def solve(self, data: ProblemData, guess: Guess | ShootingResult) -> ShootingResult:
+        """Solve one case from a guess.
+
+        A :class:`ShootingResult` of this same solver is a *warm start* (primal and
+        dual, Ipopt's warm_start_init_point); any other result or :class:`Guess` is
+        resampled onto this grid and used as a cold primal guess.
+        """
+        if data.problem is not self.problem and data.problem != self.problem:
+            raise ValueError("data belongs to a different problem than this solver")
+        nx, nu, n = self._sizes
+        lbx, ubx, lbg, ubg = self._bounds(data)
+        par = data.nlp_parameters()
+        warm = isinstance(guess, ShootingResult) and guess.options == self.options \
+            and guess.problem == self.problem
+        args = {"p": par, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        if warm:
+            args.update(x0=guess.w, lam_x0=guess.lam_x, lam_g0=guess.lam_g)
+        else:
+            g = guess.as_guess() if isinstance(guess, ShootingResult) else guess
+            if not isinstance(g, Guess):
+                raise ValueError(f"guess must be a Guess or a ShootingResult, got {type(guess).__name__}")
+            x_g, u_g = g.on_grid(n)
+            w0 = self._pack(x_g / data.state_scale, u_g / data.control_scale, g.tf / data.time_scale)
+            args["x0"] = np.clip(w0, lbx, ubx)
+        solver = self._solver(warm)
+        start = time.perf_counter()
+        sol = solver(**args)
+        wall = time.perf_counter() - start
+        stats = solver.stats()
+        return self._result(data, sol, stats, wall, warm, lbx, ubx, lbg, ubg)
+
+    def _result(self, d, sol, stats, wall, warm, lbx, ubx, lbg, ubg) -> ShootingResult:
+        nx, nu, n = self._sizes
+        w = np.asarray(sol["x"]).ravel()
+        lam_g = np.asarray(sol["lam_g"]).ravel()
+        g = np.asarray(sol["g"]).ravel()
+        xs_nodes, us_, tfs = self._unpack(w)
+        x = xs_nodes * d.state_scale
+        u = us_ * d.control_scale
+        tf = tfs * d.time_scale
+        lam = lam_g[:n * nx].reshape(n, nx) * d.objective_scale / d.state_scale
+        jac0 = np.asarray(self._adjoint0(x[0], u[0], d.params, tf / n))
+        costates = np.vstack([jac0.T @ lam[0], lam])
+        viol = max(float(np.max(np.maximum(0, lbg - g), initial=0)), float(np.max(np.maximum(0, g - ubg), initial=0)),
+                   float(np.max(np.maximum(0, lbx - w), initial=0)), float(np.max(np.maximum(0, w - ubx), initial=0)))
+        status = str(stats.get("return_status", "unknown"))
+        obj = float(self.problem.objective(x[n], tf, d.q))
+        return ShootingResult(
+            t=np.linspace(0.0, tf, n + 1), x=x, u=u, costates=costates, tf=tf, objective=obj,
+            status=status, success=bool(stats.get("success", False)) and status == "Solve_Succeeded",
+            acceptable_only=status == _FAILED_ACCEPTABLE, restoration_failed=status in _RESTORATION,
+            iterations=int(stats.get("iter_count", -1)), wall_time_s=wall, constraint_violation=viol,
+            warm=warm, data=d, options=self.options, w=w, lam_x=np.asarray(sol["lam_x"]).ravel(),
+            lam_g=lam_g,
+        )
+
+
+@lru_cache(maxsize=64)
+def multiple_shooting(problem: OptimalControlProblem, options: ShootingOptions = ShootingOptions()) -> MultipleShooting:
+    """The cached :class:`MultipleShooting` solver for (problem, options)."""
+    return MultipleShooting(problem, options)
