@@ -424,6 +424,8 @@ class RaiseResult:
     delta_v is the velocity increment the thrust delivered, g I ln(m0/m).
     min_perigee_altitude is the lowest osculating perigee at any RK4 node, m.
     event_residual is |stop quantity - target|/target at the end.
+    final_state is z = (p, f, g, h, k, mu_m, t, L) at the end; samples hold t,
+    a, e and mu_m once per revolution.
     """
 
     converged: bool
@@ -444,6 +446,7 @@ class RaiseResult:
     wall_time_s: float
     compile_time_s: float
     native: bool
+    final_state: np.ndarray = field(repr=False, compare=False, default=None)
     samples: dict = field(repr=False, compare=False, default_factory=dict)
 
     @property
@@ -528,6 +531,6 @@ def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32,
         steps=res.steps, steps_per_revolution=steps_per_revolution,
         event_residual=res.event_residual if reached else float("nan"),
         wall_time_s=res.wall_time_s, compile_time_s=res.compile_time_s, native=res.native,
-        samples={"t": kept[6], "semi_major_axis": a_kept, "eccentricity": e_kept,
+        final_state=z, samples={"t": kept[6], "semi_major_axis": a_kept, "eccentricity": e_kept,
                  "mass_fraction": kept[5]},
     )

@@ -305,6 +305,8 @@ def _raise_arguments(parser) -> None:
                         help="quantity compared with the target radius (default semi_major_axis)")
     parser.add_argument("--no-j2", action="store_true", help="switch the J2 acceleration off")
     parser.add_argument("--no-drag", action="store_true", help="switch drag off")
+    parser.add_argument("--dry-mass-fraction", type=float, default=0.05,
+                        help="mass fraction m/m0 at which the propellant is gone (default 0.05)")
     parser.add_argument("--steps-per-revolution", type=int, default=32, help="RK4 steps per revolution")
 
 
@@ -313,7 +315,8 @@ def _raise_arguments(parser) -> None:
 def case_raise(args, scenario) -> dict:
     problem = lt.OrbitRaise.from_km_deg(
         args.thrust_to_weight, args.isp_s, args.altitude_km, args.e0, args.inclination_deg,
-        args.target_radius_km, stop_on=args.stop_on, j2=not args.no_j2, drag=not args.no_drag)
+        args.target_radius_km, stop_on=args.stop_on, j2=not args.no_j2, drag=not args.no_drag,
+        dry_mass_fraction=args.dry_mass_fraction)
     both = {reading: problem.estimates(reading) for reading in lt.R1_READINGS}
     est = both[args.r1]
     num = lt.raise_orbit(problem, steps_per_revolution=args.steps_per_revolution).to_record()
@@ -331,5 +334,6 @@ def case_raise(args, scenario) -> dict:
                 "delta_v_km_s": e.delta_v / 1e3} for r, e in both.items()},
         "j2": problem.j2, "drag": problem.drag,
         "ballistic_coefficient_m2_kg": problem.ballistic_coefficient,
+        "dry_mass_fraction": problem.dry_mass_fraction,
         **{k: v for k, v in num.items() if k not in ("converged", "reason")},
     }
