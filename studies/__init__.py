@@ -9,6 +9,7 @@ from importlib import import_module
 STUDY_MODULES = (
     "studies.circular",
     "studies.deorbit",
+    "studies.dispersion",
     "studies.lowthrust",
 )
 
