@@ -11,6 +11,8 @@ STUDY_MODULES = (
     "studies.deorbit",
     "studies.dispersion",
     "studies.lowthrust",
+    "studies.elliptic",
+    "studies.optimal",
 )
 
 

@@ -1,0 +1,390 @@
+"""Free optimal tension control of the tether deployment (Ishkov & Sheynikov 2009, 1.2).
+
+Problem: from the relay BVP's start state x0 (theta = 0, r = r0, V_r = V_r0,
+V_theta = 0) choose the tension history T(t) and the final time t_K to
+
+.. math::
+
+    \\min_{T(\\cdot),\\, t_K} \\theta(t_K) \\quad (= \\max |\\theta_K|, \\ \\theta_K < 0) \\\\
+    \\dot x = f(x, T, p) \\ \\text{(eq. 1, :mod:`models.tether`)}, \\quad
+    T_1 \\le T \\le T_{max}, \\\\
+    r(t_K) = L, \\quad V_r(t_K) = 0, \\quad V_\\theta(t_K) = 0, \\quad
+    V_r(t) \\ge 0 \\ \\text{(a passive deployer cannot reel in; switchable)} .
+
+theta < 0 is ahead of the base, where Coriolis pushes the capsule while the
+tether pays out, so minimising theta_K maximises |theta_K|.  Nothing assumes the
+relay law (6): the problem goes to the generic transcription of
+:mod:`ocp.shooting` and the structure found is checked with :mod:`ocp.structure`
+(the paper's Hamiltonian (5) is linear in T with coefficient ``-M2 psi_Vr``).
+
+After the deployment the tether is locked and swings back to the vertical, where
+it is cut; the released capsule is propagated to the entry interface exactly as
+for the relay law (same swing integrator, same entry model).
+
+Bounds that are not physics, each inactive at the optimum unless the result says
+so: r >= r0 / 10 (keeps 1/r finite when reel-in is allowed), r below the
+longest tether the orbit allows (:meth:`DeorbitProblem.max_length`), |theta| <= pi,
+and a deployment time of at most ``max_duration_orbits`` orbital periods.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from models import entry, tether
+from models.tether import NU, R, THETA, V_R, V_THETA
+from ocp import relay
+from ocp.integrators import rk4
+from ocp.relay import RelaySolution, solve_relay
+from ocp.roots import RootResult, RootSolver
+from ocp.shooting import (Guess, OptimalControlProblem, ProblemData, ShootingOptions,
+                          ShootingResult, multiple_shooting)
+from ocp.structure import Structure, analyse
+
+GUESSES = ("relay", "naive")
+SWING_STEPS = 150
+_INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation",
+               "Search_Direction_Becomes_Too_Small")
+
+
+@dataclass(frozen=True)
+class TetherOCPOptions:
+    """Settings of the tether OCP.
+
+    Parameters
+    ----------
+    intervals : int
+        Control intervals N.
+    substeps : int
+        RK4 steps per interval (one is enough at N >= 50: w h < 0.06).
+    integrator : {"rk4", "cvodes"}
+    reel_in_limit : bool
+        Impose V_r >= 0 (passive deployer).  Off: the tether may be reeled in.
+    max_duration_orbits : float
+        Upper bound of the deployment time, orbital periods, in (0, 5].
+    ipopt : dict or tuple of pairs
+        Passed through to :class:`~ocp.shooting.ShootingOptions`.
+    """
+
+    intervals: int = 200
+    substeps: int = 1
+    integrator: str = "rk4"
+    reel_in_limit: bool = True
+    max_duration_orbits: float = 1.0
+    ipopt: tuple = field(default=())
+
+    def __post_init__(self) -> None:
+        if not 0 < self.max_duration_orbits <= 5:
+            raise ValueError(f"max_duration_orbits must be in (0, 5], got {self.max_duration_orbits}")
+        object.__setattr__(self, "ipopt", self.shooting().ipopt)
+
+    def shooting(self) -> ShootingOptions:
+        """The method options (validated there)."""
+        return ShootingOptions(intervals=self.intervals, integrator=self.integrator,
+                               substeps=self.substeps, ipopt=self.ipopt)
+
+
+@lru_cache(maxsize=None)
+def tether_problem() -> OptimalControlProblem:
+    """Structure of the OCP: tether dynamics, objective theta(t_K); terminal values are bounds."""
+    xf, tf, q = ca.SX.sym("xf", 5), ca.SX.sym("tf"), ca.SX.sym("q", 0)
+    objective = ca.Function("theta_K", [xf, tf, q], [xf[THETA]], ["xf", "tf", "q"], ["phi"])
+    return OptimalControlProblem(tether.deployment_dynamics(), objective)
+
+
+def check_tmax(problem, tmax_N: float) -> None:
+    """Refuse Tmax <= T1 (no control authority) or a non-finite Tmax."""
+    t1 = problem.scenario.T1_N
+    if not (np.isfinite(tmax_N) and tmax_N > t1):
+        raise ValueError(f"tmax_N = {tmax_N} must exceed the friction tension T1_N = {t1} N "
+                         "(with Tmax <= T1 the tension cannot be controlled)")
+
+
+def tether_data(problem, length_m: float, tmax_N: float, options: TetherOCPOptions = TetherOCPOptions()) -> ProblemData:
+    """The numbers of one case, with the scales (time 1/w, lengths 10 km, tension Tmax)."""
+    problem.check_length(length_m)
+    check_tmax(problem, tmax_N)
+    s = problem.scenario
+    w = problem.mean_motion
+    inf = np.inf
+    ls = relay.LENGTH_SCALE
+    return ProblemData(
+        problem=tether_problem(), params=problem.params, initial_state=problem.x0,
+        control_lower=s.T1_N, control_upper=tmax_N,
+        tf_lower=0.01 / w, tf_upper=2 * np.pi * options.max_duration_orbits / w,
+        state_lower=[-np.pi, -inf, 0.1 * s.r0_m, 0.0 if options.reel_in_limit else -inf, -inf],
+        state_upper=[np.pi, inf, problem.max_length(), inf, inf],
+        final_lower=[-inf, 0.0, length_m, 0.0, -inf], final_upper=[inf, 0.0, length_m, 0.0, inf],
+        state_scale=[1.0, w, ls, ls * w, 1.0], control_scale=tmax_N, time_scale=1 / w,
+    )
+
+
+def relay_guess(solution: RelaySolution) -> Guess:
+    """The relay law's deployment (both phases, without the swing) as a guess."""
+    t = solution.trajectory["t"]
+    keep = t <= solution.deployment_time_s * (1 + 1e-12)
+    return Guess(t[keep], solution.trajectory["x"][keep], solution.trajectory["T"][keep])
+
+
+def naive_guess(problem, length_m: float, tmax_N: float, samples: int = 21) -> Guess:
+    """A guess that knows nothing of the relay law: constant mid-range tension,
+    r rising smoothly from r0 to L in 2/w, theta falling linearly to -1 rad."""
+    s = problem.scenario
+    w = problem.mean_motion
+    duration = 2.0 / w
+    tau = np.linspace(0.0, 1.0, samples)
+    smooth = 3 * tau**2 - 2 * tau**3
+    r = s.r0_m + (length_m - s.r0_m) * smooth
+    v_r = (length_m - s.r0_m) * 6 * tau * (1 - tau) / duration
+    theta = -tau
+    x = np.column_stack([theta, np.full(samples, -1.0 / duration), r, v_r, problem.nu0 + w * duration * tau])
+    x[-1, V_THETA] = 0.0
+    return Guess(duration * tau, x, np.full(samples, 0.5 * (s.T1_N + tmax_N)))
+
+
+@lru_cache(maxsize=None)
+def _swing_solver() -> tuple[RootSolver, ca.Function]:
+    """theta(ts) = 0 on the locked swing; unknown z = ts * w, parameters (x_B, p, w)."""
+    z, q = ca.SX.sym("z", 1), ca.SX.sym("q", 10)
+    swing = rk4(tether.locked_dynamics(), SWING_STEPS)
+    x3, traj = swing(q[:5], 0, q[5:9], z[0] / q[9])
+    residual = ca.Function("swing_residual", [z, q], [x3[THETA]], ["z", "q"], ["res"])
+    chain = ca.Function("swing_chain", [z, q], [x3, traj], ["z", "q"], ["x3", "X"])
+    return RootSolver(residual, [0.0], [np.inf], 1e-12, 30), chain
+
+
+@dataclass(frozen=True)
+class Release:
+    """Locked swing from the end of deployment to the vertical, cut and entry."""
+
+    swing_time_s: float
+    state: np.ndarray
+    delta_v_m_s: float
+    radius_m: float
+    speed_m_s: float
+    flight_path_angle: float
+    entry: entry.EntryConditions
+    solve: RootResult
+    converged: bool
+    reason: str
+
+
+def release_after_swing(problem, x_end: np.ndarray, length_m: float) -> Release:
+    """Swing back to the vertical (same model and steps as :mod:`ocp.relay`), cut, entry."""
+    solver, chain = _swing_solver()
+    w = problem.mean_motion
+    q = np.concatenate([x_end, problem.params, [w]])
+    res = solver.solve([relay.cold_guess(problem, length_m)[3]], q)
+    x3, traj = (np.asarray(v) for v in chain(res.z, q))
+    x3 = x3.ravel()
+    theta = traj[THETA, :-1]
+    ok, reason = res.success, "converged"
+    if not res.success:
+        reason = f"swing to the vertical did not converge ({res.status})"
+    elif np.any(np.sign(theta) != np.sign(theta[0])):
+        ok, reason = False, "the cut is not at the first return to the vertical"
+    s = problem.scenario
+    radius, speed, gamma = (float(v) for v in tether.capsule_inertial_state(ca.DM(x3), problem.params,
+                                                                            s.capsule_fraction))
+    cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
+    if ok and not cond.reaches:
+        reason = "converged, but the released capsule's perigee is above the interface"
+    return Release(float(res.z[0] / w), x3, float(s.capsule_fraction * x3[R] * abs(x3[V_THETA])),
+                   radius, speed, gamma, cond, res, ok, reason)
+
+
+@dataclass(frozen=True)
+class OptimalDeployment:
+    """Free optimum of one case (SI, angles in rad) with its structure and the relay beside it.
+
+    ``converged`` is True only when Ipopt reports Solve_Succeeded and the swing to
+    the vertical converged; ``reason`` says in plain words what happened.  Switch
+    counts and the sequence refer to :attr:`core_arcs` (after any initial hold);
+    :meth:`arcs` lists every arc found.
+    """
+
+    length_m: float
+    tmax_N: float
+    reel_in_limit: bool
+    guess: str
+    shooting: ShootingResult
+    structure: Structure
+    release: Release
+    relay: RelaySolution | None
+    converged: bool
+    reason: str
+
+    @property
+    def theta_K(self) -> float:
+        return float(self.shooting.x[-1, THETA])
+
+    @property
+    def deployment_time_s(self) -> float:
+        return self.shooting.tf
+
+    @property
+    def max_tension_N(self) -> float:
+        """Largest tension of the controlled deployment, N."""
+        return float(np.max(self.shooting.u))
+
+    @property
+    def duration_limit_active(self) -> bool:
+        return bool(self.shooting.tf >= self.shooting.data.tf_upper * (1 - 1e-6))
+
+    def _length_at(self, t) -> np.ndarray:
+        return np.interp(t, self.shooting.t, self.shooting.x[:, R])
+
+    @property
+    def initial_hold_s(self) -> float:
+        """Duration of leading arcs before the tether starts paying out (r within 1 m of r0), s.
+
+        On a circular orbit the start (theta = V_theta = V_r = 0) is an equilibrium under
+        the holding tension 3 w^2 r0 / M2 and the problem is time-invariant, so a hold
+        there changes nothing: the optimum is not unique in it and such arcs are no
+        part of the structure.
+        """
+        r0 = self.shooting.x[0, R]
+        hold = 0.0
+        for arc in self.structure.arcs[:-1]:
+            if self._length_at(arc.end_s) - r0 > 1.0:
+                break
+            hold = arc.end_s
+        return float(hold)
+
+    @property
+    def core_arcs(self) -> tuple:
+        """The arcs after the initial hold (the first one starting at the end of the hold)."""
+        hold = self.initial_hold_s
+        arcs = [a for a in self.structure.arcs if a.end_s > hold]
+        if arcs and hold > 0:
+            arcs[0] = type(arcs[0])(arcs[0].kind, hold, arcs[0].end_s, arcs[0].state_bounds)
+        return tuple(arcs)
+
+    @property
+    def switch_times_s(self) -> np.ndarray:
+        """Junctions of the core arcs, s."""
+        return np.array([a.end_s for a in self.core_arcs[:-1]])
+
+    @property
+    def is_bang_bang_one_switch(self) -> bool:
+        arcs = self.core_arcs
+        return len(arcs) == 2 and [a.kind for a in arcs] == ["lower", "upper"]
+
+    def switch_lengths_m(self) -> np.ndarray:
+        """Tether length at each switch of the core arcs, m."""
+        return self._length_at(self.switch_times_s)
+
+    def arcs(self) -> list[dict]:
+        """All arcs (the initial hold included) as dicts: kind, start_s, end_s, active state bounds."""
+        return [a.to_dict(tether.STATE_NAMES) for a in self.structure.arcs]
+
+    def summary(self) -> dict:
+        """Flat JSON-ready dict; relay values beside the optimum when available."""
+        st, sh, rel = self.structure, self.shooting, self.release
+        e = rel.entry
+        out = {
+            "length_m": self.length_m, "tmax_N": self.tmax_N, "reel_in_limit": self.reel_in_limit,
+            "guess": self.guess, "theta_K_deg_optimal": float(np.degrees(self.theta_K)),
+            "entry_angle_deg_optimal": e.flight_path_angle_deg if e.reaches else float("nan"),
+            "entry_speed_km_s_optimal": e.speed / 1e3 if e.reaches else float("nan"),
+            "entry_reached_optimal": e.reaches,
+            "deployment_time_s_optimal": self.deployment_time_s, "swing_time_s_optimal": rel.swing_time_s,
+            "max_tension_N_optimal": self.max_tension_N, "delta_v_m_s_optimal": rel.delta_v_m_s,
+            "switch_count": len(self.core_arcs) - 1,
+            "sequence": "-".join(a.label(tether.STATE_NAMES) for a in self.core_arcs),
+            "bang_bang_one_switch": self.is_bang_bang_one_switch, "initial_hold_s": self.initial_hold_s,
+            "arcs": self.arcs(), "switch_times_s": self.switch_times_s.tolist(),
+            "switch_lengths_m": self.switch_lengths_m().tolist(),
+            "sign_agrees": st.sign_agrees, "hamiltonian_spread": st.hamiltonian_spread,
+            "duration_limit_active": self.duration_limit_active,
+            "ipopt_status": sh.status, "iterations": sh.iterations, "wall_time_s": sh.wall_time_s,
+            "constraint_violation": sh.constraint_violation, "acceptable_only": sh.acceptable_only,
+            "restoration_failed": sh.restoration_failed, "intervals": sh.options.intervals,
+            "converged": self.converged, "reason": self.reason,
+        }
+        if self.relay is not None:
+            r = self.relay
+            out.update({
+                "theta_K_deg_relay": float(np.degrees(r.theta_K)),
+                "entry_angle_deg_relay": r.entry.flight_path_angle_deg if r.entry.reaches else float("nan"),
+                "entry_speed_km_s_relay": r.entry.speed / 1e3 if r.entry.reaches else float("nan"),
+                "deployment_time_s_relay": r.deployment_time_s, "T2_N_relay": r.T2_N,
+                "r_n_m_relay": r.r_n_m, "relay_converged": r.converged,
+                "gain_deg": float(np.degrees(r.theta_K - self.theta_K)),
+            })
+        return out
+
+
+def diagnose(result: ShootingResult, tmax_N: float, relay_solution: RelaySolution | None) -> str:
+    """Plain-language reading of a solve's outcome."""
+    status, viol = result.status, result.constraint_violation
+    if result.success:
+        text = f"optimal (Ipopt: {status}, {result.iterations} iterations)"
+        if result.tf >= result.data.tf_upper * (1 - 1e-6):
+            text += "; the deployment-time limit is active, so a longer deployment would do better"
+        return text
+    if result.acceptable_only:
+        return (f"Ipopt stopped at an acceptable, not optimal, point ({status}, constraint violation "
+                f"{viol:.1e}): not reported as optimal")
+    t2 = relay_solution.T2_N if relay_solution is not None and relay_solution.converged else None
+    if status in _INFEASIBLE or result.restoration_failed:
+        head = (f"no tension history with T1 <= T <= Tmax = {tmax_N:.4g} N was found that stops the "
+                f"tether at L with V_r = V_theta = 0 (Ipopt: {status}, constraint violation {viol:.1e})")
+        if t2 is not None and tmax_N < t2 * (1 - 1e-9):
+            return f"{head}; Tmax is below the relay law's T2 = {t2:.4g} N for this length: raise tmax_N"
+        if t2 is not None and tmax_N <= t2 * (1 + 1e-3):
+            return (f"{head}; Tmax is at the relay law's T2 = {t2:.4g} N, where the relay control is "
+                    "(to grid accuracy) the only feasible one and the feasible set has no interior")
+        return f"{head}; try the other initial guess or more intervals"
+    return f"Ipopt did not converge ({status} after {result.iterations} iterations, constraint violation {viol:.1e})"
+
+
+def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
+                  options: TetherOCPOptions = TetherOCPOptions(), guess="relay",
+                  relay_solution: RelaySolution | None = None) -> OptimalDeployment:
+    """Free optimal tension program for one case.
+
+    Parameters
+    ----------
+    problem : models.deorbit.DeorbitProblem
+    length_m : float
+        Full tether length L, m.
+    tmax_N : float, optional
+        Upper tension bound, N (> T1); default the scenario's ``Tmax_N``.
+    options : TetherOCPOptions
+    guess : {"relay", "naive"} or Guess or ShootingResult
+        Initial guess; a result of the same solver is a primal-dual warm start.
+    relay_solution : RelaySolution, optional
+        The relay BVP at this length, if already solved (else solved here, for the
+        guess and the comparison).
+
+    Never raises on non-convergence: see ``converged`` and ``reason``.
+    """
+    tmax = problem.scenario.Tmax_N if tmax_N is None else float(tmax_N)
+    data = tether_data(problem, length_m, tmax, options)  # validates length and Tmax
+    if isinstance(guess, str) and guess not in GUESSES:
+        raise ValueError(f"guess must be one of {GUESSES}, a Guess or a ShootingResult, got {guess!r}")
+    rel = relay_solution if relay_solution is not None else solve_relay(problem, length_m)
+    if isinstance(guess, str):
+        if guess == "relay" and not rel.converged:
+            raise ValueError(f"guess='relay' needs a converged relay solution ({rel.reason}); use guess='naive'")
+        start = relay_guess(rel) if guess == "relay" else naive_guess(problem, length_m, tmax)
+        kind = guess
+    else:
+        start, kind = guess, "warm" if isinstance(guess, ShootingResult) else "given"
+    result = multiple_shooting(tether_problem(), options.shooting()).solve(data, start)
+    structure = analyse(result)
+    release = release_after_swing(problem, result.x[-1], length_m)
+    reason = diagnose(result, tmax, rel)
+    converged = result.success and release.converged
+    if result.success and not release.converged:
+        reason = f"{reason}; but {release.reason}"
+    elif converged and not release.entry.reaches:
+        reason = f"{reason}; {release.reason}"
+    return OptimalDeployment(length_m=float(length_m), tmax_N=tmax, reel_in_limit=options.reel_in_limit,
+                             guess=kind, shooting=result, structure=structure, release=release,
+                             relay=rel, converged=converged, reason=reason)

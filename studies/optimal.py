@@ -1,0 +1,250 @@
+"""Free optimal tension control vs the relay law: ``relay_vs_optimal``, ``mesh_convergence``, ``case optimal``.
+
+Reference: Ishkov S.A., Sheynikov I.V. (2009), section 1.2 (the optimal program,
+Hamiltonian (5), relay law (6)).  The free optimum is solved by direct multiple
+shooting (:mod:`ocp.tether_ocp`) without assuming the relay law, and its structure
+is read off and checked against the minimum principle (:mod:`ocp.structure`).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import pandas as pd
+
+from models.deorbit import DeorbitProblem
+from models.scenario import Scenario
+from models.tether import R, THETA
+from ocp.relay import solve_relay
+from ocp.tether_ocp import GUESSES, TetherOCPOptions, solve_optimal
+from studies.plotting import figure, mark_failed
+from studies.registry import StudyContext, StudyOutput, case_command, study
+
+ALTITUDE_KM = 400.0
+LENGTH_M = 31200.0
+TMAX_OVER_T2 = (1.0, 1.01, 1.1, 1.33, 2.5 / 1.5037)
+MESH = (50, 100, 200, 400)
+
+
+@lru_cache(maxsize=8)
+def _relay(scenario_items: tuple, altitude_km: float, length_m: float):
+    problem = DeorbitProblem.circular(Scenario(**dict(scenario_items)), altitude_km)
+    return problem, solve_relay(problem, length_m)
+
+
+def optimal_record(scenario: dict, case: dict) -> dict:
+    """One free optimum (case keys: altitude_km, length_m, tmax_N or tmax_over_T2, intervals,
+    guess, reel_in_limit) with the relay beside it and the curves for the figures."""
+    problem, rel = _relay(tuple(sorted(scenario.items())), case["altitude_km"], case["length_m"])
+    tmax = case.get("tmax_N")
+    if tmax is None:
+        if not rel.converged:
+            return {"converged": False, "reason": f"relay BVP failed, so Tmax = k T2 is undefined: {rel.reason}"}
+        tmax = case["tmax_over_T2"] * rel.T2_N
+    guess = case.get("guess", "relay")
+    note = ""
+    if guess == "relay" and not rel.converged:
+        guess, note = "naive", f"; relay BVP failed ({rel.reason}), naive guess used"
+    options = TetherOCPOptions(intervals=case.get("intervals", 200),
+                               reel_in_limit=case.get("reel_in_limit", True))
+    opt = solve_optimal(problem, case["length_m"], tmax_N=tmax, options=options, guess=guess,
+                        relay_solution=rel)
+    record = opt.summary()
+    record["reason"] += note
+    record["tmax_over_T2"] = tmax / rel.T2_N if rel.converged else float("nan")
+    record["altitude_km"] = case["altitude_km"]
+    record["build_time_s"] = _build_time(options)
+    sh, st = opt.shooting, opt.structure
+    record["curves"] = {"t": sh.t.tolist(), "T": sh.u[:, 0].tolist(), "r": sh.x[:, R].tolist(),
+                        "theta": sh.x[:, THETA].tolist(),
+                        "sigma": (st.switching_function / st.sigma_scale).tolist()}
+    return record
+
+
+def _build_time(options: TetherOCPOptions) -> float:
+    from ocp.shooting import multiple_shooting
+    from ocp.tether_ocp import tether_problem
+
+    return multiple_shooting(tether_problem(), options.shooting()).build_time_s
+
+
+def _relay_curves(scenario: dict, altitude_km: float, length_m: float) -> dict:
+    _, rel = _relay(tuple(sorted(scenario.items())), altitude_km, length_m)
+    t = rel.trajectory["t"]
+    keep = t <= rel.deployment_time_s * (1 + 1e-12)
+    return {"t": t[keep], "T": rel.trajectory["T"][keep], "r": rel.trajectory["x"][keep, R],
+            "theta": rel.trajectory["x"][keep, THETA], "theta_K_deg": float(np.degrees(rel.theta_K))}
+
+
+_COLUMNS = ["tmax_N", "tmax_over_T2", "guess", "theta_K_deg_relay", "theta_K_deg_optimal", "gain_deg",
+            "entry_angle_deg_relay", "entry_angle_deg_optimal", "entry_speed_km_s_relay",
+            "entry_speed_km_s_optimal", "deployment_time_s_relay", "deployment_time_s_optimal",
+            "T2_N_relay", "max_tension_N_optimal", "switch_count", "sequence", "initial_hold_s", "switch_lengths_m",
+            "sign_agrees", "hamiltonian_spread", "duration_limit_active", "ipopt_status", "iterations",
+            "wall_time_s", "constraint_violation", "converged"]
+
+
+def _fmt_list(values, digits=0) -> str:
+    return ", ".join(f"{v:.{digits}f}" for v in values)
+
+
+def _table(records: list[dict], columns) -> pd.DataFrame:
+    rows = []
+    for r in records:
+        row = {c: r.get(c) for c in columns}
+        for key in ("switch_lengths_m", "switch_times_s"):
+            if key in row and isinstance(row[key], list):
+                row[key] = _fmt_list(row[key])
+        row["converged"] = bool(r.get("converged", False))
+        rows.append(row)
+    return pd.DataFrame(rows, columns=list(columns))
+
+
+def _plain_verdict(records: list[dict]) -> str:
+    """The sentences the issue asks for: is the optimum bang-bang with one switch, and the gain."""
+    lines = []
+    for r in records:
+        if "theta_K_deg_optimal" not in r:
+            lines.append(f"- case failed: {r.get('reason')}")
+            continue
+        tag = (f"Tmax = {r['tmax_N']:.4f} N ({r['tmax_over_T2']:.3f} T2): theta_K {r['theta_K_deg_optimal']:.3f} deg "
+               f"vs relay {r['theta_K_deg_relay']:.3f} deg (gain {r['gain_deg']:.3f} deg), "
+               f"structure {r['sequence']} ({r['switch_count']} switches)")
+        if not r["converged"]:
+            tag += f"; NOT converged: {r['reason']}"
+        elif r["bang_bang_one_switch"]:
+            tag += "; bang-bang with one switch"
+        else:
+            tag += "; not bang-bang with one switch"
+        lines.append(f"- {tag}.")
+    return "\n".join(lines)
+
+
+@study("relay_vs_optimal", "Relay law (6) vs the free optimal tension program, by Tmax",
+       "Ishkov & Sheynikov 2009, sec. 1.2: the maximum principle's claim that the optimum is the relay law")
+def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
+    factors = (1.0, 1.33) if ctx.quick else TMAX_OVER_T2
+    intervals = 50 if ctx.quick else 200
+    cases = [{"altitude_km": ALTITUDE_KM, "length_m": LENGTH_M, "tmax_over_T2": k, "intervals": intervals,
+              "guess": g} for k in factors for g in GUESSES]
+    records = ctx.map(optimal_record, cases, desc="relay vs optimal")
+    for r, c in zip(records, cases):
+        r.setdefault("guess", c["guess"])
+    main = [r for r in records if r.get("guess") == "relay"]
+    naive = {round(r.get("tmax_over_T2", np.nan), 6): r for r in records if r.get("guess") == "naive"}
+    for r in main:
+        other = naive.get(round(r.get("tmax_over_T2", np.nan), 6))
+        r["naive_minus_relay_guess_deg"] = (other["theta_K_deg_optimal"] - r["theta_K_deg_optimal"]
+                                            if other and "theta_K_deg_optimal" in other and "theta_K_deg_optimal" in r
+                                            else float("nan"))
+    table = _table(records, _COLUMNS)
+    guesses = _table(main, ["tmax_N", "theta_K_deg_optimal", "naive_minus_relay_guess_deg", "converged"])
+    arcs = pd.DataFrame([{"tmax_N": r["tmax_N"], "guess": r["guess"], "arc": i, **a,
+                          "state_bounds": ",".join(a["state_bounds"]), "converged": bool(r["converged"])}
+                         for r in records if "arcs" in r for i, a in enumerate(r["arcs"])])
+    rel = _relay_curves(ctx.scenario.to_dict(), ALTITUDE_KM, LENGTH_M)
+    fig, axes = figure(4, 1, width=7.0, height=2.4)
+    axes[0].plot(rel["t"], rel["T"], "k--", lw=2, label="relay law")
+    axes[1].plot(rel["t"], rel["r"] / 1e3, "k--", lw=2, label="relay law")
+    axes[2].plot(rel["t"], np.degrees(rel["theta"]), "k--", lw=2, label="relay law")
+    for r in main:
+        if "curves" not in r:
+            continue
+        c = r["curves"]
+        style = "-" if r["converged"] else ":"
+        label = f"optimal, Tmax = {r['tmax_N']:.3f} N" + ("" if r["converged"] else " (not converged)")
+        axes[0].step(c["t"][:-1], c["T"], style, where="post", label=label)
+        axes[1].plot(c["t"], np.asarray(c["r"]) / 1e3, style)
+        axes[2].plot(c["t"], np.degrees(c["theta"]), style)
+        axes[3].plot(c["t"], c["sigma"], style, label=label)
+    axes[3].axhline(0, color="grey", lw=0.8)
+    for ax, lab in zip(axes, ("T, N", "r, km", "theta, deg", "sigma / max|sigma|")):
+        ax.set_ylabel(lab)
+    axes[3].set_xlabel("t, s")
+    axes[0].legend(fontsize=7)
+    axes[3].set_title("switching function -M2 psi_Vr (T = T1 where > 0, Tmax where < 0); "
+                      "at Tmax = T2 it is the relay law's", fontsize=8)
+    gain_fig, ax = figure(1, 1)
+    x = [r.get("tmax_N", np.nan) for r in main]
+    y = [r.get("gain_deg", np.nan) for r in main]
+    ax.plot(x, y, "o-")
+    mark_failed(ax, x, y, [bool(r.get("converged")) for r in main])
+    ax.set_xlabel("Tmax, N")
+    ax.set_ylabel("|theta_K| gain over the relay law, deg")
+    ax.legend(fontsize=7) if ax.get_legend_handles_labels()[0] else None
+    summary = ("Free optimum of the tension program by direct multiple shooting "
+               f"(N = {intervals}, h ~ {main[0].get('deployment_time_s_optimal', 0) / intervals:.0f} s) at "
+               f"{ALTITUDE_KM:.0f} km, L = {LENGTH_M:.0f} m, from the relay solution and from a naive "
+               "constant-tension guess.\n\n" + _plain_verdict(main) + "\n\n"
+               "Reading: at Tmax = T2 the relay control is (to grid accuracy) the only feasible control, so "
+               "the NLP has no interior; Ipopt then reports infeasibility at a constraint violation of the "
+               "order of the discretisation error, and the point it returns is the relay law (bang-bang, "
+               "one switch, switching function of the right sign). Above T2 the optimum is not the relay "
+               "law: a short early pulse at Tmax, the long T1 arc, braking at Tmax, and the tether "
+               "stopped (V_r = 0 boundary arc at the held tension) before the swing reaches its extreme. "
+               "Switch counts and sequences leave out an initial hold (initial_hold_s): on a circular "
+               "orbit the start is an equilibrium under the holding tension and the problem is "
+               "time-invariant, so a hold there changes nothing and the optimum is not unique in it. "
+               "naive_minus_relay_guess_deg compares the two starts.")
+    return StudyOutput(tables={"relay_vs_optimal": table, "guess_agreement": guesses, "arcs": arcs},
+                       figures={"relay_vs_optimal_curves": fig, "gain_vs_tmax": gain_fig},
+                       cases=[{k: v for k, v in r.items() if k != "curves"} for r in records],
+                       summary=summary)
+
+
+@study("mesh_convergence", "Objective, switch times and solve time of the free optimum vs the grid",
+       "Shows the optimum's structure (sec. 1.2) is not an artefact of the grid")
+def mesh_convergence(ctx: StudyContext) -> StudyOutput:
+    meshes = (50, 100) if ctx.quick else MESH
+    tmax = ctx.scenario.Tmax_N
+    cases = [{"altitude_km": ALTITUDE_KM, "length_m": LENGTH_M, "tmax_N": tmax, "intervals": n, "guess": "relay"}
+             for n in meshes]
+    records = ctx.map(optimal_record, cases, desc="mesh convergence")
+    for r, c in zip(records, cases):
+        r["intervals"] = c["intervals"]
+    table = _table(records, ["intervals", "theta_K_deg_optimal", "gain_deg", "switch_count", "sequence",
+                             "initial_hold_s", "switch_times_s", "switch_lengths_m", "sign_agrees", "hamiltonian_spread",
+                             "ipopt_status", "iterations", "wall_time_s", "build_time_s", "converged"])
+    fig, axes = figure(2, 1, width=7.0, height=2.6)
+    for r in records:
+        if "curves" in r:
+            c = r["curves"]
+            axes[0].step(c["t"][:-1], c["T"], where="post", label=f"N = {r['intervals']}")
+            axes[1].plot(c["t"], c["sigma"], label=f"N = {r['intervals']}")
+    axes[0].set_ylabel("T, N")
+    axes[1].set_ylabel("sigma / max|sigma|")
+    axes[1].set_xlabel("t, s")
+    axes[0].legend(fontsize=7)
+    ok = [r for r in records if r.get("converged")]
+    spread = (max(r["theta_K_deg_optimal"] for r in ok) - min(r["theta_K_deg_optimal"] for r in ok)) if ok else np.nan
+    same = len({r["sequence"] for r in ok}) == 1
+    summary = (f"Tmax = {tmax} N, N = {', '.join(str(n) for n in meshes)}: theta_K varies by {spread:.2e} deg "
+               f"across the converged grids; the arc sequence is "
+               f"{'the same on every grid' if same else 'not the same on every grid'} "
+               f"({'; '.join(sorted({r['sequence'] for r in ok}))}). Switch times are read as "
+               "impulse-conserving switches (ocp.structure). Solve times are cold, from the relay guess, "
+               "with the NLP already built (build_time_s).")
+    return StudyOutput(tables={"mesh_convergence": table}, figures={"mesh_convergence": fig},
+                       cases=[{k: v for k, v in r.items() if k != "curves"} for r in records], summary=summary)
+
+
+def _optimal_arguments(parser) -> None:
+    parser.add_argument("--altitude-km", type=float, default=ALTITUDE_KM, help="circular orbit altitude, km")
+    parser.add_argument("--length-m", type=float, default=LENGTH_M, help="tether length L, m")
+    parser.add_argument("--tmax-N", dest="tmax_N", type=float, default=None,
+                        help="upper tension bound, N (default: the scenario's Tmax_N)")
+    parser.add_argument("--no-reel-in-limit", action="store_true", help="allow V_r < 0 (reeling in)")
+    parser.add_argument("--intervals", type=int, default=200, help="control intervals N (default 200)")
+    parser.add_argument("--guess", choices=GUESSES, default="relay", help="initial guess (default relay)")
+
+
+@case_command("optimal", "free optimal tension program for one case, beside the relay law", _optimal_arguments)
+def case_optimal(args, scenario: Scenario) -> dict:
+    DeorbitProblem.circular(scenario, args.altitude_km).check_length(args.length_m)  # bad input first
+    tmax = scenario.Tmax_N if args.tmax_N is None else args.tmax_N
+    record = optimal_record(scenario.to_dict(), {
+        "altitude_km": args.altitude_km, "length_m": args.length_m, "tmax_N": tmax,
+        "intervals": args.intervals, "guess": args.guess, "reel_in_limit": not args.no_reel_in_limit})
+    record.pop("curves", None)
+    return record

@@ -1,0 +1,151 @@
+"""The free optimal tension program of the tether deployment (Ishkov & Sheynikov 2009, sec. 1.2).
+
+Reference values: the relay law at 400 km, L = 31200 m (Table 1 row: T2 = 1.5037 N,
+r_n = 26034 m; theta_K = -57.44 deg by fit (7)), reproduced by ocp.relay with the
+calibrated scenario.  The optimum must never be worse than the relay law with the
+same bounds, and its control, re-simulated by an independent integrator, must
+reproduce the terminal state.
+"""
+
+import json
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from models import tether
+from models.deorbit import DeorbitProblem
+from models.scenario import Scenario
+from models.tether import R, THETA, V_R, V_THETA
+from ocp.relay import solve_relay
+from ocp.tether_ocp import TetherOCPOptions, solve_optimal
+
+L = 31200.0
+N = 100
+# discretisation error of theta_K at N = 100 (N = 100 vs 200 differ by 4e-3 deg): the
+# tolerance for "never worse than the relay law"
+THETA_TOL_DEG = 1e-2
+
+
+@lru_cache(maxsize=None)
+def setting():
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    return problem, solve_relay(problem, L)
+
+
+@lru_cache(maxsize=None)
+def optimum(tmax_N, guess="relay", intervals=N):
+    problem, rel = setting()
+    return solve_optimal(problem, L, tmax_N=tmax_N, guess=guess, relay_solution=rel,
+                         options=TetherOCPOptions(intervals=intervals))
+
+
+def test_relay_reference_is_the_papers_row():
+    _, rel = setting()
+    assert rel.converged
+    assert rel.T2_N == pytest.approx(1.5037, abs=1e-4)  # Table 1, 5 digits printed
+    assert np.degrees(rel.theta_K) == pytest.approx(-57.44, abs=0.01)  # fit (7), 0.5 % quoted; calibrated
+
+
+@pytest.mark.parametrize("tmax_N", [2.0, 2.5])
+def test_optimum_never_worse_than_relay(tmax_N):
+    _, rel = setting()
+    opt = optimum(tmax_N)
+    assert opt.converged, opt.reason
+    assert np.degrees(opt.theta_K) <= np.degrees(rel.theta_K) + THETA_TOL_DEG
+    assert opt.max_tension_N <= tmax_N * (1 + 1e-8)
+
+
+def test_both_guesses_reach_the_same_optimum():
+    a, b = optimum(2.0, "relay"), optimum(2.0, "naive")
+    assert a.converged and b.converged
+    assert np.degrees(a.theta_K) == pytest.approx(np.degrees(b.theta_K), abs=1e-5)  # Ipopt tol 1e-8 scaled
+
+
+def test_resimulation_with_an_independent_integrator():
+    """scipy's DOP853 on each interval with the optimal piecewise-constant tension."""
+    problem, _ = setting()
+    opt = optimum(2.5)
+    sh = opt.shooting
+    f = tether.deployment_dynamics()
+    p = problem.params
+    x = sh.x[0].copy()
+    for k in range(len(sh.u)):
+        sol = solve_ivp(lambda t, y, u=sh.u[k, 0]: np.asarray(f(y, u, p)).ravel(), (sh.t[k], sh.t[k + 1]), x,
+                        method="DOP853", rtol=1e-11, atol=1e-9)
+        x = sol.y[:, -1]
+        assert x[V_R] >= -1e-3  # V_r >= 0 holds between the nodes too (to 1 mm/s)
+    w = problem.mean_motion
+    # one RK4 step per interval, w h = 0.027: local error ~ (w h)^5 ~ 1e-8 relative
+    assert x[R] == pytest.approx(L, abs=0.05)
+    assert abs(x[V_R]) < 1e-4
+    assert abs(x[V_THETA]) < 1e-6 * w
+    assert x[THETA] == pytest.approx(sh.x[-1, THETA], abs=1e-6)
+
+
+def test_pontryagin_check_of_the_optimum():
+    opt = optimum(2.5)
+    st = opt.structure
+    assert st.sign_agrees, st.sign_check
+    assert st.hamiltonian_spread < 1e-2  # H constant to the discretisation error
+    # free final time, objective without t_f: H = 0 (relative to its size)
+    assert np.max(np.abs(st.hamiltonian)) < 1e-2 * st.hamiltonian_scale
+    assert st.switching_function[1] > 0  # T = T1 first: sigma = -M2 psi_Vr > 0
+    assert not opt.is_bang_bang_one_switch  # the finding: not the relay law above T2
+    assert [a.kind for a in opt.core_arcs][:4] == ["lower", "upper", "lower", "upper"]
+
+
+def test_at_tmax_equal_T2_the_answer_is_the_relay_law_and_is_flagged():
+    _, rel = setting()
+    opt = optimum(rel.T2_N)
+    assert not opt.converged and not opt.shooting.success
+    assert "T2" in opt.reason
+    assert opt.is_bang_bang_one_switch and opt.structure.sign_agrees
+    assert np.degrees(opt.theta_K) == pytest.approx(np.degrees(rel.theta_K), abs=1e-3)
+    assert opt.switch_lengths_m()[0] == pytest.approx(rel.r_n_m, abs=20.0)  # h V_r / 2 ~ 300 m, impulse reading
+
+
+def test_tmax_below_T2_is_diagnosed():
+    _, rel = setting()
+    opt = optimum(0.9 * rel.T2_N, intervals=50)
+    assert not opt.converged
+    assert "below the relay law's T2" in opt.reason
+
+
+def test_bad_input_is_refused_before_work():
+    problem, _ = setting()
+    with pytest.raises(ValueError, match="tmax_N"):
+        solve_optimal(problem, L, tmax_N=problem.scenario.T1_N)
+    with pytest.raises(ValueError, match="length_m"):
+        solve_optimal(problem, 1000.0)
+    with pytest.raises(ValueError, match="guess"):
+        solve_optimal(problem, L, guess="zero")
+
+
+def test_case_command_json_and_exit_codes(capsys):
+    from studies.__main__ import main
+
+    assert main(["case", "optimal", "--tmax-N", "2.5", "--intervals", "50"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    for key in ("theta_K_deg_relay", "theta_K_deg_optimal", "entry_angle_deg_relay", "entry_angle_deg_optimal",
+                "switch_count", "arcs", "ipopt_status", "iterations", "converged"):
+        assert key in record
+    assert main(["case", "optimal", "--tmax-N", "0.01"]) == 2  # below T1: bad input
+    capsys.readouterr()
+    assert main(["case", "optimal", "--tmax-N", "1.0", "--intervals", "50"]) == 1  # infeasible
+    assert json.loads(capsys.readouterr().out)["converged"] is False
+
+
+def test_studies_smoke_quick():
+    from studies import load_all
+    from studies.engine import CaseEngine
+    from studies.registry import StudyContext, get_study
+
+    load_all()
+    engine = CaseEngine(None, quiet=True)
+    for name in ("relay_vs_optimal", "mesh_convergence"):
+        out = get_study(name).run(StudyContext(Scenario(), True, engine, name))
+        assert out.tables and out.figures and out.cases
+        assert all("converged" in c for c in out.cases)
+        assert "bang-bang" in out.summary or name == "mesh_convergence"
