@@ -11,7 +11,6 @@ STUDY_MODULES = (
     "studies.deorbit",
     "studies.dispersion",
     "studies.lowthrust",
-    "studies.elliptic",
     "studies.optimal",
 )
 
