@@ -71,6 +71,17 @@ class Scenario:
     mu_earth_m3_s2: float = _key(
         3.986004e14, 1e13, 1e16, "Earth's gravitational parameter (value printed in Avdeev 2009)."
     )
+    tether_axial_stiffness_N: float = _key(
+        2.0e4, 0.0, 1e9,
+        "E S of a thin polyethylene (Dyneema) tether like YES2's 0.5 mm one: fibre modulus "
+        "about 100 GPa on 0.2 mm^2 of fibre; only the elastic tether model (models.elastic) uses it.",
+    )
+    tether_damping_ratio: float = _key(
+        0.05, 0.0, 2.0,
+        "Polymer fibres lose a few percent of the strain energy per cycle (loss factor about "
+        "0.1, zeta = half of it); an order-of-magnitude choice: the swing lasts many damping times.",
+        lo_open=False,
+    )
     entry_angle_target_deg: float = _key(
         -1.5, -90.0, 0.0, "The paper's target flight-path angle at the interface.",
         lo_open=True, hi_open=True,

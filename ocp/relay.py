@@ -14,7 +14,10 @@ with one more equation: the entry angle at the interface equals a target.  The
 residual is scaled (lengths by 10 km, times by the mean motion) so the solver
 sees numbers near 1.  Each phase is integrated by fixed-step RK4
 (:mod:`ocp.integrators`); the problem object (:class:`models.deorbit.DeorbitProblem`)
-hands over the dynamics and numbers.
+hands over the dynamics and numbers: ``dynamics()``, ``locked_dynamics()``, and,
+when its state is not that of :mod:`models.tether` (the elastic tether of
+:mod:`models.elastic`), ``locked_tension()`` and ``capsule_inertial_state``.
+Indices 0-4 of every model's state are (theta, V_theta, r, V_r, nu).
 """
 
 from __future__ import annotations
@@ -33,10 +36,23 @@ from ocp.roots import RootResult, RootSolver
 LENGTH_SCALE = 1e4
 """Length unit of the scaled residuals, m."""
 
-# layout of the numeric parameter vector q handed to the residual function
-_Q = {"p": slice(0, 4), "x0": slice(4, 9), "T1": 9, "L": 10, "s": 11, "r_e": 12,
-      "cos_t": 13, "sin_t": 14, "w_ref": 15}
-_NQ = 16
+
+def _layout(nx: int, n_p: int) -> tuple[dict, int]:
+    """Layout of the numeric vector q handed to the residual: p, x0, then the scalars."""
+    q = {"p": slice(0, n_p), "x0": slice(n_p, n_p + nx)}
+    scalars = ("T1", "L", "s", "r_e", "cos_t", "sin_t", "w_ref")
+    q.update({name: n_p + nx + i for i, name in enumerate(scalars)})
+    return q, n_p + nx + len(scalars)
+
+
+_Q, _NQ = _layout(5, 4)  # the inextensible model's layout
+_RIGID = (tether.deployment_dynamics(), tether.locked_dynamics(), tether.capsule_inertial_state)
+
+
+def _model(problem) -> tuple:
+    """(deployment, locked, capsule state) of the problem; the rigid tether's capsule state by default."""
+    return (problem.dynamics(), problem.locked_dynamics(),
+            getattr(problem, "capsule_inertial_state", tether.capsule_inertial_state))
 
 
 @dataclass(frozen=True)
@@ -56,23 +72,25 @@ class RelayOptions:
             raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
 
 
-def _phases(z, q, steps):
+def _phases(z, q, steps, model=_RIGID):
     """Symbolic chain: end states and trajectories of deployment 1, 2 and the swing."""
-    p, x0, w_ref = q[_Q["p"]], q[_Q["x0"]], q[_Q["w_ref"]]
-    deploy = rk4(tether.deployment_dynamics(), steps)
-    swing = rk4(tether.locked_dynamics(), steps)
-    x1, traj1 = deploy(x0, q[_Q["T1"]], p, z[1] / w_ref)
+    Q, _ = _layout(model[0].size1_in(0), model[0].size1_in(2))
+    p, x0, w_ref = q[Q["p"]], q[Q["x0"]], q[Q["w_ref"]]
+    deploy = rk4(model[0], steps)
+    swing = rk4(model[1], steps)
+    x1, traj1 = deploy(x0, q[Q["T1"]], p, z[1] / w_ref)
     x2, traj2 = deploy(x1, z[0], p, z[2] / w_ref)
     x3, traj3 = swing(x2, 0, p, z[3] / w_ref)
     return (x1, x2, x3), (traj1, traj2, traj3)
 
 
 @lru_cache(maxsize=None)
-def _chain_functions(steps: int, design: bool) -> tuple[ca.Function, ca.Function]:
+def _chain_functions(steps: int, design: bool, model=_RIGID) -> tuple[ca.Function, ca.Function]:
     """(residual(z, q), chain(z, q) -> x1, x2, x3, X1, X2, X3), built once per setting."""
+    _Q, nq = _layout(model[0].size1_in(0), model[0].size1_in(2))
     z = ca.SX.sym("z", 5 if design else 4)
-    q = ca.SX.sym("q", _NQ)
-    (x1, x2, x3), trajs = _phases(z, q, steps)
+    q = ca.SX.sym("q", nq)
+    (x1, x2, x3), trajs = _phases(z, q, steps, model)
     length = z[4] * LENGTH_SCALE if design else q[_Q["L"]]
     w_ref = q[_Q["w_ref"]]
     res = [
@@ -83,7 +101,7 @@ def _chain_functions(steps: int, design: bool) -> tuple[ca.Function, ca.Function
     ]
     if design:
         p = q[_Q["p"]]
-        radius, speed, gamma = tether.capsule_inertial_state(x3, p, q[_Q["s"]])
+        radius, speed, gamma = model[2](x3, p, q[_Q["s"]])
         cos_e = entry.entry_cosine(radius, speed, gamma, p[0], q[_Q["r_e"]])
         # (cos gamma_e - cos gamma_t) / sin|gamma_t| ~ gamma_e - gamma_t in rad near the target
         res.append((cos_e - q[_Q["cos_t"]]) / q[_Q["sin_t"]])
@@ -96,8 +114,8 @@ def _chain_functions(steps: int, design: bool) -> tuple[ca.Function, ca.Function
 
 
 @lru_cache(maxsize=None)
-def _solver(options: RelayOptions, design: bool) -> RootSolver:
-    residual, _ = _chain_functions(options.steps_per_phase, design)
+def _solver(options: RelayOptions, design: bool, model=_RIGID) -> RootSolver:
+    residual, _ = _chain_functions(options.steps_per_phase, design, model)
     n = 5 if design else 4
     lower = np.zeros(n)
     upper = np.full(n, np.inf)
@@ -164,7 +182,8 @@ class RelaySolution:
 
 def _q(problem, length_m, target_deg):
     s = problem.scenario
-    q = np.zeros(_NQ)
+    _Q, nq = _layout(problem.x0.size, problem.params.size)
+    q = np.zeros(nq)
     q[_Q["p"]] = problem.params
     q[_Q["x0"]] = problem.x0
     q[_Q["T1"]] = s.T1_N
@@ -217,7 +236,9 @@ def _validate(res: RootResult, traj, length, x3) -> tuple[bool, str]:
 
 
 def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
-    _, chain = _chain_functions(options.steps_per_phase, design)
+    model = _model(problem)
+    _Q, _ = _layout(problem.x0.size, problem.params.size)
+    _, chain = _chain_functions(options.steps_per_phase, design, model)
     out = chain(res.z, q)
     x1, x2, x3 = (np.asarray(v).ravel() for v in out[:3])
     traj = {k: np.asarray(v) for k, v in zip(("X1", "X2", "X3"), out[3:6])}
@@ -229,12 +250,13 @@ def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
     times = np.concatenate([np.linspace(0, t1, n + 1), t1 + np.linspace(0, t2, n + 1)[1:],
                             t1 + t2 + np.linspace(0, ts, n + 1)[1:]])
     states = np.hstack([traj["X1"], traj["X2"][:, 1:], traj["X3"][:, 1:]]).T
-    locked_t = np.asarray(tether.locked_tension()(traj["X3"], problem.params)).ravel()
+    locked_t = np.asarray(getattr(problem, "locked_tension", tether.locked_tension)()(
+        traj["X3"], problem.params)).ravel()
     tension = np.concatenate([np.full(n + 1, problem.scenario.T1_N), np.full(n, z[0]), locked_t[1:]])
     ok, reason = _validate(res, traj, length, x3)
     p = problem.params
     s = problem.scenario
-    radius, speed, gamma = (float(v) for v in tether.capsule_inertial_state(ca.DM(x3), p, s.capsule_fraction))
+    radius, speed, gamma = (float(v) for v in model[2](ca.DM(x3), p, s.capsule_fraction))
     if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
         cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
     else:
@@ -260,7 +282,7 @@ def solve_relay(problem, length_m: float, *, guess=None, options: RelayOptions =
     problem.check_length(length_m)
     q = _q(problem, length_m, None)
     z0 = _guess_z(guess, 4) if guess is not None else cold_guess(problem, length_m)
-    res = _solver(options, False).solve(z0, q)
+    res = _solver(options, False, _model(problem)).solve(z0, q)
     return _solution(problem, options, False, res, q)
 
 
@@ -277,7 +299,7 @@ def design_length(problem, *, target_deg: float | None = None, guess=None,
         problem.check_length(length_guess_m)
         base = solve_relay(problem, length_guess_m, options=options)
         guess = np.append(base.z, length_guess_m / LENGTH_SCALE)
-    res = _solver(options, True).solve(_guess_z(guess, 5), q)
+    res = _solver(options, True, _model(problem)).solve(_guess_z(guess, 5), q)
     return _solution(problem, options, True, res, q)
 
 

@@ -1,0 +1,203 @@
+"""The elastic tether of eq. (1): the capsule on a stretchable, damped, slack-able tether.
+
+Ishkov & Sheynikov (2009), eq. (1), lines 5-6.  The deployer pays out the
+unstretched length ``r`` (line 4, driven by the commanded tension T, exactly as
+in :mod:`models.tether`); the capsule is at the stretched distance ``rs`` and is
+pulled by the tether's own tension.  Frame, angles and the base orbit are those
+of :mod:`models.tether`; theta is the capsule's (and tether's) angle from the
+local vertical.
+
+State ``x = (theta, V_theta, r, V_r, nu, rs, Vs_r)`` [rad, rad/s, m, m/s, rad, m,
+m/s] (the first five as in :mod:`models.tether`, so index constants are shared),
+control ``u = T`` [N], parameters ``p = (mu, e, p_orbit, M2, ES, zeta)``
+[m^3/s^2, -, m, 1/kg, N, -].  With ``omega``, ``k = 1 + e cos nu``,
+``G(theta, V_theta) = (V_theta + omega)^2 + omega^2 (3 cos^2 theta - 1) / k``,
+stretch ``delta = rs - r`` and stretch rate ``delta' = Vs_r - V_r``:
+
+.. math::
+
+    \\dot\\theta &= V_\\theta, \\qquad
+    \\dot V_\\theta = -2 (V_\\theta + \\omega) V_{s} / r_s
+                      - 3 \\omega^2 \\sin\\theta \\cos\\theta / k - \\dot\\omega \\\\
+    \\dot r &= V_r, \\qquad \\dot V_r = r\\, G - M_2 T \\\\
+    \\dot r_s &= V_s, \\qquad \\dot V_s = r_s\\, G - M_2 F \\\\
+    F &= \\max\\!\\big(0,\\; ES\\, \\delta / r + 2 \\zeta \\sqrt{ES / (r M_2)}\\, \\delta' / M_2\\big)
+        \\ \\text{if}\\ \\delta > 0, \\quad F = 0 \\ \\text{otherwise},
+
+so ``M2 F = sigma^2 delta + 2 sigma zeta delta'`` with ``sigma^2 = ES M2 / r``
+while taut.  Slack is an exact switch (``if_else``): no force when ``rs <= r``,
+and a taut tether never pushes (the damping cannot make F negative).  The
+relay solutions stay taut; :func:`tension` lets callers check.
+
+Corrections of the print, one line each:
+
+- the elastic line lacks the ``/ k`` of the gravity-gradient term that line 4 has
+  (``mu / R^3 = omega^2 / k`` on an ellipse); restored.
+- its damping term ``+ 2 sigma zeta Vs_r`` would pump energy in; damping must oppose
+  the stretch rate, so it is ``- 2 sigma zeta (Vs_r - V_r)``.
+- the printed ``sigma = sqrt(E S / (r M2))`` is not a frequency (its unit is kg/s);
+  dimensionally ``sigma^2 = E S M2 / r`` (spring E S / r on the reduced mass 1/M2).
+
+Modelling choice (not a typo): the theta equation uses the capsule's distance and
+rate (rs, Vs_r), because it is the capsule's transverse momentum balance (the
+tether pulls radially); the print keeps r, V_r there.  As E S grows, rs -> r and
+Vs_r -> V_r, F -> T, and the model becomes :mod:`models.tether` (tested).
+
+Energy (e = 0, per unit reduced mass; :func:`energy_balance`):
+``E = C(theta, V_theta, rs, Vs_r) + sigma^2 delta_+^2 / 2`` with C the Jacobi
+integral of :func:`models.tether.jacobi_integral` at the capsule, and
+
+.. math::
+
+    \\dot E = -D + P, \\quad D = (M_2 F - \\sigma^2 \\delta_+)\\, \\delta' \\ge 0, \\quad
+    P = -M_2 F V_r - \\tfrac12 \\sigma^2 \\delta_+^2 V_r / r ,
+
+D the damping's dissipation (``2 sigma zeta delta'^2`` unless clipped), P the
+deployer's power (the work the paying-out tether takes, and the strain energy it
+spreads over new length).  On the locked swing (V_r = 0) P = 0.
+
+References
+----------
+Ishkov S.A., Sheynikov I.V. (2009), eq. (1); see the project's NOTES, part A.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from models import tether
+from models.deorbit import DeorbitProblem
+from models.tether import NU, R, THETA, V_R, V_THETA
+
+STATE_NAMES = tether.STATE_NAMES + ("rs", "Vs_r")
+STATE_UNITS = tether.STATE_UNITS + ("m", "m/s")
+PARAM_NAMES = tether.PARAM_NAMES + ("ES", "zeta")
+RS, VS = 5, 6
+NX, NP = 7, 6
+
+
+def _capsule(x):
+    """The 5-state view of :mod:`models.tether` at the capsule: (theta, V_theta, rs, Vs_r, nu)."""
+    return ca.vertcat(x[THETA], x[V_THETA], x[RS], x[VS], x[NU])
+
+
+def _deployer(x):
+    """The 5-state view at the end of the unstretched tether: (theta, V_theta, r, V_r, nu)."""
+    return ca.vertcat(x[THETA], x[V_THETA], x[R], x[V_R], x[NU])
+
+
+def _force(x, p):
+    """Tether tension F, N, and sigma^2 delta_+ (1/s^2 m): exact slack switch, never pushing."""
+    m2, stiffness, zeta = p[3], p[4], p[5]
+    delta, delta_rate = x[RS] - x[R], x[VS] - x[V_R]
+    sigma = ca.sqrt(stiffness * m2 / x[R])
+    taut = delta > 0
+    force = ca.if_else(taut, ca.fmax(0, stiffness * delta / x[R] + 2 * zeta * sigma * delta_rate / m2), 0)
+    spring = ca.if_else(taut, sigma**2 * delta, 0)
+    return force, spring
+
+
+def _xdot(x, tension_cmd, p, locked: bool):
+    p_rigid = p[:4]
+    if locked:  # the deployer holds r: V_r = 0
+        x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU], x[RS], x[VS])
+    force, _ = _force(x, p)
+    a_theta, a_s, w = tether._accelerations(_capsule(x), force, p_rigid)
+    if locked:
+        a_r = 0
+    else:
+        _, a_r, _ = tether._accelerations(_deployer(x), tension_cmd, p_rigid)
+    return ca.vertcat(x[V_THETA], a_theta, x[V_R], a_r, w, x[VS], a_s)
+
+
+@lru_cache(maxsize=None)
+def deployment_dynamics() -> ca.Function:
+    """f(x, u, p) -> xdot: deployment with commanded tension u = T, N (7 states, see module doc)."""
+    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", 1), ca.SX.sym("p", NP)
+    return ca.Function("elastic_deployment", [x, u, p], [_xdot(x, u, p, False)], ["x", "u", "p"], ["xdot"])
+
+
+@lru_cache(maxsize=None)
+def locked_dynamics() -> ca.Function:
+    """f(x, u, p) -> xdot: the locked swing, r fixed and V_r = 0; the capsule still stretches the tether."""
+    x, u, p = ca.SX.sym("x", NX), ca.SX.sym("u", 1), ca.SX.sym("p", NP)
+    return ca.Function("elastic_locked", [x, u, p], [_xdot(x, u, p, True)], ["x", "u", "p"], ["xdot"])
+
+
+@lru_cache(maxsize=None)
+def tension() -> ca.Function:
+    """F(x, p): the tether's own tension, N (0 when slack)."""
+    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", NP)
+    return ca.Function("elastic_tension", [x, p], [_force(x, p)[0]], ["x", "p"], ["T"])
+
+
+@lru_cache(maxsize=None)
+def locked_tension() -> ca.Function:
+    """T(x, p): the tension on the locked swing (the elastic tension at V_r = 0), N."""
+    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", NP)
+    x_locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU], x[RS], x[VS])
+    return ca.Function("elastic_locked_tension", [x, p], [_force(x_locked, p)[0]], ["x", "p"], ["T"])
+
+
+@lru_cache(maxsize=None)
+def energy_balance() -> ca.Function:
+    """(E, D, P)(x, p): energy, dissipation rate and deployer power per unit reduced mass (e = 0).
+
+    E in m^2/s^2, D and P in m^2/s^3, with dE/dt = -D + P (module doc).  Valid for
+    a circular base orbit only (the Jacobi integral needs a uniformly rotating frame).
+    """
+    x, p = ca.SX.sym("x", NX), ca.SX.sym("p", NP)
+    force, spring = _force(x, p)
+    delta = ca.fmax(x[RS] - x[R], 0)
+    jacobi = tether.jacobi_integral()(_capsule(x), p[:4])
+    energy = jacobi + 0.5 * spring * delta
+    dissipation = (p[3] * force - spring) * (x[VS] - x[V_R])
+    power = -p[3] * force * x[V_R] - 0.5 * spring * delta * x[V_R] / x[R]
+    return ca.Function("elastic_energy", [x, p], [energy, dissipation, power], ["x", "p"], ["E", "D", "P"])
+
+
+def capsule_inertial_state(x, p, capsule_fraction):
+    """Capsule's geocentric radius, speed and flight-path angle: :func:`models.tether.capsule_inertial_state` at rs."""
+    return tether.capsule_inertial_state(_capsule(x), p, capsule_fraction)
+
+
+def frequency(length_m, scenario) -> float:
+    """Axial natural frequency sigma = sqrt(E S M2 / r) of the taut tether at length r, rad/s."""
+    return float(np.sqrt(scenario.tether_axial_stiffness_N * scenario.inverse_reduced_mass / length_m))
+
+
+@dataclass(frozen=True)
+class ElasticDeorbitProblem(DeorbitProblem):
+    """:class:`models.deorbit.DeorbitProblem` with the elastic tether (7 states, 6 parameters).
+
+    The deployment starts in static equilibrium: the tether stretched by the
+    friction tension, ``rs0 = r0 (1 + T1 / E S)``, and the capsule moving with the
+    payout, ``Vs_r0 = V_r0``.
+    """
+
+    @property
+    def params(self) -> np.ndarray:
+        """p = (mu, e, p_orbit, M2, ES, zeta)."""
+        s = self.scenario
+        return np.append(super().params, [s.tether_axial_stiffness_N, s.tether_damping_ratio])
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Start of the controlled deployment, with the static stretch of T1."""
+        s = self.scenario
+        rs0 = s.r0_m * (1 + s.T1_N / s.tether_axial_stiffness_N)
+        return np.append(super().x0, [rs0, s.Vr0_m_s])
+
+    dynamics = staticmethod(deployment_dynamics)
+    locked_dynamics = staticmethod(locked_dynamics)
+    locked_tension = staticmethod(locked_tension)
+    capsule_inertial_state = staticmethod(capsule_inertial_state)
+
+    @classmethod
+    def of(cls, problem: DeorbitProblem) -> "ElasticDeorbitProblem":
+        """The same scenario, orbit and start anomaly with the elastic tether."""
+        return cls(problem.scenario, problem.orbit, problem.nu0)
