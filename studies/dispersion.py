@@ -49,7 +49,7 @@ NOISE_SEGMENTS = 4
 CORRIDOR_DEG = (-1.8, -1.3)
 """Entry corridor of the issue, deg (steepest, shallowest)."""
 SEED = 20091  # fixed: the study is reproducible bit for bit
-HIST_EDGES_DEG = np.linspace(-2.4, -0.6, 73)
+HIST_EDGES_DEG = np.linspace(-2.0, -1.0, 201)  # 0.005 deg bins; the 1-sigma spread is 0.01-0.05 deg
 _NEWTON_STEPS = 4  # RK4 steps of each switch-time correction (|dt| is seconds)
 
 
