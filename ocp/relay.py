@@ -59,7 +59,7 @@ def _model(problem) -> tuple:
 class RelayOptions:
     """Method settings: RK4 steps per phase, residual tolerance, iteration limit."""
 
-    steps_per_phase: int = 150
+    steps_per_phase: int = 60
     tol: float = 1e-10
     max_iter: int = 30
 
@@ -256,7 +256,7 @@ def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
     ok, reason = _validate(res, traj, length, x3)
     p = problem.params
     s = problem.scenario
-    radius, speed, gamma = (float(v) for v in model[2](ca.DM(x3), p, s.capsule_fraction))
+    radius, speed, gamma = (float(v) for v in model[2](x3.tolist(), p.tolist(), s.capsule_fraction))
     if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
         cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
     else:
