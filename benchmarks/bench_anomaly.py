@@ -1,0 +1,51 @@
+"""Benchmark: fig. 9's anomaly sweep continued from neighbour to neighbour against the same sweep cold.
+
+Both run in this process after one warm-up solve that builds the CasADi functions,
+with the study's own path solver (:func:`studies.elliptic.anomaly_path`) on the
+382 x 400 km orbit: 0-360 deg every 10 deg for each of the study's tether lengths.
+Continued = each start anomaly warm-started from the previous one's answer; cold =
+every point from :func:`ocp.relay.cold_guess`.  Run:
+``python benchmarks/bench_anomaly.py [--repeat N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from models.scenario import Scenario
+from studies.elliptic import ANOMALIES_DEG, ANOMALY_LENGTHS_M, anomaly_path
+
+
+def sweep(scenario: Scenario, continuation: bool) -> tuple[float, list[dict]]:
+    """Wall time (s) and rows of the whole sweep."""
+    start = time.perf_counter()
+    rows = [r for L in ANOMALY_LENGTHS_M
+            for r in anomaly_path(scenario, L, ANOMALIES_DEG, continuation=continuation)]
+    return time.perf_counter() - start, rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each sweep; the fastest counts")
+    args = parser.parse_args()
+    if args.repeat < 1:
+        raise SystemExit(f"--repeat must be >= 1, got {args.repeat}")
+    scenario = Scenario()
+    t = time.perf_counter()
+    anomaly_path(scenario, ANOMALY_LENGTHS_M[0], ANOMALIES_DEG[:1])
+    print(f"warm-up (CasADi build + one solve): {time.perf_counter() - t:.2f} s")
+    results = {}
+    for name, cont in (("continued", True), ("cold", False)):
+        runs = [sweep(scenario, cont) for _ in range(args.repeat)]
+        wall, rows = min(runs, key=lambda r: r[0])
+        results[name] = wall
+        ok = sum(r["converged"] for r in rows)
+        iters = sum(r["iterations"] for r in rows)
+        print(f"{name:>9}: {wall:.3f} s for {len(rows)} cases (best of {args.repeat}), {ok} converged, "
+              f"{iters} Newton/Ipopt iterations")
+    print(f"ratio cold / continued: {results['cold'] / results['continued']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
