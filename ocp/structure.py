@@ -145,9 +145,9 @@ def _merge(kinds, bound_sets):
     return runs
 
 
-def analyse(result: ShootingResult, control: int = 0, *, control_tol: float = 1e-3,
+def analyse(result: ShootingResult, control: int = 0, *, control_tol: float = 5e-3,
             state_tol: float = 1e-4, sigma_tol: float = 1e-2,
-            max_transition_intervals: int = 2) -> Structure:
+            max_transition_intervals: int = 3) -> Structure:
     """Arcs, switches, switching function and Hamiltonian of one control component.
 
     Parameters
