@@ -11,6 +11,7 @@ STUDY_MODULES = (
     "studies.deorbit",
     "studies.dispersion",
     "studies.lowthrust",
+    "studies.elliptic",
     "studies.optimal",
 )
 

@@ -13,7 +13,7 @@ import pandas as pd
 from models.deorbit import DeorbitProblem
 from models.entry import theta_max_fit_deg
 from models.scenario import Scenario
-from ocp.relay import calibrate, design_length, solve_relay
+from ocp.relay import RelayOptions, RelaySolution, calibrate, design_length, solve_relay
 from studies.plotting import figure, mark_failed
 from studies.registry import StudyContext, StudyOutput, case_command, study
 
@@ -29,32 +29,33 @@ TABLE1 = pd.DataFrame(
 CALIBRATION_ROW = 3  # the 400 km row: the issue's choice, and the one fits (12)-(13) centre on
 
 
-def deorbit_record(problem: DeorbitProblem, length_m: float | None, guess=None) -> dict:
-    """Solve one case (design mode when ``length_m`` is None) and flatten it."""
+def deorbit_record(problem: DeorbitProblem, length_m: float | None, guess=None, *,
+                   options: RelayOptions = RelayOptions()) -> tuple[dict, RelaySolution]:
+    """Solve one case (design mode when ``length_m`` is None); (flat record, solution)."""
     if length_m is None:
-        sol = design_length(problem, guess=guess)
+        sol = design_length(problem, guess=guess, options=options)
     else:
-        sol = solve_relay(problem, length_m, guess=guess)
+        sol = solve_relay(problem, length_m, guess=guess, options=options)
     record = sol.summary()
     s = problem.scenario
     record["release_altitude_km"] = (sol.release_radius_m - s.earth_radius) / 1e3
     record["altitude_km"] = (problem.orbit.semi_major_axis - s.earth_radius) / 1e3
-    return record
+    return record, sol
 
 
 def _table1_case(scenario: dict, case: dict) -> dict:
     """One Table 1 row: paper's L, design mode, and the row's own (T1, r0) calibration."""
     scen = Scenario(**scenario)
     problem = DeorbitProblem.circular(scen, case["altitude_km"])
-    at_l = deorbit_record(problem, case["length_m"])
-    design = deorbit_record(problem, None, guess=None)
+    at_l, _ = deorbit_record(problem, case["length_m"])
+    design, _ = deorbit_record(problem, None)
     cal = calibrate(problem, case["length_m"], case["r_n_m"], case["T2_N"])
     row_cal = {"T1_N": cal.T1_N, "r0_m": cal.r0_m, "converged": cal.success, "reason": cal.reason,
                "status": cal.solve.status, "iterations": cal.solve.iterations,
                "residual_norm": cal.solve.residual_norm}
     if cal.success:  # what the row's own parameter set gives
         own_scen = scen.replace(T1_N=cal.T1_N, r0_m=cal.r0_m)
-        own = deorbit_record(DeorbitProblem.circular(own_scen, case["altitude_km"]), case["length_m"])
+        own, _ = deorbit_record(DeorbitProblem.circular(own_scen, case["altitude_km"]), case["length_m"])
         row_cal.update(theta_K_deg=own["theta_K_deg"], entry_angle_deg=own["entry_angle_deg"],
                        entry_speed_km_s=own["entry_speed_km_s"])
     reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design", design)) if not r["converged"]]
@@ -187,7 +188,14 @@ def calibration(ctx: StudyContext) -> StudyOutput:
 
 
 def _deorbit_arguments(parser) -> None:
-    parser.add_argument("--altitude-km", type=float, required=True, help="circular orbit altitude, km")
+    orbit = parser.add_argument_group("base orbit: --altitude-km, or --perigee-km with --apogee-km")
+    orbit.add_argument("--altitude-km", type=float, help="circular orbit altitude, km")
+    orbit.add_argument("--perigee-km", type=float, help="elliptic orbit perigee altitude, km")
+    orbit.add_argument("--apogee-km", type=float, help="elliptic orbit apogee altitude, km")
+    orbit.add_argument("--true-anomaly-deg", type=float, default=0.0,
+                       help="true anomaly of the base at the start of deployment, deg (default 0)")
+    parser.add_argument("--tether", choices=("rigid", "elastic"), default="rigid",
+                        help="inextensible (default) or elastic tether of eq. (1)")
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--length-m", type=float, help="tether length L, m")
     group.add_argument("--design", action="store_true",
@@ -197,5 +205,11 @@ def _deorbit_arguments(parser) -> None:
 @case_command("deorbit", "relay BVP, swing, cut and entry for one orbit and tether length",
               _deorbit_arguments)
 def case_deorbit(args, scenario: Scenario) -> dict:
-    problem = DeorbitProblem.circular(scenario, args.altitude_km)
-    return deorbit_record(problem, None if args.design else args.length_m)
+    from studies.elliptic import cut_state, orbit_problem, relay_options  # elliptic imports this module
+
+    problem = orbit_problem(scenario, altitude_km=args.altitude_km, perigee_km=args.perigee_km,
+                            apogee_km=args.apogee_km, true_anomaly_deg=args.true_anomaly_deg,
+                            tether=args.tether)
+    record, sol = deorbit_record(problem, None if args.design else args.length_m,
+                                 options=relay_options(problem))
+    return {**record, **cut_state(problem, sol), "tether": args.tether}

@@ -119,14 +119,15 @@ def cut_state(problem: DeorbitProblem, solution) -> dict:
             "base_flight_path_angle_at_cut_deg": float(np.degrees(gamma))}
 
 
-def _options(problem) -> RelayOptions:
+def relay_options(problem) -> RelayOptions:
+    """Relay method settings for the problem's tether model (the elastic one needs fine steps)."""
     return ELASTIC_OPTIONS if isinstance(problem, ElasticDeorbitProblem) else RelayOptions()
 
 
 def _record(problem, length_m, guess=None) -> tuple[dict, object]:
     """Relay solve of one case, flattened with the orbit and the cut; (record, solution)."""
     s = problem.scenario
-    sol = solve_relay(problem, length_m, guess=guess, options=_options(problem))
+    sol = solve_relay(problem, length_m, guess=guess, options=relay_options(problem))
     rec = {k: (float(v) if isinstance(v, np.floating) else v) for k, v in sol.summary().items()}
     rec["release_altitude_km"] = (sol.release_radius_m - s.earth_radius) / 1e3
     rec.update(cut_state(problem, sol))

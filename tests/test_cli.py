@@ -33,6 +33,15 @@ def test_case_deorbit_json_and_exit_zero():
     assert out["converged"] is True and abs(out["r_n_m"] - 26034) < 1.0
 
 
+def test_case_deorbit_elliptic_reports_the_base_at_the_cut():
+    run = _cli("case", "deorbit", "--perigee-km", "382", "--apogee-km", "400", "--true-anomaly-deg", "150",
+               "--length-m", "30000")
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["converged"] and 382 <= out["base_altitude_at_cut_km"] <= 400
+    assert abs(out["base_flight_path_angle_at_cut_deg"]) < 0.2  # e = 0.0013: |gamma| <= e rad
+
+
 def test_case_not_converged_exit_one():
     run = _cli("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "T1_N=2")
     assert run.returncode == 1
@@ -50,6 +59,8 @@ def test_case_not_converged_exit_one():
     (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", "/nonexistent.toml"),
      "does not exist"),
     (("run", "no_such_study"), "unknown study"),
+    (("case", "deorbit", "--perigee-km", "382", "--length-m", "30000"), "apogee_km"),
+    (("case", "deorbit", "--perigee-km", "50", "--apogee-km", "400", "--length-m", "30000"), "perigee"),
 ])
 def test_bad_input_exit_two_one_line(args, needle, tmp_path):
     run = _cli(*args, "--out", str(tmp_path)) if args[0] == "run" else _cli(*args)
