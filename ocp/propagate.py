@@ -83,7 +83,8 @@ class MarchResult:
     locate_iterations : Newton/Ipopt iterations of the crossing location.
     event_residual : scaled residual |M_i - bound| / scale at the end point.
     wall_time_s : run time of the march, s (compilation excluded).
-    compile_time_s : compilation paid in this process for the march function, s.
+    compile_time_s : one-time cost of compiling the march function, s: 0 on a disk-cache
+        hit, and the same number in every later result of the process (paid once).
     native : whether the march ran compiled code.
     """
 

@@ -245,7 +245,8 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(f"{col}\nerror, %", fontsize=7)
     axes[0].legend(fontsize=7)
-    axes[0].set_title("Estimate / integration - 1 (J2 and drag on), all n, I, i")
+    axes[0].set_title("Estimate / integration - 1 (J2 and drag on), all n, I, i\n"
+                      "(points left of each e0: I <= 1500 s, right: I >= 3000 s)", fontsize=9)
     axes[-1].set_xlabel("initial eccentricity e0")
 
     wall = records.wall_time_s.sum()
