@@ -70,6 +70,8 @@ class DeorbitProblem:
 
     dynamics = staticmethod(tether.deployment_dynamics)
     locked_dynamics = staticmethod(tether.locked_dynamics)
+    locked_tension = staticmethod(tether.locked_tension)
+    capsule_inertial_state = staticmethod(tether.capsule_inertial_state)
 
     def max_length(self) -> float:
         """Longest tether whose capsule stays above the interface at perigee, m."""

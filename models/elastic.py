@@ -106,11 +106,11 @@ def _xdot(x, tension_cmd, p, locked: bool):
     if locked:  # the deployer holds r: V_r = 0
         x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU], x[RS], x[VS])
     force, _ = _force(x, p)
-    a_theta, a_s, w = tether._accelerations(_capsule(x), force, p_rigid)
+    a_theta, a_s, w = tether.accelerations(_capsule(x), force, p_rigid)
     if locked:
         a_r = 0
     else:
-        _, a_r, _ = tether._accelerations(_deployer(x), tension_cmd, p_rigid)
+        _, a_r, _ = tether.accelerations(_deployer(x), tension_cmd, p_rigid)
     return ca.vertcat(x[V_THETA], a_theta, x[V_R], a_r, w, x[VS], a_s)
 
 

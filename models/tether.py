@@ -54,7 +54,7 @@ PARAM_NAMES = ("mu", "e", "p_orbit", "M2")
 THETA, V_THETA, R, V_R, NU = range(5)
 
 
-def _rates(x, p):
+def rates(x, p):
     """omega, d(omega)/dt and k = 1 + e cos nu for state x and parameters p."""
     mu, e, p_orbit = p[0], p[1], p[2]
     nu = x[NU]
@@ -64,10 +64,10 @@ def _rates(x, p):
     return w, wdot, k
 
 
-def _accelerations(x, tension, p):
+def accelerations(x, tension, p):
     """(dV_theta/dt, dV_r/dt, omega) of eq. (1) for tension in N."""
     theta, v_theta, r, v_r = x[THETA], x[V_THETA], x[R], x[V_R]
-    w, wdot, k = _rates(x, p)
+    w, wdot, k = rates(x, p)
     a_theta = -2 * (v_theta + w) * v_r / r - 3 * w**2 * ca.sin(theta) * ca.cos(theta) / k - wdot
     a_r = r * ((v_theta + w) ** 2 + w**2 * (3 * ca.cos(theta) ** 2 - 1) / k) - p[3] * tension
     return a_theta, a_r, w
@@ -77,7 +77,7 @@ def _accelerations(x, tension, p):
 def deployment_dynamics() -> ca.Function:
     """f(x, u, p) -> xdot: deployment with tension u = T, N (eq. 1)."""
     x, u, p = ca.SX.sym("x", 5), ca.SX.sym("u", 1), ca.SX.sym("p", 4)
-    a_theta, a_r, w = _accelerations(x, u, p)
+    a_theta, a_r, w = accelerations(x, u, p)
     xdot = ca.vertcat(x[V_THETA], a_theta, x[V_R], a_r, w)
     return ca.Function("tether_deployment", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
 
@@ -90,7 +90,7 @@ def locked_dynamics() -> ca.Function:
     """
     x, u, p = ca.SX.sym("x", 5), ca.SX.sym("u", 1), ca.SX.sym("p", 4)
     x_locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU])
-    a_theta, _, w = _accelerations(x_locked, 0, p)
+    a_theta, _, w = accelerations(x_locked, 0, p)
     xdot = ca.vertcat(x[V_THETA], a_theta, 0, 0, w)
     return ca.Function("tether_locked", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
 
@@ -100,7 +100,7 @@ def locked_tension() -> ca.Function:
     """T(x, p): tension that keeps the tether length fixed (dV_r/dt = 0), N."""
     x, p = ca.SX.sym("x", 5), ca.SX.sym("p", 4)
     x_locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU])
-    _, a_r_free, _ = _accelerations(x_locked, 0, p)
+    _, a_r_free, _ = accelerations(x_locked, 0, p)
     return ca.Function("tether_locked_tension", [x, p], [a_r_free / p[3]], ["x", "p"], ["T"])
 
 
@@ -108,7 +108,7 @@ def locked_tension() -> ca.Function:
 def jacobi_integral() -> ca.Function:
     """C(x, p): Jacobi integral per unit reduced mass for a circular orbit, m^2/s^2."""
     x, p = ca.SX.sym("x", 5), ca.SX.sym("p", 4)
-    w, _, _ = _rates(x, p)
+    w, _, _ = rates(x, p)
     theta, v_theta, r, v_r = x[THETA], x[V_THETA], x[R], x[V_R]
     c = 0.5 * (v_r**2 + r**2 * v_theta**2) - 1.5 * w**2 * r**2 * ca.cos(theta) ** 2
     return ca.Function("tether_jacobi", [x, p], [c], ["x", "p"], ["C"])

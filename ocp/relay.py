@@ -14,10 +14,10 @@ with one more equation: the entry angle at the interface equals a target.  The
 residual is scaled (lengths by 10 km, times by the mean motion) so the solver
 sees numbers near 1.  Each phase is integrated by fixed-step RK4
 (:mod:`ocp.integrators`); the problem object (:class:`models.deorbit.DeorbitProblem`)
-hands over the dynamics and numbers: ``dynamics()``, ``locked_dynamics()``, and,
-when its state is not that of :mod:`models.tether` (the elastic tether of
-:mod:`models.elastic`), ``locked_tension()`` and ``capsule_inertial_state``.
-Indices 0-4 of every model's state are (theta, V_theta, r, V_r, nu).
+hands over the numbers and its tether model: ``dynamics()``, ``locked_dynamics()``,
+``locked_tension()`` and ``capsule_inertial_state`` (the inextensible tether of
+:mod:`models.tether`, or the elastic one of :mod:`models.elastic`).  Indices 0-4 of
+every model's state are (theta, V_theta, r, V_r, nu).
 """
 
 from __future__ import annotations
@@ -45,14 +45,13 @@ def _layout(nx: int, n_p: int) -> tuple[dict, int]:
     return q, n_p + nx + len(scalars)
 
 
-_Q, _NQ = _layout(5, 4)  # the inextensible model's layout
+_Q, _NQ = _layout(5, 4)  # the inextensible model's layout (used by the calibration)
 _RIGID = (tether.deployment_dynamics(), tether.locked_dynamics(), tether.capsule_inertial_state)
 
 
 def _model(problem) -> tuple:
-    """(deployment, locked, capsule state) of the problem; the rigid tether's capsule state by default."""
-    return (problem.dynamics(), problem.locked_dynamics(),
-            getattr(problem, "capsule_inertial_state", tether.capsule_inertial_state))
+    """(deployment dynamics, locked dynamics, capsule state function) of the problem's tether model."""
+    return problem.dynamics(), problem.locked_dynamics(), problem.capsule_inertial_state
 
 
 @dataclass(frozen=True)
@@ -87,12 +86,12 @@ def _phases(z, q, steps, model=_RIGID):
 @lru_cache(maxsize=None)
 def _chain_functions(steps: int, design: bool, model=_RIGID) -> tuple[ca.Function, ca.Function]:
     """(residual(z, q), chain(z, q) -> x1, x2, x3, X1, X2, X3), built once per setting."""
-    _Q, nq = _layout(model[0].size1_in(0), model[0].size1_in(2))
+    layout, nq = _layout(model[0].size1_in(0), model[0].size1_in(2))
     z = ca.SX.sym("z", 5 if design else 4)
     q = ca.SX.sym("q", nq)
     (x1, x2, x3), trajs = _phases(z, q, steps, model)
-    length = z[4] * LENGTH_SCALE if design else q[_Q["L"]]
-    w_ref = q[_Q["w_ref"]]
+    length = z[4] * LENGTH_SCALE if design else q[layout["L"]]
+    w_ref = q[layout["w_ref"]]
     res = [
         (x2[R] - length) / LENGTH_SCALE,
         x2[V_R] / (w_ref * LENGTH_SCALE),
@@ -100,11 +99,11 @@ def _chain_functions(steps: int, design: bool, model=_RIGID) -> tuple[ca.Functio
         x3[THETA],
     ]
     if design:
-        p = q[_Q["p"]]
-        radius, speed, gamma = model[2](x3, p, q[_Q["s"]])
-        cos_e = entry.entry_cosine(radius, speed, gamma, p[0], q[_Q["r_e"]])
+        p = q[layout["p"]]
+        radius, speed, gamma = model[2](x3, p, q[layout["s"]])
+        cos_e = entry.entry_cosine(radius, speed, gamma, p[0], q[layout["r_e"]])
         # (cos gamma_e - cos gamma_t) / sin|gamma_t| ~ gamma_e - gamma_t in rad near the target
-        res.append((cos_e - q[_Q["cos_t"]]) / q[_Q["sin_t"]])
+        res.append((cos_e - q[layout["cos_t"]]) / q[layout["sin_t"]])
     mode = "design" if design else "fixed"
     residual = ca.Function(f"relay_residual_{mode}_{steps}", [z, q], [ca.vertcat(*res)],
                            ["z", "q"], ["res"])
@@ -169,7 +168,6 @@ class RelaySolution:
             "k": self.k_ratio, "theta_K_deg": float(np.degrees(self.theta_K)),
             "deployment_time_s": self.deployment_time_s, "swing_time_s": self.swing_time_s,
             "delta_v_m_s": self.delta_v_m_s, "max_tension_N": self.max_tension_N,
-            "release_altitude_km": None,  # filled by callers that know the Earth radius
             "entry_reached": e.reaches, "entry_angle_deg": e.flight_path_angle_deg,
             "entry_speed_km_s": e.speed / 1e3, "time_to_interface_s": e.time_to_interface,
             "downrange_deg": float(np.degrees(e.downrange_angle)),
@@ -181,18 +179,19 @@ class RelaySolution:
 
 
 def _q(problem, length_m, target_deg):
+    """The numeric vector q of the residual for this problem, length and entry target."""
     s = problem.scenario
-    _Q, nq = _layout(problem.x0.size, problem.params.size)
+    layout, nq = _layout(problem.x0.size, problem.params.size)
     q = np.zeros(nq)
-    q[_Q["p"]] = problem.params
-    q[_Q["x0"]] = problem.x0
-    q[_Q["T1"]] = s.T1_N
-    q[_Q["L"]] = length_m if length_m is not None else np.nan
-    q[_Q["s"]] = s.capsule_fraction
-    q[_Q["r_e"]] = s.interface_radius
+    q[layout["p"]] = problem.params
+    q[layout["x0"]] = problem.x0
+    q[layout["T1"]] = s.T1_N
+    q[layout["L"]] = length_m if length_m is not None else np.nan
+    q[layout["s"]] = s.capsule_fraction
+    q[layout["r_e"]] = s.interface_radius
     target = np.radians(s.entry_angle_target_deg if target_deg is None else target_deg)
-    q[_Q["cos_t"]], q[_Q["sin_t"]] = np.cos(target), np.abs(np.sin(target))
-    q[_Q["w_ref"]] = problem.mean_motion
+    q[layout["cos_t"]], q[layout["sin_t"]] = np.cos(target), np.abs(np.sin(target))
+    q[layout["w_ref"]] = problem.mean_motion
     return q
 
 
@@ -237,7 +236,7 @@ def _validate(res: RootResult, traj, length, x3) -> tuple[bool, str]:
 
 def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
     model = _model(problem)
-    _Q, _ = _layout(problem.x0.size, problem.params.size)
+    layout, _ = _layout(problem.x0.size, problem.params.size)
     _, chain = _chain_functions(options.steps_per_phase, design, model)
     out = chain(res.z, q)
     x1, x2, x3 = (np.asarray(v).ravel() for v in out[:3])
@@ -245,12 +244,12 @@ def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
     z = res.z
     w = problem.mean_motion
     t1, t2, ts = z[1] / w, z[2] / w, z[3] / w
-    length = z[4] * LENGTH_SCALE if design else float(q[_Q["L"]])
+    length = z[4] * LENGTH_SCALE if design else float(q[layout["L"]])
     n = options.steps_per_phase
     times = np.concatenate([np.linspace(0, t1, n + 1), t1 + np.linspace(0, t2, n + 1)[1:],
                             t1 + t2 + np.linspace(0, ts, n + 1)[1:]])
     states = np.hstack([traj["X1"], traj["X2"][:, 1:], traj["X3"][:, 1:]]).T
-    locked_t = np.asarray(getattr(problem, "locked_tension", tether.locked_tension)()(
+    locked_t = np.asarray(problem.locked_tension()(
         traj["X3"], problem.params)).ravel()
     tension = np.concatenate([np.full(n + 1, problem.scenario.T1_N), np.full(n, z[0]), locked_t[1:]])
     ok, reason = _validate(res, traj, length, x3)

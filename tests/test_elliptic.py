@@ -88,8 +88,8 @@ def test_rate_equations_follow_keplers_equation():
         assert gamma == pytest.approx(np.arctan2(e * np.sin(nu_ref), 1 + e * np.cos(nu_ref)), abs=1e-12)
     # omega' = -2 omega^2 e sin(nu) / k against a central difference of omega(nu(t)) from Kepler
     nu_s = ca.SX.sym("nu")
-    w = ca.Function("w", [nu_s], [tether._rates(ca.vertcat(0, 0, 0, 0, nu_s), p)[0]])
-    wdot = ca.Function("wdot", [nu_s], [tether._rates(ca.vertcat(0, 0, 0, 0, nu_s), p)[1]])
+    w = ca.Function("w", [nu_s], [tether.rates(ca.vertcat(0, 0, 0, 0, nu_s), p)[0]])
+    wdot = ca.Function("wdot", [nu_s], [tether.rates(ca.vertcat(0, 0, 0, 0, nu_s), p)[1]])
     for t in (300.0, 2000.0, 5000.0):
         h = 0.5
         fd = (float(w(_kepler_true_anomaly(t + h, e, a, nu0)[0]))
