@@ -113,6 +113,8 @@ def table1(ctx: StudyContext) -> StudyOutput:
     ax2.plot(paper.altitude_km, at_l.entry_angle_deg, "o-", label="this package at the paper's L")
     ax2.plot(paper.altitude_km, per_row.entry_angle_deg.astype(float), "v:", label="per-row (T1, r0)")
     mark_failed(ax2, paper.altitude_km, at_l.entry_angle_deg, at_l.converged)
+    mark_failed(ax2, paper.altitude_km, per_row.entry_angle_deg.astype(float), per_row.converged,
+                label="per-row: no physical (T1, r0)")
     ax2.set(xlabel="orbit altitude, km", ylabel="entry angle, deg", title="Entry angle at the interface")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)

@@ -15,7 +15,10 @@ def figure(nrows: int = 1, ncols: int = 1, width: float = 6.0, height: float = 4
 
 
 def mark_failed(ax, x, y, converged, label: str = "not converged") -> None:
-    """Overlay red crosses where ``converged`` is False (at y, or at the axis floor if y is NaN)."""
+    """Overlay red crosses where ``converged`` is False (at y, or at the axis floor if y is NaN).
+
+    Call it after the curves are drawn, so the floor is that of the final limits.
+    """
     bad = ~np.asarray(converged, dtype=bool)
     if not bad.any():
         return
