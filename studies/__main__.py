@@ -13,6 +13,7 @@ import math
 import os
 import sys
 import time
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from models.scenario import Scenario
@@ -39,7 +40,11 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--out", default="results", help="output folder (default: results)")
         p.add_argument("--quick", action="store_true", help="small grids, for a smoke run")
         p.add_argument("--quiet", action="store_true", help="no progress display")
-        p.add_argument("--jobs", type=int, default=1, help="local worker processes (default: 1)")
+        p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                       help="local worker processes (default: all cores, %(default)s here)")
+        p.add_argument("--scheduler", metavar="ADDRESS", default=os.environ.get("DASK_SCHEDULER_ADDRESS"),
+                       help="run the cases on this Dask distributed scheduler instead of local "
+                            "processes (default: $DASK_SCHEDULER_ADDRESS; needs the 'dask' extra)")
         p.add_argument("--fresh", action="store_true", help="ignore stored cases and recompute")
         _scenario_args(p)
     case = sub.add_parser("case", help="solve one case and print it as JSON")
@@ -62,16 +67,43 @@ def _run_studies(names: list[str], args) -> int:
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     out = Path(args.out)
-    engine = CaseEngine(CaseStore(out / ".cases.sqlite"), jobs=args.jobs, fresh=args.fresh,
-                        quiet=args.quiet)
+    with ExitStack() as stack:
+        executor = stack.enter_context(_dask_executor(args.scheduler)) if args.scheduler else None
+        engine = stack.enter_context(CaseEngine(CaseStore(out / ".cases.sqlite"), jobs=args.jobs,
+                                                fresh=args.fresh, quiet=args.quiet, executor=executor))
+        _run_each(studies, scenario, engine, out, args)
+    index = write_index(out)
+    if not args.quiet:
+        print(f"index: {index}", file=sys.stderr)
+    return 0
+
+
+@contextmanager
+def _dask_executor(address: str):
+    """A concurrent.futures executor on the Dask scheduler at ``address``."""
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ValueError("--scheduler needs Dask: pip install 'tether-lowthrust-ocp[dask]'") from exc
+    with Client(address) as client:
+        executor = client.get_executor(pure=False)
+        try:
+            yield executor
+        finally:
+            executor.shutdown(wait=False)
+
+
+def _run_each(studies, scenario, engine, out, args) -> None:
     for st in studies:
         start = time.perf_counter()
         if not args.quiet:
             print(f"[{st.name}] {st.title}", file=sys.stderr)
         output = st.run(StudyContext(scenario, args.quick, engine, st.name))
+        engine.end_study()
         manifest = {
             "study": st.name, "title": st.title, "reproduces": st.reproduces,
-            "scenario": scenario.to_dict(), "quick": args.quick, "jobs": args.jobs,
+            "scenario": scenario.to_dict(), "quick": args.quick,
+            "jobs": None if args.scheduler else args.jobs, "scheduler": args.scheduler,
             "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
             "wall_time_s": time.perf_counter() - start,
         }
@@ -80,10 +112,6 @@ def _run_studies(names: list[str], args) -> int:
             failed = sum(1 for c in output.cases if not c.get("converged", True))
             print(f"[{st.name}] {len(output.cases)} cases ({failed} not converged), "
                   f"{manifest['wall_time_s']:.1f} s -> {folder}", file=sys.stderr)
-    index = write_index(out)
-    if not args.quiet:
-        print(f"index: {index}", file=sys.stderr)
-    return 0
 
 
 def _json_safe(value):
