@@ -15,17 +15,17 @@ Three studies over circular base orbits of 250-550 km and tethers of 25-37 km:
     (10) with (11), read as printed (R_op in (7) and (8) of 1.3) and with the
     capsule's release radius R_op - L.
 
-Continuation.  A grid is solved as *paths*: a path is a list of points (altitude,
-L, scenario overrides) solved in order, each warm-started from the previous
-converged point; a path also receives the solutions of the previous path
-(its neighbour at the same index: the previous altitude, or the previous L), used
-to start its first point and as the first fallback.  A point that fails is retried
-from the other neighbour, then cold, and after the forward pass once more from the
-next point's solution, before it is reported failed.  Each path is one case of the
-case engine (stored as soon as it is done); paths run one after another because
-each needs its neighbour's answers, which is cheaper here than worker processes
-that would each rebuild the CasADi functions (about 3 s) for well under a second
-of solving.
+Continuation.  A grid is solved as independent *paths*: a path is a list of points
+(altitude, L, scenario overrides) solved in order, the first from
+:func:`ocp.relay.cold_guess` (about 9 Newton iterations) and each later one
+warm-started from the previous converged point (about 4).  A point that fails is
+retried cold, and after the forward pass once more from the next point's solution,
+before it is reported failed.  Each path is one case of the case engine (stored as
+soon as it is done); the sweep's paths are its altitude rows continued along L and
+the k families' paths run along the family value, so all paths of a study go to the
+engine in one call and run in parallel, longest first.  No path depends on another,
+so the tables do not depend on the executor, the number of workers or the order of
+completion.
 
 k variation (fits (12), (13), fig. 7).  With T1 and r0 fixed the relay BVP has one
 solution per (altitude, L), so k = (r_n - L_first)/(L - L_first) only moves with L.
@@ -180,55 +180,93 @@ def solve_path(scenario: Scenario, points: list[dict], neighbour_z=None, *,
 
 
 def path_case(scenario_dict: dict, case: dict) -> dict:
-    """Case-engine function: one path, ``case = {"points": [...], "neighbour_z": [...]}``."""
+    """Case-engine function: one path, ``case = {"points": [...]}``."""
     records = solve_path(Scenario(**scenario_dict), case["points"], case.get("neighbour_z"))
     return {"converged": all(r["converged"] for r in records), "points": records}
 
 
 def run_paths(ctx: StudyContext, paths: list[list[dict]], desc: str) -> pd.DataFrame:
-    """Solve paths in order, each path seeded by the previous one; one row per point.
+    """Solve independent paths through the case engine (one call); one row per point.
 
-    A path whose case raised (recorded failed by the engine) gives failed rows
-    carrying its reason, so nothing is silently lost.
+    Paths are submitted longest first and come back in their given order, with a
+    ``path`` column (index into ``paths``).  A path whose case raised (recorded
+    failed by the engine) gives failed rows carrying its reason, so nothing is
+    silently lost.
     """
-    rows, previous = [], None
+    order = sorted(range(len(paths)), key=lambda i: -len(paths[i]))
+    records = ctx.map(path_case, [{"points": paths[i]} for i in order], desc=desc)
+    by_path = dict(zip(order, records))
+    rows = []
     for index, points in enumerate(paths):
-        record = ctx.map(path_case, [{"points": points, "neighbour_z": previous}], desc=desc)[0]
+        record = by_path[index]
         if "points" not in record:
-            failed = [{**p, "converged": False, "entry_reached": False,
-                       "reason": record.get("reason", "case failed")} for p in points]
-            rows += [{**r, "path": index} for r in failed]
-            previous = None
-            continue
-        rows += [{**r, "path": index} for r in record["points"]]
-        previous = [r["z"] if r["converged"] else None for r in record["points"]]
+            rows += [{**p, "converged": False, "entry_reached": False, "path": index,
+                      "reason": record.get("reason", "case failed")} for p in points]
+        else:
+            rows += [{**r, "path": index} for r in record["points"]]
     frame = pd.DataFrame(rows)
     frame["converged"] = frame["converged"].astype(bool)
     frame["entry_reached"] = frame["entry_reached"].fillna(False).astype(bool)
     return frame
 
 
-def sweep_frame(ctx: StudyContext, altitudes_km, lengths_m) -> pd.DataFrame:
-    """The (altitude, L) grid: one path along L per altitude, altitude to altitude."""
-    check_grid(ctx.scenario, altitudes_km, lengths_m)
-    paths = [[{"altitude_km": float(h), "length_m": float(L)} for L in lengths_m] for h in altitudes_km]
-    frame = run_paths(ctx, paths, "circular sweep")
+def _sweep_paths(altitudes_km, lengths_m) -> list[list[dict]]:
+    """One path along L per altitude."""
+    return [[{"altitude_km": float(h), "length_m": float(L)} for L in lengths_m] for h in altitudes_km]
+
+
+def _family_paths(altitudes_km, lengths_m, key, values) -> list[list[dict]]:
+    """For each (altitude, L) a path along the family value."""
+    return [[{"altitude_km": float(h), "length_m": float(L), key: float(v)} for v in values]
+            for h in altitudes_km for L in lengths_m]
+
+
+def _finish_sweep(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
     frame["theta_max_fit7_deg"] = theta_max_fit_deg(frame["length_m"])
-    frame["max_deploy_tension_N"] = np.maximum(frame["T2_N"], ctx.scenario.T1_N)
+    frame["max_deploy_tension_N"] = np.maximum(frame["T2_N"], scenario.T1_N)
     return frame
 
 
-def family_frame(ctx: StudyContext, altitudes_km, lengths_m, families: dict) -> pd.DataFrame:
-    """k-variation families: for each (family, altitude, L) a path along the family value."""
-    frames = []
+def _finish_family(frame: pd.DataFrame, key: str) -> pd.DataFrame:
+    frame["family"], frame["family_value"] = key, frame[key]
+    return frame.drop(columns=[key])
+
+
+def sweep_frame(ctx: StudyContext, altitudes_km, lengths_m) -> pd.DataFrame:
+    """The (altitude, L) grid: one path along L per altitude."""
+    return sweep_and_families(ctx, altitudes_km, lengths_m)[0]
+
+
+def sweep_and_families(ctx: StudyContext, altitudes_km, lengths_m, family_altitudes_km=(),
+                       family_lengths_m=(), families: dict | None = None):
+    """The (altitude, L) sweep and the k-variation families, all paths in one engine call.
+
+    Returns
+    -------
+    (sweep, family) : DataFrames; ``family`` is None without families.  A family
+    row has ``family`` (the varied scenario key) and ``family_value``.
+    """
+    check_grid(ctx.scenario, altitudes_km, lengths_m)
+    families = families or {}
     for key, values in families.items():
-        check_grid(ctx.scenario, altitudes_km, lengths_m, {key: values})
-        paths = [[{"altitude_km": float(h), "length_m": float(L), key: float(v)} for v in values]
-                 for h in altitudes_km for L in lengths_m]
-        frame = run_paths(ctx, paths, f"k family {key}")
-        frame["family"], frame["family_value"] = key, frame[key]
-        frames.append(frame.drop(columns=[key]))
-    return pd.concat(frames, ignore_index=True)
+        check_grid(ctx.scenario, family_altitudes_km, family_lengths_m, {key: values})
+    groups = [("sweep", _sweep_paths(altitudes_km, lengths_m))]
+    groups += [(key, _family_paths(family_altitudes_km, family_lengths_m, key, values))
+               for key, values in families.items()]
+    paths = [p for _, group in groups for p in group]
+    frame = run_paths(ctx, paths, "circular paths")
+    parts, first = {}, 0
+    for name, group in groups:
+        rows = frame[frame["path"].between(first, first + len(group) - 1)]
+        rows = rows.drop(columns=[k for k in families if k != name and k in rows.columns])
+        rows["path"] -= first
+        parts[name] = rows.reset_index(drop=True)
+        first += len(group)
+    sweep = _finish_sweep(parts.pop("sweep"), ctx.scenario)
+    if not families:
+        return sweep, None
+    family = pd.concat([_finish_family(parts[key], key) for key in families], ignore_index=True)
+    return sweep, family
 
 
 # --- least squares -------------------------------------------------------------------
@@ -427,11 +465,7 @@ def circular_sweep(ctx: StudyContext, altitudes_km=None, lengths_m=None) -> Stud
     alts, lens, fam_lens, families = grids(ctx.quick)
     alts = tuple(altitudes_km) if altitudes_km is not None else alts
     lens = tuple(lengths_m) if lengths_m is not None else lens
-    check_grid(ctx.scenario, alts, lens)
-    for key, values in families.items():
-        check_grid(ctx.scenario, (FIT12_ALTITUDE_KM,), fam_lens, {key: values})
-    frame = sweep_frame(ctx, alts, lens)
-    family = family_frame(ctx, (FIT12_ALTITUDE_KM,), fam_lens, families)
+    frame, family = sweep_and_families(ctx, alts, lens, (FIT12_ALTITUDE_KM,), fam_lens, families)
     ok = frame[frame["converged"]]
     summary = "\n".join([
         _status_line(frame, "Sweep"), _status_line(family, "k families at 400 km"), "",
@@ -486,11 +520,7 @@ def _accuracy_row(fit_name, family, fit: LinearFit, y, printed_pred, n_failed):
        "Ishkov & Sheynikov 2009, section 1.5, eqs. (7), (12), (13)")
 def fits(ctx: StudyContext) -> StudyOutput:
     alts, lens, fam_lens, families = grids(ctx.quick)
-    check_grid(ctx.scenario, alts, lens)
-    for key, values in families.items():
-        check_grid(ctx.scenario, alts, fam_lens, {key: values})
-    sweep = sweep_frame(ctx, alts, lens)
-    family = family_frame(ctx, alts, fam_lens, families)
+    sweep, family = sweep_and_families(ctx, alts, lens, alts, fam_lens, families)
 
     fit7, L7, th7 = _fit7(sweep)
     coef = _coef_rows("7", "sweep", fit7, PRINTED["7"])
