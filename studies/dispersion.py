@@ -51,6 +51,9 @@ CORRIDOR_DEG = (-1.8, -1.3)
 SEED = 20091  # fixed: the study is reproducible bit for bit
 HIST_EDGES_DEG = np.linspace(-2.0, -1.0, 201)  # 0.005 deg bins; the 1-sigma spread is 0.01-0.05 deg
 _NEWTON_STEPS = 4  # RK4 steps of each switch-time correction (|dt| is seconds)
+CHUNK_SAMPLES = 500
+"""Samples per engine case: a Table 1 case is split so that the cases balance over workers."""
+FAILED_STYLE = dict(marker="x", color="red", linestyle="none", markersize=8)
 
 
 @dataclass(frozen=True)
@@ -181,8 +184,19 @@ def sample(n: int, seed: int, case_index: int, disp: Dispersions) -> np.ndarray:
     return rng.standard_normal((n, N_PERTURBATION)) * disp.sigma_vector()
 
 
+def chunk_cases(case: dict, chunk: int = CHUNK_SAMPLES) -> list[dict]:
+    """The engine cases of one Monte Carlo case: sample rows ``first .. first + count``."""
+    return [{**case, "first": first, "count": min(chunk, case["samples"] - first)}
+            for first in range(0, case["samples"], chunk)]
+
+
 def _dispersion_case(scenario: dict, case: dict) -> dict:
-    """Monte Carlo of one Table 1 case; stats, histogram counts and one-at-a-time effects."""
+    """Monte Carlo chunk of one Table 1 case: entry angle and speed of its sample rows.
+
+    The rows are ``first .. first + count`` (default: all) of the case's full seeded
+    sample matrix, so a case's samples do not depend on how it is chunked.  The chunk
+    with ``first = 0`` also carries the one-at-a-time effects.
+    """
     import time
 
     scen = Scenario(**scenario)
@@ -194,40 +208,106 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
         raise RuntimeError(f"nominal relay solution not converged: {sol.reason}")
     c = nominal_vector(problem, sol)
     steps = options.steps_per_phase
-    d = sample(case["samples"], case["seed"], case["case_index"], disp)
+    first = case.get("first", 0)
+    d = sample(case["samples"], case["seed"], case["case_index"], disp)[first:first + case.get("count", case["samples"])]
     start = time.perf_counter()
     gamma, speed = evaluate(d, c, steps)
     wall = time.perf_counter() - start
-    # one-at-a-time: +-1 sigma of each entry alone; its effect is the RMS of the two deviations from
-    # the nominal (the half difference would hide even effects: the cut sits at an extreme of the
-    # swing, so the cut-time effect is quadratic); a source's effect is the RSS over its entries
-    sig = disp.sigma_vector()
-    oat = np.vstack([np.zeros(N_PERTURBATION), np.diag(sig), -np.diag(sig)])
-    g_oat, _ = evaluate(oat, c, steps)
-    dev2 = 0.5 * ((g_oat[1:1 + N_PERTURBATION] - g_oat[0]) ** 2 + (g_oat[1 + N_PERTURBATION:] - g_oat[0]) ** 2)
-    effects = {name: float(np.sqrt(np.sum(dev2[ix]))) for name, ix in SOURCES.items()}
-    ok = np.isfinite(gamma)
-    inside = ok & (gamma >= CORRIDOR_DEG[0]) & (gamma <= CORRIDOR_DEG[1])
-    counts, _ = np.histogram(gamma[ok], bins=HIST_EDGES_DEG)
-    return {
+    record = {
         "converged": True, "reason": "converged", "altitude_km": case["altitude_km"],
-        "length_m": case["length_m"], "samples": case["samples"],
+        "length_m": case["length_m"], "first": first, "count": len(gamma),
         "nominal_entry_angle_deg": sol.entry.flight_path_angle_deg,
         "nominal_entry_speed_km_s": sol.entry.speed / 1e3,
-        "chain_nominal_entry_angle_deg": float(g_oat[0]),
-        "reached": int(ok.sum()),
-        "entry_angle_mean_deg": float(np.mean(gamma[ok])), "entry_angle_std_deg": float(np.std(gamma[ok])),
-        "entry_angle_p01_deg": float(np.percentile(gamma[ok], 1)),
-        "entry_angle_p99_deg": float(np.percentile(gamma[ok], 99)),
-        "entry_speed_mean_km_s": float(np.mean(speed[ok]) / 1e3),
-        "entry_speed_std_m_s": float(np.std(speed[ok])),
-        "corridor_fraction": float(inside.sum() / gamma.size),
-        "linear_std_deg": float(np.sqrt(sum(v**2 for v in effects.values()))),
-        "effects_deg": effects, "histogram": counts.tolist(),
-        "samples_per_s": case["samples"] / wall, "mc_wall_time_s": wall,
+        "entry_angle_deg": gamma.tolist(), "entry_speed_m_s": speed.tolist(),
+        "samples_per_s": len(gamma) / wall, "mc_wall_time_s": wall,
         "solver_status": sol.solve.status, "iterations": sol.solve.iterations,
         "residual_norm": sol.solve.residual_norm,
     }
+    if first == 0:
+        # one-at-a-time: +-1 sigma of each entry alone; its effect is the RMS of the two deviations
+        # from the nominal (the half difference would hide even effects: the cut sits at an extreme
+        # of the swing, so the cut-time effect is quadratic); a source's effect is the RSS over its
+        # entries
+        sig = disp.sigma_vector()
+        oat = np.vstack([np.zeros(N_PERTURBATION), np.diag(sig), -np.diag(sig)])
+        g_oat, _ = evaluate(oat, c, steps)
+        dev2 = 0.5 * ((g_oat[1:1 + N_PERTURBATION] - g_oat[0]) ** 2 + (g_oat[1 + N_PERTURBATION:] - g_oat[0]) ** 2)
+        record["chain_nominal_entry_angle_deg"] = float(g_oat[0])
+        record["effects_deg"] = {name: float(np.sqrt(np.sum(dev2[ix]))) for name, ix in SOURCES.items()}
+    return record
+
+
+def case_statistics(chunks: list[dict]) -> dict:
+    """Statistics of one Monte Carlo case from its chunk records (all converged, first one first).
+
+    No-entry samples (perigee above the interface) count as outside the corridor and
+    are excluded from the angle and speed statistics; angles outside the histogram's
+    range are counted in its edge bins (``outside_histogram`` says how many).
+    """
+    head = chunks[0]
+    gamma = np.concatenate([np.asarray(c["entry_angle_deg"], dtype=float) for c in chunks])
+    speed = np.concatenate([np.asarray(c["entry_speed_m_s"], dtype=float) for c in chunks])
+    ok = np.isfinite(gamma)
+    inside = ok & (gamma >= CORRIDOR_DEG[0]) & (gamma <= CORRIDOR_DEG[1])
+    g = gamma[ok]
+    counts, _ = np.histogram(np.clip(g, HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1]), bins=HIST_EDGES_DEG)
+    effects = head["effects_deg"]
+    mc_wall = sum(c["mc_wall_time_s"] for c in chunks)
+    stats = {
+        "samples": int(gamma.size), "reached": int(ok.sum()), "no_entry": int((~ok).sum()),
+        "nominal_entry_angle_deg": head["nominal_entry_angle_deg"],
+        "nominal_entry_speed_km_s": head["nominal_entry_speed_km_s"],
+        "chain_nominal_entry_angle_deg": head["chain_nominal_entry_angle_deg"],
+        "corridor_fraction": float(inside.sum() / gamma.size),
+        "linear_std_deg": float(np.sqrt(sum(v**2 for v in effects.values()))),
+        "effects_deg": effects, "histogram": counts.tolist(),
+        "outside_histogram": int(((g < HIST_EDGES_DEG[0]) | (g > HIST_EDGES_DEG[-1])).sum()),
+        "samples_per_s": gamma.size / mc_wall, "mc_wall_time_s": mc_wall,
+    }
+    nan = float("nan")
+    stats.update({
+        "entry_angle_mean_deg": float(np.mean(g)) if g.size else nan,
+        "entry_angle_std_deg": float(np.std(g)) if g.size else nan,
+        "entry_angle_p01_deg": float(np.percentile(g, 1)) if g.size else nan,
+        "entry_angle_p99_deg": float(np.percentile(g, 99)) if g.size else nan,
+        "entry_speed_mean_km_s": float(np.mean(speed[ok]) / 1e3) if g.size else nan,
+        "entry_speed_std_m_s": float(np.std(speed[ok])) if g.size else nan,
+    })
+    return stats
+
+
+_STAT_KEYS = ("samples", "reached", "no_entry", "nominal_entry_angle_deg", "entry_angle_mean_deg",
+              "entry_angle_std_deg", "entry_angle_p01_deg", "entry_angle_p99_deg", "linear_std_deg",
+              "corridor_fraction", "outside_histogram", "nominal_entry_speed_km_s", "entry_speed_mean_km_s",
+              "entry_speed_std_m_s", "samples_per_s")
+
+
+def _histogram_figure(cases, stats, n):
+    """Histograms of the converged cases; no-entry samples and failed cases marked and counted."""
+    centres = 0.5 * (HIST_EDGES_DEG[1:] + HIST_EDGES_DEG[:-1])
+    fig, ax = figure(width=7)
+    for case, st in zip(cases, stats):
+        if "histogram" not in st:
+            continue
+        line = ax.step(centres, st["histogram"], where="mid",
+                       label=f"{case['altitude_km']:.0f} km" + (f", {st['no_entry']} no entry" if st["no_entry"] else ""))[0]
+        if st["no_entry"]:  # no angle: drawn beyond the shallow edge, height = count
+            ax.plot([HIST_EDGES_DEG[-1]], [st["no_entry"]], marker=">", color=line.get_color(), clip_on=False)
+    failed = [(case, st) for case, st in zip(cases, stats) if "histogram" not in st]
+    if failed:
+        ax.plot([c["nominal_entry_angle_deg"] for c, _ in failed], [0] * len(failed), clip_on=False,
+                label="case failed: " + ", ".join(f"{c['altitude_km']:.0f} km" for c, _ in failed),
+                **FAILED_STYLE)
+    for edge in CORRIDOR_DEG:
+        ax.axvline(edge, color="k", ls="--", lw=1)
+    outside = sum(st.get("outside_histogram", 0) for st in stats)
+    note = f"; {outside} samples beyond {HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg in the edge bins" \
+        if outside else ""
+    ax.set(xlabel="entry angle at the interface, deg", ylabel=f"samples per {np.diff(HIST_EDGES_DEG)[0]:.3f} deg",
+           title=f"Entry-angle dispersion, {n} samples per case (corridor dashed){note}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
 
 
 @study("dispersion", "Entry-angle dispersion: nominal relay program open loop on a perturbed system",
@@ -238,45 +318,46 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
     cases = [{"altitude_km": float(r.altitude_km), "length_m": float(r.length_m), "samples": n,
               "seed": SEED, "case_index": i, "sigmas": list(astuple(disp))}
              for i, r in enumerate(TABLE1.itertuples())]
-    records = ctx.map(_dispersion_case, cases, desc="dispersion")
-    rows, sens = [], []
-    for case, rec in zip(cases, records):
+    chunked = [chunk_cases(c) for c in cases]
+    records = ctx.map(_dispersion_case, [ch for group in chunked for ch in group], desc="dispersion")
+    rows, sens, stats, manifest_cases, at = [], [], [], [], 0
+    for case, group, row in zip(cases, chunked, TABLE1.itertuples()):
+        chunks, at = records[at:at + len(group)], at + len(group)
+        manifest_cases += [{**{k: v for k, v in r.items() if k not in ("entry_angle_deg", "entry_speed_m_s")},
+                            "altitude_km": case["altitude_km"], "first": ch["first"]}
+                           for ch, r in zip(group, chunks)]
         base = {"altitude_km": case["altitude_km"], "L_m": case["length_m"]}
-        if not rec.get("converged"):
-            rows.append({**base, "converged": False, "reason": rec.get("reason", "failed")})
+        bad = [r for r in chunks if not r.get("converged")]
+        if bad:
+            rows.append({**base, "converged": False, "reason": bad[0].get("reason", "failed")})
+            stats.append({"nominal_entry_angle_deg": float(row.entry_angle_deg)})  # Table 1, for the marker
             continue
-        keys = ("samples", "reached", "nominal_entry_angle_deg", "entry_angle_mean_deg", "entry_angle_std_deg",
-                "entry_angle_p01_deg", "entry_angle_p99_deg", "linear_std_deg", "corridor_fraction",
-                "nominal_entry_speed_km_s", "entry_speed_mean_km_s", "entry_speed_std_m_s", "samples_per_s")
-        rows.append({**base, **{k: rec[k] for k in keys}, "converged": True, "reason": rec["reason"]})
-        sens.append({**base, **rec["effects_deg"]})
-    stats = pd.DataFrame(rows)
+        st = case_statistics(chunks)
+        stats.append(st)
+        rows.append({**base, **{k: st[k] for k in _STAT_KEYS}, "converged": True, "reason": "converged"})
+        sens.append({**base, **st["effects_deg"]})
+    stats_table = pd.DataFrame(rows)
     sensitivity = pd.DataFrame(sens)
-    centres = 0.5 * (HIST_EDGES_DEG[1:] + HIST_EDGES_DEG[:-1])
-    fig, ax = figure(width=7)
-    for case, rec in zip(cases, records):
-        if rec.get("converged"):
-            ax.step(centres, rec["histogram"], where="mid", label=f"{case['altitude_km']:.0f} km")
-    for edge in CORRIDOR_DEG:
-        ax.axvline(edge, color="k", ls="--", lw=1)
-    ax.set(xlabel="entry angle at the interface, deg", ylabel=f"samples per {np.diff(HIST_EDGES_DEG)[0]:.3f} deg",
-           title=f"Entry-angle dispersion, {n} samples per case (corridor dashed)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    failed = int((~stats.converged.astype(bool)).sum())
+    fig = _histogram_figure([{**c, **s} for c, s in zip(cases, stats)], stats, n)
+    failed = int((~stats_table.converged.astype(bool)).sum())
+    no_entry = int(stats_table.get("no_entry", pd.Series(dtype=float)).fillna(0).sum())
+    outside = int(stats_table.get("outside_histogram", pd.Series(dtype=float)).fillna(0).sum())
     lines = [f"{n} samples per Table 1 case, seed {SEED}; 1-sigma: " +
              ", ".join(f"{f.name} {getattr(disp, f.name)}" for f in fields(disp)) + ".",
-             f"Cases not converged (nominal relay BVP): {failed}."]
+             f"Cases not converged (nominal relay BVP): {failed} (red crosses in the histogram at their "
+             f"Table 1 entry angle). Samples without entry (perigee above the interface): {no_entry} "
+             "(outside the corridor; triangles beyond the shallow edge). Samples beyond the histogram's "
+             f"{HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg: {outside} (counted in the edge bins)."]
     if len(sensitivity):
         cols = list(SOURCES)
         dominant = sensitivity[cols].mean().idxmax()
+        ok = stats_table[stats_table.converged.astype(bool)]
         lines += [f"Corridor ({CORRIDOR_DEG[0]} to {CORRIDOR_DEG[1]} deg) fraction per case: " +
-                  ", ".join(f"{a:.0f} km {f:.3f}" for a, f in zip(stats.altitude_km[stats.converged == True],  # noqa: E712
-                                                                 stats.corridor_fraction.dropna())) + ".",
+                  ", ".join(f"{a:.0f} km {f:.3f}" for a, f in zip(ok.altitude_km, ok.corridor_fraction)) + ".",
                   f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
                   f"({sensitivity[dominant].mean():.3f} deg).",
                   "Realisation: switch on the length counter (r_n + error), lock at the nominal clock time, "
                   "cut at the nominal time + error; tension noise piecewise constant on "
                   f"{NOISE_SEGMENTS} segments per phase."]
-    return StudyOutput(tables={"dispersion_stats": stats, "dispersion_sensitivity": sensitivity},
-                       figures={"dispersion_histogram": fig}, cases=records, summary="\n".join(lines))
+    return StudyOutput(tables={"dispersion_stats": stats_table, "dispersion_sensitivity": sensitivity},
+                       figures={"dispersion_histogram": fig}, cases=manifest_cases, summary="\n".join(lines))
