@@ -1,4 +1,5 @@
-"""Case engine: kill-and-resume, executor independence, failures as data; dispersion reproducibility.
+"""Case engine: kill-and-resume, executor independence (jobs, Dask), failures as data,
+progress; dispersion reproducibility.
 
 The subprocess tests run the real CLI (``python -m studies run ...``).  Tables are
 compared exactly, except the wall-time columns (timings are not results).
@@ -18,8 +19,10 @@ import pandas as pd
 import pytest
 
 from models.scenario import Scenario
-from studies.dispersion import Dispersions, _dispersion_case, sample
+from studies import circular, dispersion
+from studies.dispersion import Dispersions, _dispersion_case, case_statistics, chunk_cases, sample
 from studies.engine import CaseEngine, CaseStore
+from studies.registry import StudyContext
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = ("wall_time_s", "samples_per_s", "mc_wall_time_s")
@@ -96,13 +99,18 @@ def _case(seed=7, n=300):
             "sigmas": list(astuple(Dispersions()))}
 
 
+def _stats(case):
+    return case_statistics([_dispersion_case(Scenario().to_dict(), c) for c in chunk_cases(case, 120)])
+
+
 def test_seeded_dispersion_is_reproducible_bit_for_bit():
     scen = Scenario().to_dict()
-    first, again = _dispersion_case(scen, _case()), _dispersion_case(scen, _case())
-    other = _dispersion_case(scen, _case(seed=8))
+    first, again = _stats(_case()), _stats(_case())
+    other = _stats(_case(seed=8))
+    whole = case_statistics([_dispersion_case(scen, _case())])  # one chunk: same samples, same numbers
     drop = {"samples_per_s", "mc_wall_time_s", "case_wall_time_s"}
     strip = lambda r: {k: v for k, v in r.items() if k not in drop}  # noqa: E731
-    assert strip(first) == strip(again)
+    assert strip(first) == strip(again) == strip(whole)
     assert first["entry_angle_mean_deg"] != other["entry_angle_mean_deg"]  # the seed matters
     assert np.array_equal(sample(50, 7, 3, Dispersions()), sample(50, 7, 3, Dispersions()))
     # the unperturbed open-loop chain flies the relay solution: same entry angle (RK4 steps identical)
@@ -112,7 +120,7 @@ def test_seeded_dispersion_is_reproducible_bit_for_bit():
 
 def test_zero_sigma_dispersion_collapses_to_the_nominal():
     case = {**_case(n=50), "sigmas": [0.0] * len(astuple(Dispersions()))}
-    rec = _dispersion_case(Scenario().to_dict(), case)
+    rec = case_statistics([_dispersion_case(Scenario().to_dict(), case)])
     assert rec["entry_angle_std_deg"] < 1e-9
     assert rec["corridor_fraction"] == (1.0 if -1.8 <= rec["nominal_entry_angle_deg"] <= -1.3 else 0.0)
     assert all(v < 1e-9 for v in rec["effects_deg"].values())
@@ -137,3 +145,67 @@ def test_a_raising_case_is_recorded_failed_and_the_sweep_continues(tmp_path, job
         "boom", _sometimes_raises, Scenario(), cases)
     assert [r["reason"] if not r["converged"] else r["value"] for r in again] == \
         [0, 1, records[2]["reason"], 9, 16]
+
+
+def test_histogram_keeps_outliers_and_marks_failures():
+    # a sample far outside the histogram's range lands in an edge bin (counted), a no-entry
+    # sample (NaN) is counted apart; a failed case is a marker with a legend entry
+    head = _dispersion_case(Scenario().to_dict(), _case(n=20))
+    head["entry_angle_deg"] = [-5.0, float("nan")] + head["entry_angle_deg"][2:]
+    st = case_statistics([head])
+    assert sum(st["histogram"]) == 19 and st["histogram"][0] >= 1
+    assert st["outside_histogram"] == 1 and st["no_entry"] == 1 and st["reached"] == 19
+    cases = [{"altitude_km": 400.0, **st}, {"altitude_km": 300.0, "nominal_entry_angle_deg": -1.518}]
+    fig = dispersion._histogram_figure(cases, [st, {"nominal_entry_angle_deg": -1.518}], 20)
+    ax = fig.axes[0]
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert "400 km, 1 no entry" in labels and "case failed: 300 km" in labels, labels
+    assert "1 samples beyond" in ax.get_title()
+
+
+def test_one_progress_bar_per_study(capsys):
+    class Bars(CaseEngine):
+        opened = 0
+
+        def _progress(self, *args):
+            bar = super()._progress(*args)
+            if bar is not getattr(self, "_last", None):
+                Bars.opened, self._last = Bars.opened + 1, bar
+            return bar
+
+    engine = Bars(None, quiet=False)
+    for _ in range(3):  # three maps of one study: one bar, its total extended
+        engine.map("one", _sometimes_raises, Scenario(), [{"x": 1}, {"x": 2}])
+    assert Bars.opened == 1 and engine._bar.total == 6 and engine._bar.failures == 3
+    engine.map("two", _sometimes_raises, Scenario(), [{"x": 1}])
+    engine.close()
+    assert Bars.opened == 2
+    assert capsys.readouterr().err.count("\r") == 0  # not a terminal: tqdm switched itself off
+
+
+def _strip(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame.drop(columns=[c for c in frame.columns if c.endswith(TIMING)]).reset_index(drop=True)
+
+
+def _study_tables(engine) -> dict:
+    tables = {}
+    for name, run in (("circular_sweep", circular.circular_sweep), ("dispersion", dispersion.dispersion)):
+        out = run(StudyContext(Scenario(), True, engine, name))
+        tables.update({f"{name}/{t}": _strip(frame) for t, frame in out.tables.items()})
+    return tables
+
+
+def test_dask_local_cluster_gives_the_local_tables():
+    distributed = pytest.importorskip("distributed")
+    with CaseEngine(None, jobs=2, quiet=True) as local:
+        reference = _study_tables(local)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        executor = client.get_executor(pure=False)
+        tables = _study_tables(CaseEngine(None, quiet=True, executor=executor))
+        n_workers = len(client.scheduler_info()["workers"])
+    assert n_workers == 2
+    assert tables.keys() == reference.keys()
+    for name, frame in tables.items():
+        pd.testing.assert_frame_equal(frame, reference[name], check_exact=True, obj=name)
