@@ -348,11 +348,6 @@ class ShootingResult:
     def problem(self) -> OptimalControlProblem:
         return self.data.problem
 
-    def control_at(self, t) -> np.ndarray:
-        """Piecewise-constant control at times t (s), shape (len(t), nu)."""
-        idx = np.clip(np.searchsorted(self.t, np.atleast_1d(t), side="right") - 1, 0, len(self.u) - 1)
-        return self.u[idx]
-
     def as_guess(self) -> Guess:
         """This solution as a :class:`Guess` for another grid or problem."""
         return Guess(self.t, self.x, self.u)
@@ -364,20 +359,6 @@ class ShootingResult:
                 "iterations": self.iterations, "wall_time_s": self.wall_time_s,
                 "constraint_violation": self.constraint_violation, "warm_start": self.warm,
                 "intervals": self.options.intervals, "objective": self.objective, "tf_s": self.tf}
-
-    def to_frame(self, state_names=None, control_names=None):
-        """Node table (pandas): t, states, costates, control of the interval starting there."""
-        import pandas as pd
-
-        nx, nu = self.x.shape[1], self.u.shape[1]
-        sn = list(state_names or [f"x{i}" for i in range(nx)])
-        cn = list(control_names or [f"u{i}" for i in range(nu)])
-        cols = {"t": self.t}
-        cols.update({n: self.x[:, i] for i, n in enumerate(sn)})
-        cols.update({f"lambda_{n}": self.costates[:, i] for i, n in enumerate(sn)})
-        u_nodes = np.vstack([self.u, self.u[-1:]])
-        cols.update({n: u_nodes[:, i] for i, n in enumerate(cn)})
-        return pd.DataFrame(cols)
 
 
 @lru_cache(maxsize=None)

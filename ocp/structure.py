@@ -35,8 +35,6 @@ import numpy as np
 
 from ocp.shooting import ShootingResult
 
-KINDS = ("lower", "upper", "interior")
-
 
 @dataclass(frozen=True)
 class Arc:
@@ -51,10 +49,6 @@ class Arc:
     start_s: float
     end_s: float
     state_bounds: tuple = ()
-
-    @property
-    def duration_s(self) -> float:
-        return self.end_s - self.start_s
 
     def label(self, state_names=None) -> str:
         if not self.state_bounds:
