@@ -18,8 +18,10 @@ relay law (6): the problem goes to the generic transcription of
 (the paper's Hamiltonian (5) is linear in T with coefficient ``-M2 psi_Vr``).
 
 After the deployment the tether is locked and swings back to the vertical, where
-it is cut; the released capsule is propagated to the entry interface exactly as
-for the relay law (same swing integrator, same entry model).
+it is cut; the released capsule is propagated to the entry interface as for the
+relay law (the same RK4 with the relay's default ``RelayOptions().steps_per_phase``
+steps, the same entry model and the same guard when the release state does not
+reach the interface).
 
 Bounds that are not physics, each inactive at the optimum unless the result says
 so: r >= r0 / 10 (keeps 1/r finite when reel-in is allowed), r below the
@@ -39,14 +41,13 @@ from models import entry, tether
 from models.tether import NU, R, THETA, V_R, V_THETA
 from ocp import relay
 from ocp.integrators import rk4
-from ocp.relay import RelaySolution, solve_relay
+from ocp.relay import RelayOptions, RelaySolution, solve_relay
 from ocp.roots import RootResult, RootSolver
 from ocp.shooting import (Guess, OptimalControlProblem, ProblemData, ShootingOptions,
                           ShootingResult, multiple_shooting)
 from ocp.structure import Structure, analyse
 
 GUESSES = ("relay", "naive")
-SWING_STEPS = 150
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation",
                "Search_Direction_Becomes_Too_Small")
 
@@ -147,10 +148,10 @@ def naive_guess(problem, length_m: float, tmax_N: float, samples: int = 21) -> G
 
 
 @lru_cache(maxsize=None)
-def _swing_solver() -> tuple[RootSolver, ca.Function]:
-    """theta(ts) = 0 on the locked swing; unknown z = ts * w, parameters (x_B, p, w)."""
+def _swing_solver(steps: int) -> tuple[RootSolver, ca.Function]:
+    """theta(ts) = 0 on the locked swing in ``steps`` RK4 steps; unknown z = ts * w, parameters (x_B, p, w)."""
     z, q = ca.SX.sym("z", 1), ca.SX.sym("q", 10)
-    swing = rk4(tether.locked_dynamics(), SWING_STEPS)
+    swing = rk4(tether.locked_dynamics(), steps)
     x3, traj = swing(q[:5], 0, q[5:9], z[0] / q[9])
     residual = ca.Function("swing_residual", [z, q], [x3[THETA]], ["z", "q"], ["res"])
     chain = ca.Function("swing_chain", [z, q], [x3, traj], ["z", "q"], ["x3", "X"])
@@ -174,8 +175,10 @@ class Release:
 
 
 def release_after_swing(problem, x_end: np.ndarray, length_m: float) -> Release:
-    """Swing back to the vertical (same model and steps as :mod:`ocp.relay`), cut, entry."""
-    solver, chain = _swing_solver()
+    """Swing back to the vertical, cut, entry: the relay's swing (inextensible tether, RK4 in
+    ``RelayOptions().steps_per_phase`` steps, cut at the first return to the vertical)
+    from the end state ``x_end`` of a deployment.  Never raises on non-convergence."""
+    solver, chain = _swing_solver(RelayOptions().steps_per_phase)
     w = problem.mean_motion
     q = np.concatenate([x_end, problem.params, [w]])
     res = solver.solve([relay.cold_guess(problem, length_m)[3]], q)
@@ -190,7 +193,10 @@ def release_after_swing(problem, x_end: np.ndarray, length_m: float) -> Release:
     s = problem.scenario
     radius, speed, gamma = (float(v) for v in tether.capsule_inertial_state(ca.DM(x3), problem.params,
                                                                             s.capsule_fraction))
-    cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
+    if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
+        cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
+    else:  # as ocp.relay: entry_conditions refuses a release at/below the interface or NaN
+        cond = entry.EntryConditions.missing()
     if ok and not cond.reaches:
         reason = "converged, but the released capsule's perigee is above the interface"
     return Release(float(res.z[0] / w), x3, float(s.capsule_fraction * x3[R] * abs(x3[V_THETA])),

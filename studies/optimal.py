@@ -102,7 +102,8 @@ def _table(records: list[dict], columns) -> pd.DataFrame:
 
 
 def _plain_verdict(records: list[dict]) -> str:
-    """The sentences the issue asks for: is the optimum bang-bang with one switch, and the gain."""
+    """One line per case: theta_K beside the relay, the arc structure, and whether it is
+    bang-bang with one switch (decided from the record, not assumed)."""
     lines = []
     for r in records:
         if "theta_K_deg_optimal" not in r:
@@ -113,12 +114,50 @@ def _plain_verdict(records: list[dict]) -> str:
                f"structure {r['sequence']} ({r['switch_count']} switches)")
         if not r["converged"]:
             tag += f"; NOT converged: {r['reason']}"
-        elif r["bang_bang_one_switch"]:
-            tag += "; bang-bang with one switch"
-        else:
-            tag += "; not bang-bang with one switch"
+        tag += "; bang-bang with one switch" if r["bang_bang_one_switch"] else "; not bang-bang with one switch"
         lines.append(f"- {tag}.")
     return "\n".join(lines)
+
+
+def _reading(records: list[dict], theta_tol_deg: float = 1e-2) -> str:
+    """What the cases show about the relay law as the optimum, from the records only.
+
+    ``theta_tol_deg`` is the agreement taken as "the same theta_K as the relay law"
+    (the discretisation error of theta_K at N = 100 is about 4e-3 deg).
+    """
+    done = [r for r in records if "theta_K_deg_optimal" in r]
+    if not done:
+        return "Reading: no case produced an optimum."
+    out = []
+    at_t2 = [r for r in done if abs(r["tmax_over_T2"] - 1.0) < 1e-6]
+    for r in at_t2:
+        same = abs(r["theta_K_deg_optimal"] - r["theta_K_deg_relay"]) <= theta_tol_deg
+        out.append(
+            f"At Tmax = T2 Ipopt {'converged' if r['converged'] else 'did not converge'} "
+            f"({r['ipopt_status']}, constraint violation {r['constraint_violation']:.1e}); the point it "
+            f"returns is {'' if r['bang_bang_one_switch'] else 'not '}bang-bang with one switch, its switching "
+            f"function {'has' if r['sign_agrees'] else 'does not have'} the sign the minimum principle asks, "
+            f"and theta_K is {'' if same else 'not '}the relay law's to {theta_tol_deg:g} deg "
+            f"(difference {r['theta_K_deg_optimal'] - r['theta_K_deg_relay']:+.2e} deg).")
+    above = [r for r in done if r["tmax_over_T2"] > 1.0 + 1e-6 and r["converged"]]
+    if above:
+        relay_like = [r for r in above if r["bang_bang_one_switch"]]
+        better = [r for r in above if r["gain_deg"] > theta_tol_deg]
+        bounded = [r for r in above if any("V_r" in a["state_bounds"] for a in r.get("arcs", []))]
+        out.append(
+            f"Above T2 ({len(above)} converged cases): {len(relay_like)} bang-bang with one switch, "
+            f"{len(better)} beat the relay law by more than {theta_tol_deg:g} deg "
+            f"(gains {_fmt_list([r['gain_deg'] for r in above], 3)} deg), "
+            f"{len(bounded)} with a V_r = 0 boundary arc; sequences: "
+            + "; ".join(sorted({r["sequence"] for r in above})) + ".")
+        k, n = len(relay_like), len(above)
+        out.append("So above T2 the optimum is " + ("not the relay law in any converged case." if k == 0 else
+                   "the relay law in every converged case." if k == n else
+                   f"the relay law in {k} of {n} converged cases."))
+    failed = [r for r in done if r["tmax_over_T2"] > 1.0 + 1e-6 and not r["converged"]]
+    if failed:
+        out.append(f"{len(failed)} case(s) above T2 did not converge (see reason).")
+    return "Reading: " + " ".join(out)
 
 
 @study("relay_vs_optimal", "Relay law (6) vs the free optimal tension program, by Tmax",
@@ -163,13 +202,13 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
         ax.set_ylabel(lab)
     axes[3].set_xlabel("t, s")
     axes[0].legend(fontsize=7)
-    axes[3].set_title("switching function -M2 psi_Vr (T = T1 where > 0, Tmax where < 0); "
-                      "at Tmax = T2 it is the relay law's", fontsize=8)
+    axes[3].set_title("switching function -M2 psi_Vr (T = T1 where > 0, Tmax where < 0)", fontsize=8)
     gain_fig, ax = figure(1, 1)
     x = [r.get("tmax_N", np.nan) for r in main]
     y = [r.get("gain_deg", np.nan) for r in main]
-    ax.plot(x, y, "o-")
-    mark_failed(ax, x, y, [bool(r.get("converged")) for r in main])
+    good = [bool(r.get("converged")) for r in main]
+    ax.plot([v for v, g in zip(x, good) if g], [v for v, g in zip(y, good) if g], "o-", label="converged")
+    mark_failed(ax, x, y, good)
     ax.set_xlabel("Tmax, N")
     ax.set_ylabel("|theta_K| gain over the relay law, deg")
     ax.legend(fontsize=7) if ax.get_legend_handles_labels()[0] else None
@@ -177,12 +216,7 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
                f"(N = {intervals}, h ~ {main[0].get('deployment_time_s_optimal', 0) / intervals:.0f} s) at "
                f"{ALTITUDE_KM:.0f} km, L = {LENGTH_M:.0f} m, from the relay solution and from a naive "
                "constant-tension guess.\n\n" + _plain_verdict(main) + "\n\n"
-               "Reading: at Tmax = T2 the relay control is (to grid accuracy) the only feasible control, so "
-               "the NLP has no interior; Ipopt then reports infeasibility at a constraint violation of the "
-               "order of the discretisation error, and the point it returns is the relay law (bang-bang, "
-               "one switch, switching function of the right sign). Above T2 the optimum is not the relay "
-               "law: a short early pulse at Tmax, the long T1 arc, braking at Tmax, and the tether "
-               "stopped (V_r = 0 boundary arc at the held tension) before the swing reaches its extreme. "
+               + _reading(main) + "\n\n"
                "Switch counts and sequences leave out an initial hold (initial_hold_s): on a circular "
                "orbit the start is an equilibrium under the holding tension and the problem is "
                "time-invariant, so a hold there changes nothing and the optimum is not unique in it. "
@@ -210,8 +244,10 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     for r in records:
         if "curves" in r:
             c = r["curves"]
-            axes[0].step(c["t"][:-1], c["T"], where="post", label=f"N = {r['intervals']}")
-            axes[1].plot(c["t"], c["sigma"], label=f"N = {r['intervals']}")
+            style = "-" if r["converged"] else ":"
+            label = f"N = {r['intervals']}" + ("" if r["converged"] else " (not converged)")
+            axes[0].step(c["t"][:-1], c["T"], style, where="post", label=label)
+            axes[1].plot(c["t"], c["sigma"], style, label=label)
     axes[0].set_ylabel("T, N")
     axes[1].set_ylabel("sigma / max|sigma|")
     axes[1].set_xlabel("t, s")

@@ -19,7 +19,7 @@ from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
 from models.tether import R, THETA, V_R, V_THETA
 from ocp.relay import solve_relay
-from ocp.tether_ocp import TetherOCPOptions, solve_optimal
+from ocp.tether_ocp import TetherOCPOptions, release_after_swing, solve_optimal
 
 L = 31200.0
 N = 100
@@ -113,6 +113,14 @@ def test_tmax_below_T2_is_diagnosed():
     assert "below the relay law's T2" in opt.reason
 
 
+def test_release_without_a_usable_end_state_does_not_raise():
+    """A NaN end state (a diverged NLP) gives a failed release with no entry, as ocp.relay does."""
+    problem, _ = setting()
+    rel = release_after_swing(problem, np.full(5, np.nan), L)
+    assert not rel.converged and "did not converge" in rel.reason
+    assert not rel.entry.reaches and np.isnan(rel.entry.flight_path_angle)
+
+
 def test_bad_input_is_refused_before_work():
     problem, _ = setting()
     with pytest.raises(ValueError, match="tmax_N"):
@@ -148,4 +156,15 @@ def test_studies_smoke_quick():
         out = get_study(name).run(StudyContext(Scenario(), True, engine, name))
         assert out.tables and out.figures and out.cases
         assert all("converged" in c for c in out.cases)
-        assert "bang-bang" in out.summary or name == "mesh_convergence"
+        if name == "relay_vs_optimal":
+            relay_start = {round(c["tmax_over_T2"], 2): c for c in out.cases if c["guess"] == "relay"}
+            at_t2, above = relay_start[1.0], relay_start[1.33]
+            # at Tmax = T2 the returned point is the relay law: bang-bang, one switch
+            assert at_t2["bang_bang_one_switch"] and at_t2["switch_count"] == 1
+            assert abs(at_t2["gain_deg"]) < THETA_TOL_DEG
+            # above T2 the free optimum is not the relay law and beats it
+            assert above["converged"], above["reason"]
+            assert not above["bang_bang_one_switch"] and above["gain_deg"] > THETA_TOL_DEG
+            # the summary is computed from these records
+            assert f"gain {above['gain_deg']:.3f} deg" in out.summary
+            assert "not the relay law in any converged case" in out.summary
