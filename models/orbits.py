@@ -93,7 +93,3 @@ def radial_speed(nu, e, p, mu):
     """Radial speed dR/dt = sqrt(mu/p) e sin nu, m/s."""
     return ca.sqrt(mu / p) * e * ca.sin(nu)
 
-
-def circular_rate(radius_m, mu):
-    """Mean motion of a circular orbit sqrt(mu / R^3), rad/s."""
-    return ca.sqrt(mu / radius_m**3)

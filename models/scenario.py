@@ -62,7 +62,7 @@ class Scenario:
     interface_altitude_km: float = _key(
         120.0, 0.0, 1000.0,
         "Conventional entry interface for capsules; with it the capsule's two-body "
-        "entry speeds match Table 1 to about 1 m/s.",
+        "entry speeds match every Table 1 row within 2.3 m/s (study `table1`).",
     )
     earth_radius_km: float = _key(
         6378.137, 1000.0, 10000.0,

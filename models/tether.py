@@ -114,11 +114,6 @@ def jacobi_integral() -> ca.Function:
     return ca.Function("tether_jacobi", [x, p], [c], ["x", "p"], ["C"])
 
 
-def capsule_offset(x):
-    """Capsule relative to the base in the orbital frame, (x_radial, y_transversal), m."""
-    return -x[R] * ca.cos(x[THETA]), -x[R] * ca.sin(x[THETA])
-
-
 def capsule_inertial_state(x, p, capsule_fraction):
     """Capsule's geocentric radius, speed and flight-path angle at state x.
 

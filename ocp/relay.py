@@ -127,7 +127,11 @@ class RelaySolution:
 
     ``converged`` is True only if the root solve succeeded and the answer is
     physical (positive durations and T2, the tether paying out throughout, the cut
-    at the first return to the vertical); otherwise ``reason`` says why not.
+    at the first return to the vertical, L inside the orbit's range); otherwise
+    ``reason`` says why not.  ``delta_v_m_s`` is the paper's pendulum speed at the
+    cut: the capsule's speed relative to the point of the tether line co-rotating
+    with the orbit, ``s r |V_theta|`` (s = M_s / (M_s + m_A)); the release speed
+    itself is ``release_speed_m_s``.
     """
 
     length_m: float
@@ -219,12 +223,15 @@ def cold_guess(problem, length_m: float) -> np.ndarray:
     return np.array([t2_guess, t1 * w, t2 * w, ts * w])
 
 
-def _validate(res: RootResult, traj, length, x3) -> tuple[bool, str]:
+def _validate(problem, res: RootResult, traj, length) -> tuple[bool, str]:
     """Physical checks on top of the solver's word."""
     if not res.success:
         return False, f"root solve did not converge ({res.method}: {res.status}, |res| = {res.residual_norm:.2e})"
     if np.any(res.z[:4] <= 0):
         return False, "a phase duration or T2 is not positive"
+    if not problem.scenario.r0_m < length < problem.max_length():
+        return False, (f"the tether length {length:.0f} m is outside (r0, {problem.max_length():.0f} m), "
+                       "the range this orbit allows")
     vr = np.concatenate([traj["X1"][V_R, 1:], traj["X2"][V_R, 1:-1]])
     if np.any(vr < 0):
         return False, "the tether would have to reel in (V_r < 0 during deployment)"
@@ -252,7 +259,7 @@ def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
     locked_t = np.asarray(problem.locked_tension()(
         traj["X3"], problem.params)).ravel()
     tension = np.concatenate([np.full(n + 1, problem.scenario.T1_N), np.full(n, z[0]), locked_t[1:]])
-    ok, reason = _validate(res, traj, length, x3)
+    ok, reason = _validate(problem, res, traj, length)
     p = problem.params
     s = problem.scenario
     radius, speed, gamma = (float(v) for v in model[2](x3.tolist(), p.tolist(), s.capsule_fraction))
@@ -298,14 +305,15 @@ def design_length(problem, *, target_deg: float | None = None, guess=None,
         problem.check_length(length_guess_m)
         base = solve_relay(problem, length_guess_m, options=options)
         guess = np.append(base.z, length_guess_m / LENGTH_SCALE)
-    res = _solver(options, True, _model(problem)).solve(_guess_z(guess, 5), q)
+    res = _solver(options, True, _model(problem)).solve(_guess_z(guess, 5, length_guess_m), q)
     return _solution(problem, options, True, res, q)
 
 
-def _guess_z(guess, n: int) -> np.ndarray:
+def _guess_z(guess, n: int, length_guess_m: float | None = None) -> np.ndarray:
+    """Scaled unknowns from a solution or a vector; a 4-vector gets L appended for design mode."""
     z = np.asarray(guess.z if isinstance(guess, RelaySolution) else guess, dtype=float)
     if n == 5 and z.size == 4:
-        length = guess.length_m if isinstance(guess, RelaySolution) else 31000.0
+        length = guess.length_m if isinstance(guess, RelaySolution) else length_guess_m
         z = np.append(z, length / LENGTH_SCALE)
     return z[:n]
 
@@ -344,7 +352,11 @@ def _calibration_solver(options: RelayOptions, with_theta: bool) -> RootSolver:
     base_mass, t2_target, r_n_target, theta_target = c[_NQ], c[_NQ + 1], c[_NQ + 2], c[_NQ + 3]
     m2 = 1 / (10 * y[0]) + 1 / base_mass if with_theta else q[3]
     t1_n, r0_s, taus = (y[1], y[2], y[3:6]) if with_theta else (y[0], y[1], y[2:5])
-    q_sym = ca.vertcat(q[0:3], m2, q[4:6], LENGTH_SCALE * r0_s, q[7:9], 0.1 * t1_n, q[10:])
+    entries = [q[i] for i in range(_NQ)]
+    entries[_Q["p"].start + 3] = m2  # M2
+    entries[_Q["x0"].start + R] = LENGTH_SCALE * r0_s  # r0
+    entries[_Q["T1"]] = 0.1 * t1_n
+    q_sym = ca.vertcat(*entries)
     z = ca.vertcat(t2_target, taus)
     (x1, x2, x3), _ = _phases(z, q_sym, options.steps_per_phase)
     w_ref, length = q[_Q["w_ref"]], q[_Q["L"]]

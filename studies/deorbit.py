@@ -70,6 +70,22 @@ def _part(records: list[dict], key: str) -> pd.DataFrame:
                          for r in records])
 
 
+def _row_calibration_verdict(per_row: pd.DataFrame) -> str:
+    """What the per-row (T1, r0) calibration shows, read off its table."""
+    ok = per_row[per_row.converged.astype(bool)]
+    bad = per_row[~per_row.converged.astype(bool)]
+    text = ("Per-row calibration ((T1, r0) solved for each row's r_n and T2 at the default capsule "
+            f"mass): physical for the rows at {ok.altitude_km.tolist()} km")
+    if len(bad):
+        text += "; not for " + "; ".join(f"{int(r.altitude_km)} km ({r.reason})" for r in bad.itertuples())
+    spread = {k: (ok[k].max() - ok[k].min()) / abs(ok[k].mean()) for k in ("T1_N", "r0_m")} if len(ok) else {}
+    one_set = len(bad) == 0 and all(v < 0.01 for v in spread.values())
+    text += (". One parameter set reproduces every row." if one_set else
+             ". No single parameter set reproduces every row (physical rows span T1 "
+             f"{ok.T1_N.min():.4f}-{ok.T1_N.max():.4f} N, r0 {ok.r0_m.min():.0f}-{ok.r0_m.max():.0f} m).")
+    return text
+
+
 @study("table1", "Table 1: relay solutions at the paper's lengths, design mode, per-row calibration",
        "Ishkov & Sheynikov 2009, Table 1")
 def table1(ctx: StudyContext) -> StudyOutput:
@@ -86,7 +102,7 @@ def table1(ctx: StudyContext) -> StudyOutput:
         "d_entry_angle_deg": at_l.entry_angle_deg - paper.entry_angle_deg,
         "entry_speed_paper_km_s": paper.entry_speed_km_s, "entry_speed_km_s": at_l.entry_speed_km_s,
         "d_entry_speed_m_s": 1e3 * (at_l.entry_speed_km_s - paper.entry_speed_km_s),
-        "converged": at_l.converged,
+        "entry_reached": at_l.entry_reached.fillna(False).astype(bool), "converged": at_l.converged,
     })
     target = ctx.scenario.entry_angle_target_deg
     designed = pd.DataFrame({
@@ -103,7 +119,6 @@ def table1(ctx: StudyContext) -> StudyOutput:
         "converged": cal.converged, "reason": cal.reason,
     })
     default = ctx.scenario
-    reproducible = per_row.altitude_km[per_row.converged].tolist()
     fig, (ax1, ax2) = figure(ncols=2, width=10)
     ax1.plot(paper.altitude_km, paper.length_m / 1e3, "ks--", label="paper, Table 1")
     ax1.plot(paper.altitude_km, design.length_m / 1e3, "o-", label=f"design mode, {target} deg")
@@ -128,11 +143,9 @@ def table1(ctx: StudyContext) -> StudyOutput:
         f"max |d entry speed| = {compare.d_entry_speed_m_s.abs().max():.1f} m/s, "
         f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N, max |d r_n| = {compare.d_r_n_m.abs().max():.0f} m.",
         f"Design mode ({target} deg): max |L_design - L_paper| = {designed.d_L_m.abs().max():.0f} m.",
-        f"Per-row calibration ((T1, r0) solved per row for the row's r_n and T2 at the default "
-        f"capsule mass): physical (T1 >= 0) for the rows at {reproducible} km only; the others need a "
-        "negative friction tension, i.e. no passive deployer of this capsule starting at rest "
-        "produces their (r_n, T2) pair. No single parameter set reproduces all rows: the paper's rows "
-        "evidently come from different first-stage settings (its k = 0.77-0.94 family).",
+        _row_calibration_verdict(per_row),
+        f"At the paper's lengths the capsule reaches the interface in {int(compare.entry_reached.sum())} "
+        f"of {len(compare)} rows.",
         f"Cases not converged: {n_bad}.",
     ])
     return StudyOutput(

@@ -18,6 +18,7 @@ from importlib import metadata
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -86,7 +87,7 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
             readme += [output.summary, ""]
         (tmp / "README.md").write_text("\n".join(readme))
         manifest = {**manifest, "files": files + ["README.md", "manifest.json"], "cases": output.cases}
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, default=_plain))
+        (tmp / "manifest.json").write_text(json.dumps(json_ready(manifest), indent=2, allow_nan=False))
         old = None
         if final.exists():
             old = out_dir / f".{study.name}.old"
@@ -101,11 +102,21 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
     return final
 
 
-def _plain(value):
+def json_ready(value):
+    """Plain JSON data: numpy scalars to floats, NaN and inf to None (strict JSON has neither)."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, (bool, str)) or value is None:
+        return value
     try:
-        return float(value)
+        number = float(value)
     except (TypeError, ValueError):
         return str(value)
+    if isinstance(value, int):
+        return value
+    return number if np.isfinite(number) else None
 
 
 def write_index(out_dir: Path) -> Path:
@@ -116,7 +127,7 @@ def write_index(out_dir: Path) -> Path:
         if not manifest_path.exists():
             continue
         manifest = json.loads(manifest_path.read_text())
-        failed = sum(1 for c in manifest.get("cases", []) if not c.get("converged", True))
+        failed = sum(1 for c in manifest.get("cases", []) if not c.get("converged", False))
         lines += [f"## {folder.name}: {manifest.get('title', '')}", "",
                   f"Reproduces: {manifest.get('reproduces', '')}. Cases: {len(manifest.get('cases', []))}"
                   f" ({failed} not converged). Wall time {manifest.get('wall_time_s', 0):.1f} s.", ""]

@@ -44,7 +44,7 @@ def test_relay_program_reproduced_by_independent_integrator(relay_400, problem_4
                               (relay_400.T2_N, relay_400.phase2_time_s)):
         x = solve_ivp(lambda t, y: np.asarray(f(y, tension, p)).ravel(), (0, duration), x,
                       method="DOP853", rtol=1e-11, atol=1e-10).y[:, -1]
-    # RK4 with 150 steps a phase against DOP853: agreement to centimetres and mm/s
+    # the default RK4 (60 steps a phase) against DOP853: agreement to centimetres and mm/s
     assert x[R] == pytest.approx(31200.0, abs=0.05)
     assert abs(x[V_R]) < 1e-3
     assert abs(x[V_THETA]) < 1e-7
