@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -19,7 +18,7 @@ from pathlib import Path
 from models.scenario import Scenario
 from studies import load_all
 from studies.engine import CaseEngine, CaseStore, code_version
-from studies.output import git_revision, versions, write_index, write_study
+from studies.output import git_revision, json_ready, versions, write_index, write_study
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
 
 
@@ -109,19 +108,9 @@ def _run_each(studies, scenario, engine, out, args) -> None:
         }
         folder = write_study(out, st, output, manifest)
         if not args.quiet:
-            failed = sum(1 for c in output.cases if not c.get("converged", True))
+            failed = sum(1 for c in output.cases if not c.get("converged", False))
             print(f"[{st.name}] {len(output.cases)} cases ({failed} not converged), "
                   f"{manifest['wall_time_s']:.1f} s -> {folder}", file=sys.stderr)
-
-
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command in ("run", "all"):
             return _run_studies(args.names if args.command == "run" else list(STUDIES), args)
         record = CASE_COMMANDS[args.case_name].run(args, _scenario(args))
-        print(json.dumps(_json_safe(record), indent=2, default=float))
+        print(json.dumps(json_ready(record), indent=2, allow_nan=False))
         if not record.get("converged"):
             print(f"not converged: {record.get('reason', 'see JSON')}", file=sys.stderr)
             return 1

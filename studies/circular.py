@@ -46,6 +46,7 @@ from models.deorbit import DeorbitProblem
 from models.entry import paper_entry, theta_max_fit_deg
 from models.scenario import Scenario
 from ocp.relay import solve_relay
+from studies.plotting import FAILED_STYLE, figure, mark_failed_at_floor
 from studies.registry import StudyContext, StudyOutput, study
 
 ALTITUDES_KM = tuple(float(h) for h in range(250, 551, 50))
@@ -75,7 +76,6 @@ PRINTED = {
 """The paper's printed coefficients (section 1.5, eqs. (7), (12), (13))."""
 CLAIMED = {"7": "max 0.5 % of theta_max", "12": "not stated", "13": "+0.04 / -0.06 N"}
 
-FAILED_STYLE = dict(marker="x", color="red", linestyle="none", markersize=8)
 NO_ENTRY_STYLE = dict(marker="o", markerfacecolor="none", color="black", linestyle="none")
 
 
@@ -343,15 +343,6 @@ def _paper_T(k, h_km=None):
 # --- plotting helpers ------------------------------------------------------------------
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _by_altitude(ax, frame, y, label_fmt="{:.0f} km", ok_mask=None, line_kw=None):
     """One line per altitude through the good points; failed points as red crosses
     on the lower edge (their values are meaningless)."""
@@ -359,21 +350,14 @@ def _by_altitude(ax, frame, y, label_fmt="{:.0f} km", ok_mask=None, line_kw=None
     for h, group in frame.groupby("altitude_km"):
         good = group[ok_mask.loc[group.index]]
         ax.plot(good["length_m"] / 1e3, good[y], marker=".", label=label_fmt.format(h), **(line_kw or {}))
-    _mark_failed(ax, frame.loc[~frame["converged"], "length_m"] / 1e3)
-
-
-def _mark_failed(ax, x):
-    if len(x):
-        bottom = ax.get_ylim()[0]
-        ax.plot(x, np.full(len(x), bottom), label="not converged", clip_on=False, **FAILED_STYLE)
+    mark_failed_at_floor(ax, frame.loc[~frame["converged"], "length_m"] / 1e3)
 
 
 # --- study: circular sweep -------------------------------------------------------------
 
 
 def _fig4(frame, scenario):
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = figure(width=7, height=4.5)
     reached = frame["converged"] & frame["entry_reached"]
     _by_altitude(ax, frame, "entry_angle_deg", ok_mask=reached)
     miss = frame[frame["converged"] & ~frame["entry_reached"]]
@@ -391,8 +375,7 @@ def _fig4(frame, scenario):
 def _altitude_figure(frame, columns, ylabel, title, fit=None):
     """One panel of ``columns`` (name -> (label format, line style)) against L per altitude,
     optionally with a reference curve ``fit(L)`` (label, function)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = figure(width=7, height=4.5)
     for column, (label_fmt, ls) in columns.items():
         ax.set_prop_cycle(None)
         _by_altitude(ax, frame, column, label_fmt=label_fmt, line_kw={"ls": ls})
@@ -405,8 +388,7 @@ def _altitude_figure(frame, columns, ylabel, title, fit=None):
 
 
 def _fig7(family, altitude_km):
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = figure(width=7, height=4.5)
     sub = family[family["altitude_km"] == altitude_km]
     styles = {"T1_N": "-", "r0_m": "--"}
     for (key, L), group in sub.groupby(["family", "length_m"]):
@@ -540,15 +522,14 @@ def fits(ctx: StudyContext) -> StudyOutput:
         fig_data[key] = (k12, T12, fit12, k13, fit13)
     coef_table, acc_table = pd.DataFrame(coef), pd.DataFrame(acc)
 
-    plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig, axes = figure(ncols=3, width=15, height=4.5)
     ok = sweep[sweep["converged"]]
     for h, group in ok.groupby("altitude_km"):
         axes[0].plot(group["length_m"] / 1e3, 100 * (theta_max_fit_deg(group["length_m"]) / group["theta_K_deg"] - 1),
                      marker=".", label=f"printed (7), {h:.0f} km")
     axes[0].plot(L7 / 1e3, -100 * fit7.residuals / th7, "k.", ms=3, label="refit")
     axes[0].axhspan(-0.5, 0.5, color="0.9", zorder=0, label="claimed 0.5 %")
-    _mark_failed(axes[0], sweep.loc[~sweep["converged"], "length_m"] / 1e3)
+    mark_failed_at_floor(axes[0], sweep.loc[~sweep["converged"], "length_m"] / 1e3)
     axes[0].set(xlabel="L, km", ylabel="fit - BVP, % of theta_max", title="(7): theta_max = a L + b")
     k = np.linspace(0.74, 0.96, 60)
     for key, (k12, T12, fit12, k13, fit13) in fig_data.items():
@@ -561,7 +542,6 @@ def fits(ctx: StudyContext) -> StudyOutput:
     axes[2].set(xlabel="k", ylabel="BVP - refit, N", title="(13) residuals, all altitudes")
     for ax in axes:
         ax.legend(fontsize=6)
-    fig.tight_layout()
 
     c7 = fit7.as_dict()
     a7 = acc_table.iloc[0]
@@ -684,8 +664,7 @@ def analytic_chain(ctx: StudyContext) -> StudyOutput:
     check_grid(ctx.scenario, alts, lens)
     sweep = sweep_frame(ctx, alts, lens)
     table = analytic_table(sweep, ctx.scenario)
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.5))
+    fig, axes = figure(ncols=2, width=13, height=4.5)
     styles = {"printed": ":", "release": "-", "release_bvp": "--"}
     for name, ls in styles.items():
         for i, (h, group) in enumerate(table.groupby("altitude_km")):
@@ -693,12 +672,11 @@ def analytic_chain(ctx: StudyContext) -> StudyOutput:
             axes[0].plot(group["length_m"] / 1e3, group[f"{name}_angle_err_deg"], ls, color=f"C{i}", label=lab)
             axes[1].plot(group["length_m"] / 1e3, group[f"{name}_speed_err_m_s"], ls, color=f"C{i}")
     for ax in axes:
-        _mark_failed(ax, table.loc[~table["converged"], "length_m"] / 1e3)
+        mark_failed_at_floor(ax, table.loc[~table["converged"], "length_m"] / 1e3)
     axes[0].set(xlabel="L, km", ylabel="formula - exact, deg",
                 title="entry angle error (dotted: printed; solid: release radius; dashed: + BVP theta_max)")
     axes[1].set(xlabel="L, km", ylabel="formula - exact, m/s", title="entry speed error")
     axes[0].legend(fontsize=5, ncol=3)
-    fig.tight_layout()
     usable, lines = verdict(table)
     good = [READINGS[n] for n, ok in usable.items() if ok]
     summary = [

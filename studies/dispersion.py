@@ -41,7 +41,7 @@ from models.tether import R, V_R
 from ocp.integrators import rk4
 from ocp.relay import RelayOptions, solve_relay
 from studies.deorbit import TABLE1
-from studies.plotting import figure
+from studies.plotting import FAILED_STYLE, figure
 from studies.registry import StudyContext, StudyOutput, study
 
 NOISE_SEGMENTS = 4
@@ -53,7 +53,6 @@ HIST_EDGES_DEG = np.linspace(-2.0, -1.0, 201)  # 0.005 deg bins; the 1-sigma spr
 _NEWTON_STEPS = 4  # RK4 steps of each switch-time correction (|dt| is seconds)
 CHUNK_SAMPLES = 500
 """Samples per engine case: a Table 1 case is split so that the cases balance over workers."""
-FAILED_STYLE = dict(marker="x", color="red", linestyle="none", markersize=8)
 
 
 @dataclass(frozen=True)

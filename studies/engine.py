@@ -34,10 +34,14 @@ from models.scenario import Scenario
 
 
 def code_version() -> str:
-    """Hash of the package's physics and method sources: a change invalidates stored cases."""
+    """Hash of the package's sources (physics, methods and the studies' case functions).
+
+    Any change to them invalidates the stored cases, so a record is never reused
+    for code that would compute it differently.
+    """
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
-    for folder in ("models", "ocp"):
+    for folder in ("models", "ocp", "studies"):
         for path in sorted((root / folder).glob("*.py")):
             digest.update(path.name.encode())
             digest.update(path.read_bytes())
