@@ -227,6 +227,17 @@ def _table(rows: list[dict], columns: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows).reindex(columns=columns)
 
 
+def perigee_limit_km(scenario: Scenario, eccentricity: float, radius_m: float) -> float:
+    """Semi-major-axis altitude (km) above which the perigee a (1 - e) lies above ``radius_m``."""
+    return (radius_m / (1 - eccentricity) - scenario.earth_radius) / 1e3
+
+
+def _converged_only(part: pd.DataFrame, column) -> pd.Series:
+    """The column (name or Series) where the row converged, NaN elsewhere (a gap in a line plot)."""
+    values = part[column] if isinstance(column, str) else column
+    return values.astype(float).where(part.converged.astype(bool))
+
+
 @study("elliptic_sma", "Entry angle vs semi-major-axis altitude on elliptic orbits (fig. 8)",
        "Ishkov & Sheynikov 2009, section 2, fig. 8")
 def elliptic_sma(ctx: StudyContext) -> StudyOutput:
@@ -241,11 +252,11 @@ def elliptic_sma(ctx: StudyContext) -> StudyOutput:
     table["orbit"] = np.where(table.nu0_deg.isna(), "circular, radius b", "elliptic")
     fig, ax = figure(width=7, height=4.5)
     for (e, nu0), part in table.groupby(["eccentricity", table.nu0_deg.fillna(-1)]):
-        style = "--" if nu0 < 0 else ("o-" if nu0 == SMA_ANOMALIES_DEG[0] else "s-")
+        style = "d--" if nu0 < 0 else ("o-" if nu0 == SMA_ANOMALIES_DEG[0] else "s-")
         label = f"e = {e}, " + ("circular r = b" if nu0 < 0 else f"nu0 = {nu0:.0f} deg")
-        ax.plot(part.sma_altitude_km, part.entry_angle_deg, style, ms=3, label=label)
-        valid = part[part.orbit_valid.astype(bool)]
-        mark_failed(ax, valid.sma_altitude_km, valid.entry_angle_deg, valid.converged)
+        ax.plot(part.sma_altitude_km, _converged_only(part, "entry_angle_deg"), style, ms=3, label=label)
+    valid = table[table.orbit_valid.astype(bool)]
+    mark_failed(ax, valid.sma_altitude_km, valid.entry_angle_deg, valid.converged)  # after the curves
     ax.set(xlabel="semi-major-axis altitude, km", ylabel="entry angle, deg",
            title=f"L = {SMA_LENGTH_M / 1e3:.0f} km (missing: orbit refused or no entry)")
     ax.grid(alpha=0.3)
@@ -261,11 +272,19 @@ def elliptic_sma(ctx: StudyContext) -> StudyOutput:
         lines.append(f"- e = {e}, {what}: entry at a-altitudes {part.sma_altitude_km.min():.0f}-"
                      f"{part.sma_altitude_km.max():.0f} km, angle {part.entry_angle_deg.min():.2f} to "
                      f"{part.entry_angle_deg.max():.2f} deg.")
-    lines.append("An elliptic orbit of these eccentricities keeps its perigee above the interface only "
-                 "from a-altitudes of about 1090 (e = 0.13), 2060 (0.23) and 2900 km (0.30); a 30 km "
-                 "tether then brings the capsule in only where the released orbit's perigee dips below "
-                 "the interface, at steep angles. The paper's curves at lower a-altitudes would need "
-                 "base orbits that cross the Earth.")
+    s = ctx.scenario
+    eccs = sorted(table.eccentricity.unique())
+    interface_km = {e: perigee_limit_km(s, e, s.interface_radius) for e in eccs}
+    earth_km = {e: perigee_limit_km(s, e, s.earth_radius) for e in eccs}
+    lowest = {e: valid[(valid.eccentricity == e) & valid.nu0_deg.notna()].sma_altitude_km.min() for e in eccs}
+    lines.append(
+        f"The perigee a (1 - e) of an elliptic orbit is above the {s.interface_altitude_km:g} km interface only "
+        "from a-altitudes of " + ", ".join(f"{interface_km[e]:.0f} km (e = {e:g})" for e in eccs)
+        + " and above the Earth from " + ", ".join(f"{earth_km[e]:.0f} km" for e in eccs)
+        + "; the lowest elliptic a-altitude solved on this grid: "
+        + ", ".join(f"{lowest[e]:.0f} km" if np.isfinite(lowest[e]) else "none" for e in eccs)
+        + ". The paper's curves at lower a-altitudes (expected from the paper, not checked here) would "
+        "need base orbits whose perigee is inside the interface.")
     return StudyOutput(tables={"elliptic_sma": table}, figures={"elliptic_sma": fig},
                        cases=rows, summary="\n".join(lines))
 
@@ -308,6 +327,8 @@ def dip_explanation(table: pd.DataFrame) -> dict:
             "dip_nu_cut_deg": float(dip.true_anomaly_at_cut_deg),
             "dip_nu_lock_deg": float(dip.true_anomaly_at_lock_deg),
             "deployment_over_half_period": float(dip.deployment_time_s / dip.half_period_s),
+            "deployment_and_swing_over_half_period": float((dip.deployment_time_s + dip.swing_time_s)
+                                                           / dip.half_period_s),
             "r2": float(r2), "d_entry_per_fpa": float(coef[1]), "d_entry_per_km": float(coef[2]),
             "spread_deg": float(y.max() - y.min())}
 
@@ -330,15 +351,17 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
     table = _table(rows, _ANOMALY_COLUMNS)
     fig, (ax1, ax2) = figure(ncols=2, width=11)
     explain = []
+    ratio = table.deployment_time_s / table.half_period_s
     for L, part in table.groupby("length_m"):
-        ax1.plot(part.nu0_deg, part.entry_angle_deg, "o-", ms=3, label=f"L = {L / 1e3:g} km")
-        mark_failed(ax1, part.nu0_deg, part.entry_angle_deg, part.converged)
-        ax2.plot(part.nu0_deg, part.deployment_time_s / part.half_period_s, "o-", ms=3, label=f"L = {L / 1e3:g} km")
+        ax1.plot(part.nu0_deg, _converged_only(part, "entry_angle_deg"), "o-", ms=3, label=f"L = {L / 1e3:g} km")
+        ax2.plot(part.nu0_deg, _converged_only(part, ratio[part.index]), "o-", ms=3, label=f"L = {L / 1e3:g} km")
         if part.converged.astype(bool).sum() >= 4:
             explain.append({"length_m": L, **dip_explanation(part)})
+    ax2.axhline(1.0, color="k", lw=0.8)
+    mark_failed(ax1, table.nu0_deg, table.entry_angle_deg, table.converged)  # after the curves
+    mark_failed(ax2, table.nu0_deg, ratio, table.converged)
     ax1.set(xlabel="true anomaly at the start of deployment, deg", ylabel="entry angle, deg",
             title=f"orbit {ANOMALY_PERIGEE_KM:.0f} x {ANOMALY_APOGEE_KM:.0f} km")
-    ax2.axhline(1.0, color="k", lw=0.8)
     ax2.set(xlabel="true anomaly at the start of deployment, deg",
             ylabel="deployment time / half orbital period", title="the paper's explanation: ratio near 1?")
     for ax in (ax1, ax2):
@@ -353,19 +376,23 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
             f"- L = {d['length_m'] / 1e3:g} km: shallowest entry {d['dip_entry_angle_deg']:.3f} deg at "
             f"nu0 = {d['dip_nu0_deg']:.0f} deg (lock at nu = {d['dip_nu_lock_deg']:.0f}, cut at "
             f"{d['dip_nu_cut_deg']:.0f} deg); deployment / half period = "
-            f"{d['deployment_over_half_period']:.2f}; spread {d['spread_deg']:.3f} deg, of which the "
+            f"{d['deployment_over_half_period']:.2f} (with the swing "
+            f"{d['deployment_and_swing_over_half_period']:.2f}); spread {d['spread_deg']:.3f} deg, of which the "
             f"base's flight-path angle and altitude at the cut explain R^2 = {d['r2']:.4f}.")
     if explain:
         d = explain[0]
+        from_perigee = abs((d["dip_nu_cut_deg"] + 180.0) % 360.0 - 180.0)
+        alone, total = d["deployment_over_half_period"], d["deployment_and_swing_over_half_period"]
+        closer = "deployment plus swing" if abs(total - 1) < abs(alone - 1) else "the deployment alone"
         lines.append(
             f"Reading (L = {d['length_m'] / 1e3:g} km): per km of base altitude at the cut the entry "
             f"angle changes by {d['d_entry_per_km']:+.4f} deg, per deg of the base's flight-path angle "
-            f"by {d['d_entry_per_fpa']:+.3f} deg; a cut near perigee (lower, faster than circular) gives "
-            "the shallowest entry. Deployment plus swing carry the start anomaly to the cut, so the "
-            f"dip sits at the start anomaly from which they end near perigee ({d['dip_nu0_deg']:.0f} deg "
-            "here, the paper: near 180 deg); the deployment alone lasts the fraction of half an orbit "
-            "shown above, so the paper's 'deployment about half an orbit' holds only for deployment "
-            "plus swing, which last about 1.2 half orbits.")
+            f"by {d['d_entry_per_fpa']:+.3f} deg. The shallowest entry (nu0 = {d['dip_nu0_deg']:.0f} deg) "
+            f"has its cut {from_perigee:.0f} deg of anomaly from perigee "
+            f"({'closer to perigee than to apogee' if from_perigee < 90 else 'closer to apogee than to perigee'}). "
+            f"There the deployment alone lasts {alone:.2f} half orbits and deployment plus swing {total:.2f}: "
+            f"{closer} is the nearer to the paper's 'deployment about half an orbit'. "
+            "Expected from the paper, not checked here: the dip near nu0 = 180 deg.")
     tables = {"elliptic_anomaly": table}
     if len(dips):
         tables["elliptic_anomaly_dip"] = dips
@@ -382,19 +409,29 @@ def _elastic_case(scenario_dict: dict, case: dict) -> dict:
     elastic = orbit_problem(s, altitude_km=case["altitude_km"], tether="elastic")
     rec_r, sol_r = _record(rigid, case["length_m"])
     rec_e, sol_e = _record(elastic, case["length_m"], guess=sol_r if sol_r.converged else None)
-    coarse = solve_relay(elastic, case["length_m"], guess=sol_e,
+    coarse = solve_relay(elastic, case["length_m"], guess=sol_e if sol_e.converged else None,
                          options=RelayOptions(steps_per_phase=ELASTIC_OPTIONS.steps_per_phase // 2))
-    x = sol_e.trajectory["x"]
-    stretch = x[:, 5] - x[:, 2]
-    force = np.asarray(tension()(x.T, elastic.params)).ravel()
+    nan = float("nan")
+    if sol_e.converged:
+        x = sol_e.trajectory["x"]
+        stretch = x[:, 5] - x[:, 2]
+        force = np.asarray(tension()(x.T, elastic.params)).ravel()
+        tether_state = {"min_stretch_m": float(stretch.min()), "stretch_at_cut_m": float(stretch[-1]),
+                        "max_elastic_tension_N": float(force.max()), "slack_fraction": float(np.mean(stretch <= 0))}
+    else:
+        tether_state = dict.fromkeys(("min_stretch_m", "stretch_at_cut_m", "max_elastic_tension_N",
+                                      "slack_fraction"), nan)
+    step_ok = sol_e.converged and coarse.converged
     return {
-        **case, "converged": bool(sol_r.converged and sol_e.converged), "reason": f"rigid: {rec_r['reason']}; "
-        f"elastic: {rec_e['reason']}", "rigid": rec_r, "elastic": rec_e,
-        "min_stretch_m": float(stretch.min()), "stretch_at_cut_m": float(stretch[-1]),
-        "max_elastic_tension_N": float(force.max()), "slack_fraction": float(np.mean(stretch <= 0)),
+        **case, "converged": bool(sol_r.converged and step_ok),
+        "reason": f"rigid: {rec_r['reason']}; elastic: {rec_e['reason']}; "
+                  f"elastic at half the steps: {coarse.reason}",
+        "rigid": rec_r, "elastic": rec_e, **tether_state,
         "sigma_at_r0_rad_s": frequency(s.r0_m, s),
-        "step_check_theta_K_deg": float(np.degrees(coarse.theta_K - sol_e.theta_K)),
-        "step_check_entry_deg": coarse.entry.flight_path_angle_deg - sol_e.entry.flight_path_angle_deg,
+        "step_check_converged": bool(coarse.converged),
+        "step_check_theta_K_deg": float(np.degrees(coarse.theta_K - sol_e.theta_K)) if step_ok else nan,
+        "step_check_entry_deg": (coarse.entry.flight_path_angle_deg - sol_e.entry.flight_path_angle_deg
+                                 if step_ok else nan),
     }
 
 
@@ -419,6 +456,7 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
             "max_elastic_tension_N": rec.get("max_elastic_tension_N"),
             "step_check_theta_K_deg": rec.get("step_check_theta_K_deg"),
             "step_check_entry_deg": rec.get("step_check_entry_deg"),
+            "step_check_converged": rec.get("step_check_converged"),
             "converged": bool(rec.get("converged")), "reason": rec.get("reason"),
         })
     table = pd.DataFrame(out)
@@ -430,13 +468,34 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
         f"Over {len(ok)} converged of {len(table)} cases: max |d theta_K| = "
         f"{ok.d_theta_K_deg.abs().max():.2e} deg, max |d entry angle| = {ok.d_entry_angle_deg.abs().max():.2e} "
         f"deg, max |d entry speed| = {ok.d_entry_speed_m_s.abs().max():.2e} m/s.",
-        "The tether stretches by metres (F L / E S) on tens of km; locking the deployer drops the tension "
-        "from T2 to the swing's and the capsule recoils, going briefly slack (min_stretch_m < 0, "
-        "slack_fraction of the trajectory samples), and the damping removes the axial oscillation long "
-        "before the cut. For a thin polyethylene tether the inextensible model is accurate to the "
-        "digits the paper prints.",
+        f"Stretch at the cut {ok.stretch_at_cut_m.min():.2f} to {ok.stretch_at_cut_m.max():.2f} m; "
+        f"{int((ok.min_stretch_m < 0).sum())} of {len(ok)} cases go slack at some sample (min_stretch_m < 0; "
+        f"at most {ok.slack_fraction.max():.1%} of the samples); largest elastic tension "
+        f"{ok.max_elastic_tension_N.max():.3f} N. Integrator-error estimate (step_check_*): max |d theta_K| "
+        f"{ok.step_check_theta_K_deg.abs().max():.1e} deg, max |d entry angle| "
+        f"{ok.step_check_entry_deg.abs().max():.1e} deg.",
+        _printed_digits_verdict(ok),
     ]) if len(ok) else "No case converged."
     return StudyOutput(tables={"elastic_effect": table}, cases=records, summary=summary)
+
+
+PRINTED_RESOLUTION = {"d_entry_angle_deg": 1e-5, "d_entry_speed_m_s": 0.1, "d_T2_N": 1e-5}
+"""Last printed digit of Table 1 (entry angle -1.51100 deg, speed 7.7793 km/s, T2 1.60050 N)."""
+
+
+def _printed_digits_verdict(ok: pd.DataFrame) -> str:
+    """Whether the elastic tether changes any Table 1 quantity by half a printed digit or more."""
+    parts, visible = [], []
+    for col, unit in PRINTED_RESOLUTION.items():
+        worst = ok[col].abs().max()
+        parts.append(f"{col} {worst:.1e} (half a digit {unit / 2:g})")
+        if not worst < unit / 2:
+            visible.append(col)
+    verdict = ("below half the last digit Table 1 prints, so the inextensible model is accurate to the "
+               "paper's digits" if not visible else
+               f"visible in the digits Table 1 prints ({', '.join(visible)}), so the inextensible model is "
+               "not accurate to the paper's digits")
+    return "Elastic minus rigid, max over the converged cases: " + "; ".join(parts) + f": {verdict}."
 
 
 def _diff(a: dict, b: dict, key: str):

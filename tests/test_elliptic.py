@@ -14,7 +14,8 @@ from models.scenario import Scenario
 from models.tether import NU, R, THETA, V_R, V_THETA
 from ocp.integrators import rk4
 from ocp.relay import design_length, solve_relay
-from studies.elliptic import ELASTIC_OPTIONS, anomaly_path, cut_state, dip_explanation, orbit_problem
+from studies.elliptic import (ELASTIC_OPTIONS, anomaly_path, cut_state, dip_explanation, orbit_problem,
+                              perigee_limit_km)
 
 MU = Scenario().mu_earth_m3_s2
 L400 = 31200.0  # Table 1's length at 400 km
@@ -241,6 +242,24 @@ def test_anomaly_sweep_dip_follows_the_base_at_the_cut(scenario):
     assert d["r2"] > 0.99 and d["d_entry_per_km"] < 0
     assert min(d["dip_nu_cut_deg"], 360 - d["dip_nu_cut_deg"]) < 60.0
     assert d["deployment_over_half_period"] < 0.9  # the deployment alone is shorter than half an orbit
+    dip = table.loc[table.entry_angle_deg.idxmax()]
+    assert d["deployment_and_swing_over_half_period"] == pytest.approx(
+        (dip.deployment_time_s + dip.swing_time_s) / dip.half_period_s, rel=1e-12)
+
+
+@pytest.mark.parametrize("e", [0.13, 0.30])
+def test_perigee_limit_is_where_orbit_problem_starts_accepting(scenario, e):
+    """The a-altitude the elliptic_sma summary quotes: perigee a (1 - e) at the interface radius."""
+    limit = perigee_limit_km(scenario, e, scenario.interface_radius)
+
+    def orbit(h_km):
+        a = scenario.earth_radius + 1e3 * h_km
+        return orbit_problem(scenario, perigee_km=(a * (1 - e) - scenario.earth_radius) / 1e3,
+                             apogee_km=(a * (1 + e) - scenario.earth_radius) / 1e3)
+
+    orbit(limit + 1.0)  # 1 km above: accepted
+    with pytest.raises(ValueError, match="interface"):
+        orbit(limit - 1.0)
 
 
 # --- refusals ---------------------------------------------------------------------------
