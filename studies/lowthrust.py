@@ -118,12 +118,22 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
 
     numeric_cols = ["e0", "isp_s", "revolutions", "t_days", "fuel_fraction", "converged", "reason",
                     "wall_time_s"]
+    done = numeric[numeric.converged.astype(bool)]
+    rel9 = (done.revolutions / lt.revolutions(1e-4, done.isp_s.to_numpy(), r1, R_GEO) - 1).groupby(done.e0).mean()
+    if len(rel9) >= 2:
+        trend = ("fall further below (9) as e0 grows" if rel9.is_monotonic_decreasing and rel9.iloc[-1] < 0
+                 else "do not fall steadily below (9) as e0 grows")
+        trend = (f"Their revolution counts {trend} (integration / (9) - 1, mean by e0: "
+                 + ", ".join(f"{e:g}: {v:+.2%}" for e, v in rel9.items()) + "). Expected, checked in "
+                 "lowthrust_accuracy, not here: r1 = perigee radius understates the mean radius of an "
+                 "eccentric start.")
+    else:
+        trend = "Too few converged spirals to compare with (9) across e0."
     summary = (
         "Estimates from a circular start of altitude h1 (both readings of r1 coincide there), "
         "target r* = R_GEO = 42164.17 km. Fig. 2 adds numerical spirals (Gauss equations with J2 "
         f"and drag) from a 600 km perigee: {int(numeric.converged.sum())}/{len(numeric)} reached "
-        "the target. Their revolution counts fall below (9) as e0 grows, because the estimates' "
-        "r1 = perigee radius understates the mean radius of an eccentric start."
+        "the target. " + trend
     )
     return StudyOutput(
         tables={"fig1_duration": fig1, "fig2_revolutions": fig2,
@@ -198,6 +208,26 @@ def _claims(errors: pd.DataFrame, full: pd.DataFrame, contributions: pd.DataFram
     return pd.DataFrame(rows)
 
 
+def _error_sources(errors: pd.DataFrame, central_err: pd.DataFrame) -> str:
+    """Which matters more for the full-force errors, case by case: the reading of r1 (perigee
+    minus a0, full forces) or J2 and drag (full minus central field, r1 = a0)."""
+    keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
+    cols = [c for c in ESTIMATES if c != "revolutions_max_8"]
+    by = {r: part.set_index(keys) for r, part in errors.groupby("r1_reading")}
+    central = central_err[central_err.r1_reading == "semi_major_axis"].set_index(keys)
+    reading = (by["perigee"][cols] - by["semi_major_axis"][cols]).abs().max()
+    forces = (by["semi_major_axis"][cols] - central[cols]).abs().max()
+    if reading.isna().all() or forces.isna().all():
+        return "Too few converged cases to separate the reading of r1 from J2 and drag."
+    dominant = [c for c in cols if reading[c] > forces[c]]
+    verdict = ("the reading of r1 matters more than J2 and drag for every estimate" if len(dominant) == len(cols)
+               else "J2 and drag matter more than the reading of r1 for every estimate" if not dominant
+               else f"the reading of r1 matters more for {', '.join(dominant)} only")
+    return ("Full-force errors, largest change by the reading of r1 (perigee vs a0) / by J2 and drag "
+            "(full vs central field, r1 = a0): "
+            + ", ".join(f"{c} {reading[c]:.2%} / {forces[c]:.2%}" for c in cols) + f": {verdict}.")
+
+
 def _contributions(records: pd.DataFrame) -> pd.DataFrame:
     """What J2 and drag change: full run minus the run with each switched off."""
     keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
@@ -250,6 +280,8 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
     axes[-1].set_xlabel("initial eccentricity e0")
 
     wall = records.wall_time_s.sum()
+    ok_err = errors[errors.converged.astype(bool)]
+    worst = {r: part[list(ESTIMATES)].abs().max() for r, part in ok_err.groupby("r1_reading", sort=False)}
     worst_central = central_check[list(ESTIMATES)].abs().max()
     summary = "\n".join([
         f"{len(records)} spirals ({len(full)} cases x {len(FORCES)} force sets: "
@@ -263,15 +295,13 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
         "",
         "Central field (no J2, no drag) against the estimates with r1 = a0: max |err| "
         + ", ".join(f"{k} {v:.2%}" for k, v in worst_central.items())
-        + ". (5), (6), (9), (10) are exact there up to the e0^2 terms; (8) is off by the "
-        "neglected mass decrease. So the errors under the full forces come from the reading "
-        "of r1 and, much less, from J2 and drag (contributions table).",
+        + f" ((8) leaves out the mass decrease). {_error_sources(errors, central_err)}",
         "",
         "Reading of r1: " + "; ".join(
             f"r1 = {r.replace('_', ' ')}: {int((part.verdict == 'holds').sum())} of {len(part)} "
-            "claims hold" for r, part in claims.groupby("r1_reading", sort=False))
-        + ". The perigee reading reproduces the size of the paper's errors (several percent, "
-        "growing with e0); with a0 the estimates are far better than the paper says.",
+            "claims hold, max |err| " + ", ".join(f"{k} {v:.2%}" for k, v in worst[r].items())
+            for r, part in claims.groupby("r1_reading", sort=False))
+        + ". Expected from the paper, not checked here: errors of several percent, growing with e0.",
         "",
         f"J2 changes the duration by at most {contributions.j2_d_t_rel.abs().max():.3%} and the "
         f"delta-V by at most {contributions.j2_d_delta_v_m_s.abs().max():.2f} m/s; drag by at most "

@@ -273,6 +273,15 @@ def test_studies_quick_smoke(name):
         claims = out.tables["claims"]
         assert set(claims.verdict) <= {"holds", "partly", "fails"}
         assert set(claims.r1_reading) == set(lt.R1_READINGS)
+        # the summary's statement on the error sources is computed from the errors table
+        err = out.tables["errors"]
+        keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
+        by = {r: part.set_index(keys).duration_5 for r, part in err.groupby("r1_reading")}
+        reading = (by["perigee"] - by["semi_major_axis"]).abs().max()
+        assert reading > 0.01  # e0 = 0.1: perigee and a0 differ by 10 %, so (5) changes by percents
+        assert f"duration_5 {reading:.2%} / " in out.summary
+    else:
+        assert "fall further below (9) as e0 grows" in out.summary  # e0 = 0.1 vs 0.001, perigee r1
 
 
 def test_case_raise_json_exit_codes(capsys):
