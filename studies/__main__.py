@@ -37,7 +37,10 @@ def _parser() -> argparse.ArgumentParser:
         if name == "run":
             p.add_argument("names", nargs="+", metavar="NAME")
         p.add_argument("--out", default="results", help="output folder (default: results)")
-        p.add_argument("--quick", action="store_true", help="small grids, for a smoke run")
+        size = p.add_mutually_exclusive_group()
+        size.add_argument("--quick", action="store_true", help="small grids, for a smoke run")
+        size.add_argument("--fine", action="store_true",
+                          help="finer grids where a study has them (circular: 25 km x 0.5 km)")
         p.add_argument("--quiet", action="store_true", help="no progress display")
         p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                        help="local worker processes (default: all cores, %(default)s here)")
@@ -97,11 +100,11 @@ def _run_each(studies, scenario, engine, out, args) -> None:
         start = time.perf_counter()
         if not args.quiet:
             print(f"[{st.name}] {st.title}", file=sys.stderr)
-        output = st.run(StudyContext(scenario, args.quick, engine, st.name))
+        output = st.run(StudyContext(scenario, args.quick, engine, st.name, fine=args.fine))
         engine.end_study()
         manifest = {
             "study": st.name, "title": st.title, "reproduces": st.reproduces,
-            "scenario": scenario.to_dict(), "quick": args.quick,
+            "scenario": scenario.to_dict(), "quick": args.quick, "fine": args.fine,
             "jobs": None if args.scheduler else args.jobs, "scheduler": args.scheduler,
             "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
             "wall_time_s": time.perf_counter() - start,

@@ -51,6 +51,8 @@ from studies.registry import StudyContext, StudyOutput, study
 
 ALTITUDES_KM = tuple(float(h) for h in range(250, 551, 50))
 LENGTHS_M = tuple(float(L) for L in range(25000, 37001, 1000))
+FINE_ALTITUDES_KM = tuple(float(h) for h in range(250, 551, 25))
+FINE_LENGTHS_M = tuple(float(L) for L in range(25000, 37001, 500))
 QUICK_ALTITUDES_KM = (300.0, 400.0, 500.0)
 QUICK_LENGTHS_M = (27000.0, 31000.0, 35000.0)
 
@@ -433,10 +435,12 @@ def _status_line(frame, name):
             f"{frame['case_wall_time_s'].fillna(0).sum():.2f} s solving.")
 
 
-def grids(quick: bool):
-    """(altitudes_km, lengths_m, family lengths, families) of the full or quick run."""
+def grids(quick: bool, fine: bool = False):
+    """(altitudes_km, lengths_m, family lengths, families) of the quick, default or fine run."""
     if quick:
         return QUICK_ALTITUDES_KM, QUICK_LENGTHS_M, QUICK_FAMILY_LENGTHS_M, QUICK_K_FAMILIES
+    if fine:
+        return FINE_ALTITUDES_KM, FINE_LENGTHS_M, FAMILY_LENGTHS_M, K_FAMILIES
     return ALTITUDES_KM, LENGTHS_M, FAMILY_LENGTHS_M, K_FAMILIES
 
 
@@ -444,7 +448,7 @@ def grids(quick: bool):
        "Ishkov & Sheynikov 2009, section 1.4, figs. 4-7")
 def circular_sweep(ctx: StudyContext, altitudes_km=None, lengths_m=None) -> StudyOutput:
     """The sweep; ``altitudes_km`` / ``lengths_m`` give a finer grid from Python."""
-    alts, lens, fam_lens, families = grids(ctx.quick)
+    alts, lens, fam_lens, families = grids(ctx.quick, ctx.fine)
     alts = tuple(altitudes_km) if altitudes_km is not None else alts
     lens = tuple(lengths_m) if lengths_m is not None else lens
     frame, family = sweep_and_families(ctx, alts, lens, (FIT12_ALTITUDE_KM,), fam_lens, families)
@@ -501,7 +505,7 @@ def _accuracy_row(fit_name, family, fit: LinearFit, y, printed_pred, n_failed):
 @study("fits", "The paper's analytic fits (7), (12), (13) refitted from this package's numbers",
        "Ishkov & Sheynikov 2009, section 1.5, eqs. (7), (12), (13)")
 def fits(ctx: StudyContext) -> StudyOutput:
-    alts, lens, fam_lens, families = grids(ctx.quick)
+    alts, lens, fam_lens, families = grids(ctx.quick, ctx.fine)
     sweep, family = sweep_and_families(ctx, alts, lens, alts, fam_lens, families)
 
     fit7, L7, th7 = _fit7(sweep)
@@ -660,7 +664,7 @@ def verdict(table: pd.DataFrame) -> tuple[dict, list[str]]:
 @study("analytic_chain", "Entry angle and speed: exact chain vs the paper's analytic formulas (10), (11)",
        "Ishkov & Sheynikov 2009, section 1.3 eqs. (7)-(9) and section 1.5 eqs. (8)-(11)")
 def analytic_chain(ctx: StudyContext) -> StudyOutput:
-    alts, lens, _, _ = grids(ctx.quick)
+    alts, lens, _, _ = grids(ctx.quick, ctx.fine)
     check_grid(ctx.scenario, alts, lens)
     sweep = sweep_frame(ctx, alts, lens)
     table = analytic_table(sweep, ctx.scenario)

@@ -38,12 +38,17 @@ class StudyOutput:
 
 @dataclass(frozen=True)
 class StudyContext:
-    """What a running study may use: scenario, grid size, case engine, progress."""
+    """What a running study may use: scenario, grid size, case engine, progress.
+
+    ``quick`` asks for a small smoke-test grid, ``fine`` for a finer one than the
+    default (studies without a finer grid use their default).
+    """
 
     scenario: Scenario
     quick: bool
     engine: Any  # studies.engine.CaseEngine
     study_name: str
+    fine: bool = False
 
     def map(self, fn: Callable[[dict, dict], dict], cases: Iterable[dict], *, desc: str = "") -> list[dict]:
         """Run ``fn(scenario_dict, case)`` for every case through the case engine.

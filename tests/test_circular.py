@@ -196,3 +196,14 @@ def test_quick_study_runs(run):
     if run is circular.fits:
         coef = out.tables["fit_coefficients"]
         assert np.all(np.isfinite(coef["fitted"])) and np.all(coef["std_error"] > 0)
+
+
+def test_fine_grid_refines_the_default():
+    """--fine halves both steps of the paper's 50 km x 1 km grid over the same range."""
+    from studies.circular import grids
+
+    alts, lens, _, _ = grids(False)
+    fine_alts, fine_lens, _, _ = grids(False, True)
+    assert (fine_alts[0], fine_alts[-1], fine_lens[0], fine_lens[-1]) == (alts[0], alts[-1], lens[0], lens[-1])
+    assert set(alts) <= set(fine_alts) and set(lens) <= set(fine_lens)
+    assert len(fine_alts) == 2 * len(alts) - 1 and len(fine_lens) == 2 * len(lens) - 1
