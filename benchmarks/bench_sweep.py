@@ -2,8 +2,9 @@
 
 Both are solved in this run, after one warm-up solve that builds the CasADi
 functions, with the study's own path solver (:func:`studies.circular.solve_path`):
-continued = each point warm-started along L and each altitude row from the previous
-row; cold = every point from :func:`ocp.relay.cold_guess`.  Target: the continued
+continued = each altitude row warm-started point to point along L (as the study
+does; rows are independent so they can run in parallel); cold = every point from
+:func:`ocp.relay.cold_guess`.  Target: the continued
 sweep under 5 s.  Run: ``python benchmarks/bench_sweep.py [--repeat N]``.
 """
 
@@ -20,12 +21,10 @@ from studies.circular import ALTITUDES_KM, LENGTHS_M, check_grid, solve_path
 
 def sweep(scenario: Scenario, continuation: bool) -> tuple[float, list[dict]]:
     """Wall time (s) and records of the whole grid."""
-    start, records, previous = time.perf_counter(), [], None
+    start, records = time.perf_counter(), []
     for h in ALTITUDES_KM:
-        row = solve_path(scenario, [{"altitude_km": h, "length_m": L} for L in LENGTHS_M],
-                         previous, continuation=continuation)
-        previous = [r["z"] if r["converged"] else None for r in row]
-        records += row
+        records += solve_path(scenario, [{"altitude_km": h, "length_m": L} for L in LENGTHS_M],
+                              continuation=continuation)
     return time.perf_counter() - start, records
 
 

@@ -122,8 +122,7 @@ def check_grid(scenario: Scenario, altitudes_km, lengths_m, family: dict | None 
 # --- continuation along a path (the case function) ------------------------------------
 
 
-def solve_path(scenario: Scenario, points: list[dict], neighbour_z=None, *,
-               continuation: bool = True) -> list[dict]:
+def solve_path(scenario: Scenario, points: list[dict], *, continuation: bool = True) -> list[dict]:
     """Solve the relay cases of one path in order, with continuation and retries.
 
     Parameters
@@ -133,9 +132,6 @@ def solve_path(scenario: Scenario, points: list[dict], neighbour_z=None, *,
         km and m) are scenario overrides for that point.
     points : list of dict
         The path.
-    neighbour_z : list or None
-        Solutions (scaled unknowns) of the neighbouring path, index by index, or None
-        entries where it failed.
     continuation : bool
         False solves every point from :func:`ocp.relay.cold_guess` (the baseline of
         the benchmark); retries still apply.
@@ -143,10 +139,9 @@ def solve_path(scenario: Scenario, points: list[dict], neighbour_z=None, *,
     Returns
     -------
     One flat record per point: the relay summary, the point, ``start`` (the guess
-    that converged: left, neighbour, cold or right), ``attempts``, ``z`` and
+    that converged: left, cold or right), ``attempts``, ``z`` and
     ``case_wall_time_s`` (all attempts, s).
     """
-    neighbour_z = list(neighbour_z) if neighbour_z is not None else [None] * len(points)
     records: list[dict] = [{} for _ in points]
     solutions: list = [None] * len(points)
 
@@ -171,9 +166,7 @@ def solve_path(scenario: Scenario, points: list[dict], neighbour_z=None, *,
 
     for i in range(len(points)):
         left = solutions[i - 1] if (continuation and i > 0) else None
-        near = neighbour_z[i] if continuation else None
-        guesses = [(name, g) for name, g in (("left", left), ("neighbour", near)) if g is not None]
-        attempt(i, guesses + [("cold", None)])
+        attempt(i, ([("left", left)] if left is not None else []) + [("cold", None)])
     for i in range(len(points) - 2, -1, -1):  # failed points: once more from the right
         if solutions[i] is None and solutions[i + 1] is not None:
             attempt(i, [("right", solutions[i + 1])], records[i]["attempts"],
@@ -183,7 +176,7 @@ def solve_path(scenario: Scenario, points: list[dict], neighbour_z=None, *,
 
 def path_case(scenario_dict: dict, case: dict) -> dict:
     """Case-engine function: one path, ``case = {"points": [...]}``."""
-    records = solve_path(Scenario(**scenario_dict), case["points"], case.get("neighbour_z"))
+    records = solve_path(Scenario(**scenario_dict), case["points"])
     return {"converged": all(r["converged"] for r in records), "points": records}
 
 

@@ -87,10 +87,18 @@ def test_continuation_starts_from_left_neighbour(row_400):
 # --- retries and failure marking --------------------------------------------------------
 
 
-def test_bad_neighbour_guess_is_retried_cold():
-    points = [{"altitude_km": 400.0, "length_m": 31000.0}]
-    rec = circular.solve_path(SCENARIO, points, [[50.0, 0.01, 0.01, 0.01]])[0]
-    assert rec["converged"] and rec["start"] == "cold" and rec["attempts"] == 2, rec
+def test_failed_warm_start_is_retried_cold(monkeypatch):
+    """A warm start that fails (here: replaced by a NaN guess) falls back to a cold start."""
+    real = circular.solve_relay
+
+    def hopeless_when_warm(problem, length_m, guess=None, **kw):
+        return real(problem, length_m, guess=None if guess is None else [np.nan] * 4, **kw)
+
+    monkeypatch.setattr(circular, "solve_relay", hopeless_when_warm)
+    points = [{"altitude_km": 400.0, "length_m": 31000.0}, {"altitude_km": 400.0, "length_m": 31500.0}]
+    first, second = circular.solve_path(SCENARIO, points)
+    assert first["start"] == "cold" and first["attempts"] == 1
+    assert second["converged"] and second["start"] == "cold" and second["attempts"] == 2, second
 
 
 def test_failed_point_is_reported_after_retries():
