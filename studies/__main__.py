@@ -18,7 +18,7 @@ from pathlib import Path
 from models.scenario import Scenario
 from studies import load_all
 from studies.engine import CaseEngine, CaseStore, code_version
-from studies.output import git_revision, json_ready, versions, write_index, write_study
+from studies.output import case_counts, git_revision, json_ready, versions, write_index, write_study
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
 
 
@@ -111,9 +111,8 @@ def _run_each(studies, scenario, engine, out, args) -> None:
         }
         folder = write_study(out, st, output, manifest)
         if not args.quiet:
-            failed = sum(1 for c in output.cases if not c.get("converged", False))
-            print(f"[{st.name}] {len(output.cases)} cases ({failed} not converged), "
-                  f"{manifest['wall_time_s']:.1f} s -> {folder}", file=sys.stderr)
+            print(f"[{st.name}] {case_counts(output.cases)}, {manifest['wall_time_s']:.1f} s -> {folder}",
+                  file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -136,7 +136,8 @@ def _record(problem, length_m, guess=None) -> tuple[dict, object]:
 
 
 def _refused(reason: str) -> dict:
-    return {"orbit_valid": False, "converged": False, "entry_reached": False, "reason": reason}
+    return {"orbit_valid": False, "refused": True, "converged": False, "entry_reached": False,
+            "reason": reason}
 
 
 def _path(problem_of, length_m, keys, *, continuation=True) -> list[dict]:

@@ -102,6 +102,14 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
     return final
 
 
+def case_counts(cases: list[dict]) -> str:
+    """'N cases (k not converged[, j refused])': refused records (``refused: True``) are inputs
+    outside the model's domain, kept as rows that say so; they are not solver failures."""
+    refused = sum(1 for c in cases if c.get("refused", False))
+    failed = sum(1 for c in cases if not c.get("converged", False) and not c.get("refused", False))
+    return f"{len(cases)} cases ({failed} not converged" + (f", {refused} refused)" if refused else ")")
+
+
 def json_ready(value):
     """Plain JSON data: numpy scalars to floats, NaN and inf to None (strict JSON has neither)."""
     if isinstance(value, dict):
@@ -127,10 +135,9 @@ def write_index(out_dir: Path) -> Path:
         if not manifest_path.exists():
             continue
         manifest = json.loads(manifest_path.read_text())
-        failed = sum(1 for c in manifest.get("cases", []) if not c.get("converged", False))
         lines += [f"## {folder.name}: {manifest.get('title', '')}", "",
-                  f"Reproduces: {manifest.get('reproduces', '')}. Cases: {len(manifest.get('cases', []))}"
-                  f" ({failed} not converged). Wall time {manifest.get('wall_time_s', 0):.1f} s.", ""]
+                  f"Reproduces: {manifest.get('reproduces', '')}. {case_counts(manifest.get('cases', []))}."
+                  f" Wall time {manifest.get('wall_time_s', 0):.1f} s.", ""]
         readme = (folder / "README.md").read_text().split("\n", 3)
         if len(readme) > 3 and readme[3].strip():
             lines += [readme[3].strip(), ""]
