@@ -5,6 +5,7 @@ The subprocess tests run the real CLI (``python -m studies run ...``).  Tables a
 compared exactly, except the wall-time columns (timings are not results).
 """
 
+import json
 import os
 import signal
 import sqlite3
@@ -195,7 +196,8 @@ def _study_tables(engine) -> dict:
     return tables
 
 
-def test_dask_local_cluster_gives_the_local_tables():
+def test_dask_local_cluster_gives_the_local_tables(tmp_path):
+    """In process (Python API) and through the CLI's --scheduler: the local tables exactly."""
     distributed = pytest.importorskip("distributed")
     with CaseEngine(None, jobs=2, quiet=True) as local:
         reference = _study_tables(local)
@@ -205,6 +207,17 @@ def test_dask_local_cluster_gives_the_local_tables():
         executor = client.get_executor(pure=False)
         tables = _study_tables(CaseEngine(None, quiet=True, executor=executor))
         n_workers = len(client.scheduler_info()["workers"])
+        run = subprocess.run([sys.executable, "-m", "studies", "run", "dispersion", "--quick", "--quiet",
+                              "--scheduler", cluster.scheduler_address, "--out", str(tmp_path)],
+                             capture_output=True, text=True, timeout=300,
+                             env={**os.environ, "MPLBACKEND": "Agg"})
+    assert run.returncode == 0, run.stderr[-2000:]
+    manifest = json.loads((tmp_path / "dispersion" / "manifest.json").read_text())
+    assert manifest["scheduler"] == cluster.scheduler_address
+    for name in ("dispersion_stats", "dispersion_sensitivity"):
+        via_cli = _strip(pd.read_csv(tmp_path / "dispersion" / f"{name}.csv"))
+        expected = reference[f"dispersion/{name}"]
+        pd.testing.assert_frame_equal(via_cli, expected, check_dtype=False, rtol=1e-12, obj=name)
     assert n_workers == 2
     assert tables.keys() == reference.keys()
     for name, frame in tables.items():
