@@ -21,7 +21,7 @@ stretch ``delta = rs - r`` and stretch rate ``delta' = Vs_r - V_r``:
                       - 3 \\omega^2 \\sin\\theta \\cos\\theta / k - \\dot\\omega \\\\
     \\dot r &= V_r, \\qquad \\dot V_r = r\\, G - M_2 T \\\\
     \\dot r_s &= V_s, \\qquad \\dot V_s = r_s\\, G - M_2 F \\\\
-    F &= \\max\\!\\big(0,\\; ES\\, \\delta / r + 2 \\zeta \\sqrt{ES / (r M_2)}\\, \\delta' / M_2\\big)
+    F &= \\max\\!\\big(0,\\; ES\\, \\delta / r + 2 \\zeta \\sqrt{ES / (r M_2)}\\, \\delta'\\big)
         \\ \\text{if}\\ \\delta > 0, \\quad F = 0 \\ \\text{otherwise},
 
 so ``M2 F = sigma^2 delta + 2 sigma zeta delta'`` with ``sigma^2 = ES M2 / r``
