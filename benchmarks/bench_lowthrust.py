@@ -31,6 +31,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 from models import lowthrust as lt  # noqa: E402
 from models.atmosphere import _log_density_expr  # noqa: E402  (the model's own band sums)
 from models.constants import G0, MU_EARTH, R_EARTH, R_GEO  # noqa: E402
+from ocp import orbit_raising  # noqa: E402
 
 PROBLEM = lt.OrbitRaise(1e-5, 3000.0, 600e3, 0.001, math.radians(51.6))
 
@@ -91,7 +92,7 @@ def scipy_spiral(rtol):
 
 def main():
     check_same_equations()
-    first = lt.raise_orbit(PROBLEM)
+    first = orbit_raising.raise_orbit(PROBLEM)
     print(f"compile (cold cache): {first.compile_time_s:.2f} s, native={first.native}; "
           f"first run {first.wall_time_s:.3f} s")
     L_ref, t_ref, wall_ref, nfev_ref = scipy_spiral(1e-10)
@@ -101,7 +102,7 @@ def main():
     print("\npackage (RK4 over L, compiled, functions reused):")
     ours = {}
     for k in (16, 24, 32, 48, 64):
-        runs = [lt.raise_orbit(PROBLEM, steps_per_revolution=k) for _ in range(5)]
+        runs = [orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k) for _ in range(5)]
         wall = statistics.median(r.wall_time_s for r in runs)
         res = runs[0]
         err = max(abs(res.time / t_ref - 1), abs(res.final_state[7] - L_ref) / (2 * math.pi) / 3000)

@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from models import entry, tether
-from models.tether import NU, R, THETA, V_R, V_THETA
+from models.tether import R, THETA, V_THETA
 from ocp import relay
 from ocp.integrators import rk4
 from ocp.relay import RelayOptions, RelaySolution, solve_relay

@@ -17,6 +17,7 @@ import pandas as pd
 
 from models import lowthrust as lt
 from models.constants import R_EARTH, R_GEO
+from ocp import orbit_raising
 from studies.plotting import figure, mark_failed
 from studies.registry import StudyContext, StudyOutput, case_command, study
 
@@ -44,7 +45,7 @@ def _problem(case: dict) -> lt.OrbitRaise:
 def _raise_case(scenario: dict, case: dict) -> dict:
     """One numerical spiral (the tether scenario is not used)."""
     problem = _problem(case)
-    record = lt.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", 32))
+    record = orbit_raising.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", 32))
     return {**case, **record.to_record()}
 
 
@@ -350,7 +351,7 @@ def case_raise(args, scenario) -> dict:
         dry_mass_fraction=args.dry_mass_fraction)
     both = {reading: problem.estimates(reading) for reading in lt.R1_READINGS}
     est = both[args.r1]
-    num = lt.raise_orbit(problem, steps_per_revolution=args.steps_per_revolution).to_record()
+    num = orbit_raising.raise_orbit(problem, steps_per_revolution=args.steps_per_revolution).to_record()
     return {
         "t_days_estimate": est.duration / 86400.0, "t_days_numeric": num["t_days"],
         "revolutions_estimate": est.revolutions, "revolutions_estimate_max": est.revolutions_max,

@@ -11,6 +11,7 @@ from models import lowthrust as lt
 from models.atmosphere import FLOOR_ALTITUDE, density
 from models.constants import G0, J2_EPS, MU_EARTH, R_EARTH, R_GEO
 from models.scenario import Scenario
+from ocp import orbit_raising
 from studies import load_all
 from studies.__main__ import main
 from studies.engine import CaseEngine
@@ -99,7 +100,7 @@ def test_problem_refuses_bad_input(change, name):
     (lambda: lt.revolutions_constant_mass(1e-4, R_GEO, R600), "r_target"),
     (lambda: lt.propellant_fraction(3000, 0.0, R_GEO), "r1"),
     (lambda: lt.OrbitRaise(**BASE).r1("mean"), "r1 reading"),
-    (lambda: lt.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4), "steps_per_revolution"),
+    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4), "steps_per_revolution"),
     (lambda: density(50e3), "altitude"),
 ])
 def test_functions_refuse_bad_input(call, name):
@@ -112,7 +113,7 @@ def test_functions_refuse_bad_input(call, name):
 @pytest.mark.parametrize("e0", [0.001, 0.01, 0.1])
 def test_central_field_integration_matches_estimates_with_r1_a0(isp, e0):
     problem = lt.OrbitRaise(1e-4, isp, 600e3, e0, j2=False, drag=False)
-    res = lt.raise_orbit(problem)
+    res = orbit_raising.raise_orbit(problem)
     est = problem.estimates("semi_major_axis")
     assert res.converged, res.reason
     # the estimates take p = r and average over a revolution: exact for a circle and a vanishing
@@ -129,7 +130,7 @@ def test_central_field_integration_matches_estimates_with_r1_a0(isp, e0):
 def test_constant_mass_limit_matches_estimate_8():
     # I = 1e7 s: the mass hardly changes (propellant ~ 5e-5), so (8) with r1 = a0 applies
     problem = lt.OrbitRaise(1e-4, 1e7, 600e3, 0.001, j2=False, drag=False)
-    res = lt.raise_orbit(problem)
+    res = orbit_raising.raise_orbit(problem)
     assert res.revolutions == pytest.approx(problem.estimates("semi_major_axis").revolutions_max,
                                             rel=2e-4)
 
@@ -175,7 +176,7 @@ def test_element_set_matches_cartesian_integration_of_the_same_forces():
     problem = lt.OrbitRaise(1e-3, 1000.0, 250e3, 0.05, math.radians(51.6),
                             target_radius=(R_EARTH + 250e3) / 0.95 + 300e3,
                             perigee_argument=0.5, true_anomaly=0.2, ballistic_coefficient=0.05)
-    res = lt.raise_orbit(problem, steps_per_revolution=256)
+    res = orbit_raising.raise_orbit(problem, steps_per_revolution=256)
     assert res.converged and 2 < res.revolutions < 5
     z0 = np.concatenate([problem.state0, [problem.longitude0]])
     r0, v0 = _cartesian(z0)
@@ -221,7 +222,7 @@ def test_mass_never_increases():
         x = [7e6, *rng.uniform(-0.1, 0.1, 4), rng.uniform(0, 7), rng.uniform(0.1, 1)]
         xdot, _ = lt.gauss_rates()(x, [rng.uniform(0, 1)], problem.params)
         assert float(xdot[6]) <= 0
-    res = lt.raise_orbit(problem)
+    res = orbit_raising.raise_orbit(problem)
     assert res.converged
     mass = np.append(res.samples["mass_fraction"], res.mass_fraction)
     assert np.all(np.diff(mass) <= 0) and mass[-1] < 1
@@ -231,7 +232,7 @@ def test_propellant_runs_out_cleanly():
     # I = 300 s needs ~78 % of the mass for GEO; with 20 % of propellant the burn stops when
     # m/m0 = 0.8, at t = 0.2 I / n exactly (constant mass flow)
     problem = lt.OrbitRaise(1e-4, 300.0, 600e3, dry_mass_fraction=0.8)
-    res = lt.raise_orbit(problem)
+    res = orbit_raising.raise_orbit(problem)
     assert not res.converged and res.reason == "propellant exhausted"
     assert res.mass_fraction == pytest.approx(0.8, rel=1e-10)
     assert res.time == pytest.approx(0.2 * 300.0 / 1e-4, rel=1e-10)
@@ -240,7 +241,7 @@ def test_propellant_runs_out_cleanly():
 
 def test_reentry_stops_at_the_atmosphere_floor():
     problem = lt.OrbitRaise(1e-6, 3000.0, 140e3, 0.001, ballistic_coefficient=0.05)
-    res = lt.raise_orbit(problem)
+    res = orbit_raising.raise_orbit(problem)
     assert not res.converged and res.reason == "perigee below the atmosphere floor"
     assert res.min_perigee_altitude == pytest.approx(FLOOR_ALTITUDE, abs=1.0)
 
@@ -249,7 +250,7 @@ def test_reentry_stops_at_the_atmosphere_floor():
                                           ("semi_major_axis", "semi_major_axis")])
 def test_stopping_quantity_is_selectable(stop_on, attr):
     target = R600 + 2000e3
-    res = lt.raise_orbit(lt.OrbitRaise(1e-3, 3000.0, 600e3, 0.05, target_radius=target, stop_on=stop_on))
+    res = orbit_raising.raise_orbit(lt.OrbitRaise(1e-3, 3000.0, 600e3, 0.05, target_radius=target, stop_on=stop_on))
     assert res.converged and getattr(res, attr) == pytest.approx(target, rel=1e-10)
     assert res.event_residual < 1e-10
 

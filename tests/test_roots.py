@@ -1,7 +1,6 @@
 """RootSolver (ocp/roots.py): Newton, the Ipopt fallback, and honest failure."""
 
 import casadi as ca
-import numpy as np
 import pytest
 
 from ocp.roots import RootSolver

@@ -1,0 +1,160 @@
+"""Orbit raising by numerical integration: the Gauss equations of :mod:`models.lowthrust`
+marched over the true longitude with fixed RK4 steps until a stop event.
+
+The physics (equations, forces, the case object :class:`models.lowthrust.OrbitRaise`)
+is in :mod:`models.lowthrust`; this module is the method: :func:`ocp.propagate.march`
+with the stopping quantities watched at every node (target radius, propellant,
+perigee above the atmosphere's floor).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from models.atmosphere import FLOOR_ALTITUDE
+from models.constants import G0, R_EARTH
+from models.lowthrust import (STOP_QUANTITIES, OrbitRaise, gauss_longitude,
+                              revolutions_constant_mass, stop_quantities)
+from ocp.propagate import march
+
+
+@lru_cache(maxsize=None)
+def _monitor() -> ca.Function:
+    """(z, q) -> (a, p, mean radius, mu_m, perigee radius): watched at every RK4 node."""
+    z, q = ca.SX.sym("z", 8), ca.SX.sym("q", 5)
+    e = ca.sqrt(z[1] ** 2 + z[2] ** 2)
+    return ca.Function("lowthrust_monitor", [z, q],
+                       [ca.vertcat(stop_quantities()(z[:7]), z[5], z[0] / (1 + e))])
+
+
+# --- propagation ---------------------------------------------------------------------
+_REASONS = {0: "target reached", 1: "target reached", 2: "target reached",
+            3: "propellant exhausted", 4: "perigee below the atmosphere floor"}
+
+
+@dataclass(frozen=True)
+class RaiseResult:
+    """Outcome of :func:`raise_orbit` (SI; per-revolution samples for plots).
+
+    converged is True only when the target was reached and located; reason says
+    what ended the run otherwise ('propellant exhausted', 'perigee below the
+    atmosphere floor', 'revolution limit', 'nonfinite', 'locate failed').
+    revolutions counts the argument of latitude, (u_end - u0)/(2 pi).
+    delta_v is the velocity increment the thrust delivered, g I ln(m0/m).
+    min_perigee_altitude is the lowest osculating perigee at any RK4 node, m.
+    event_residual is |stop quantity - target|/target at the end.
+    final_state is z = (p, f, g, h, k, mu_m, t, L) at the end; samples hold t,
+    a, e and mu_m once per revolution.
+    """
+
+    converged: bool
+    reason: str
+    stop_on: str
+    time: float
+    revolutions: float
+    mass_fraction: float
+    delta_v: float
+    semi_major_axis: float
+    focal_parameter: float
+    eccentricity: float
+    inclination: float
+    min_perigee_altitude: float
+    steps: int
+    steps_per_revolution: int
+    event_residual: float
+    wall_time_s: float
+    compile_time_s: float
+    native: bool
+    final_state: np.ndarray = field(repr=False, compare=False, default=None)
+    samples: dict = field(repr=False, compare=False, default_factory=dict)
+
+    @property
+    def propellant_fraction(self) -> float:
+        """Propellant burnt per initial mass, 1 - m/m0."""
+        return 1.0 - self.mass_fraction
+
+    def to_record(self) -> dict:
+        """Flat dict of the scalar results, in the units of the names (days, km, deg)."""
+        return {
+            "converged": self.converged, "reason": self.reason, "stop_on": self.stop_on,
+            "t_days": self.time / 86400.0, "revolutions": self.revolutions,
+            "mass_fraction": self.mass_fraction, "fuel_fraction": self.propellant_fraction,
+            "delta_v_km_s": self.delta_v / 1e3,
+            "final_semi_major_axis_km": self.semi_major_axis / 1e3,
+            "final_focal_parameter_km": self.focal_parameter / 1e3,
+            "final_eccentricity": self.eccentricity,
+            "final_inclination_deg": math.degrees(self.inclination),
+            "min_perigee_altitude_km": self.min_perigee_altitude / 1e3,
+            "steps": self.steps, "steps_per_revolution": self.steps_per_revolution,
+            "event_residual": self.event_residual, "wall_time_s": self.wall_time_s,
+            "compile_time_s": self.compile_time_s, "native": self.native,
+        }
+
+
+def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32,
+                revolutions_per_call: int = 16, max_revolutions: float | None = None,
+                native: bool = True) -> RaiseResult:
+    """Integrate the Gauss equations over L with fixed RK4 steps until the target is reached.
+
+    Parameters
+    ----------
+    problem : OrbitRaise
+        The case.
+    steps_per_revolution : int
+        RK4 steps per 2 pi of true longitude (>= 8).
+    revolutions_per_call : int
+        Revolutions done by one call of the compiled march function.
+    max_revolutions : float, optional
+        Give up after this many revolutions (reason 'revolution limit'); default
+        twice the constant-mass estimate (8) with r1 = perigee radius, plus 50.
+    native : bool
+        Run compiled code (see :mod:`ocp.jit`); False uses CasADi's virtual machine.
+    """
+    if steps_per_revolution < 8:
+        raise ValueError(f"steps_per_revolution must be >= 8, got {steps_per_revolution}")
+    if max_revolutions is None:
+        max_revolutions = 2 * float(revolutions_constant_mass(
+            problem.thrust_to_weight, problem.perigee_radius, problem.target_radius)) + 50
+    if not max_revolutions > 0:
+        raise ValueError(f"max_revolutions must be > 0, got {max_revolutions}")
+    index = STOP_QUANTITIES.index(problem.stop_on)
+    lower = np.full(5, -np.inf)
+    upper = np.full(5, np.inf)
+    upper[index] = problem.target_radius
+    lower[3] = problem.dry_mass_fraction
+    lower[4] = R_EARTH + FLOOR_ALTITUDE
+    z0 = np.append(problem.state0, problem.longitude0)
+    step = 2 * np.pi / steps_per_revolution
+    res = march(gauss_longitude(), _monitor(), z0, [1.0], problem.params, problem.longitude0, step,
+                lower, upper, max_steps=int(math.ceil(max_revolutions * steps_per_revolution)),
+                steps_per_call=revolutions_per_call * steps_per_revolution,
+                keep_every=steps_per_revolution, native=native)
+    reached = res.success and res.event == index
+    if res.success:
+        reason = _REASONS[res.event]
+    else:
+        reason = {"max_steps": "revolution limit", "nonfinite": "nonfinite",
+                  "locate_failed": "locate failed"}[res.status]
+    z, kept = res.x_final, res.x_kept
+    omega = np.unwrap(np.arctan2(np.append(kept[4], z[4]), np.append(kept[3], z[3])))
+    e2 = z[1] ** 2 + z[2] ** 2
+    tan_half = math.hypot(z[3], z[4])
+    a_kept, e_kept = kept[0] / (1 - kept[1] ** 2 - kept[2] ** 2), np.hypot(kept[1], kept[2])
+    return RaiseResult(
+        converged=bool(reached), reason=reason, stop_on=problem.stop_on, time=float(z[6]),
+        revolutions=float((z[7] - z0[7] - (omega[-1] - omega[0])) / (2 * np.pi)),
+        mass_fraction=float(z[5]), delta_v=float(G0 * problem.isp_s * -np.log(z[5])),
+        semi_major_axis=float(z[0] / (1 - e2)), focal_parameter=float(z[0]),
+        eccentricity=float(math.sqrt(e2)), inclination=2 * math.atan(tan_half),
+        min_perigee_altitude=float(res.monitor_min[4] - R_EARTH),
+        steps=res.steps, steps_per_revolution=steps_per_revolution,
+        event_residual=res.event_residual if reached else float("nan"),
+        wall_time_s=res.wall_time_s, compile_time_s=res.compile_time_s, native=res.native,
+        final_state=z, samples={"t": kept[6], "semi_major_axis": a_kept, "eccentricity": e_kept,
+                 "mass_fraction": kept[5]},
+    )
