@@ -216,6 +216,19 @@ def test_elastic_relay_bvp_default_tether(problem_400, relay_400):
     assert abs(sol.entry.flight_path_angle_deg - relay_400.entry.flight_path_angle_deg) < 1e-3
 
 
+def test_elastic_design_mode_close_to_the_rigid_design(problem_400):
+    """Design mode with the elastic model hits the target; the length moves by little.
+
+    The entry angles of the two models differ by < 1e-3 deg at fixed L (test above), and the
+    angle changes by about -0.1 deg per km of L near 31 km, so the designs differ by < 20 m.
+    """
+    rigid = design_length(problem_400)
+    elastic_sol = design_length(ElasticDeorbitProblem.of(problem_400), guess=rigid, options=ELASTIC_OPTIONS)
+    assert elastic_sol.converged, elastic_sol.reason
+    assert elastic_sol.entry.flight_path_angle_deg == pytest.approx(-1.5, abs=1e-8)
+    assert 0 < abs(elastic_sol.length_m - rigid.length_m) < 20.0
+
+
 # --- elliptic orbits through the BVP, design mode, and fig. 9's dip --------------------------
 
 
