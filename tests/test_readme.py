@@ -1,0 +1,54 @@
+"""The README stays true: its study table and every command it shows match the package."""
+
+import re
+import shlex
+from pathlib import Path
+
+from models.scenario import Scenario
+from studies import load_all
+from studies.__main__ import _parser
+from studies.registry import STUDIES
+
+README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+
+
+def _commands():
+    """Every ``python -m studies ...`` line of the README's bash blocks, as argument lists."""
+    blocks = re.findall(r"```bash\n(.*?)```", README, flags=re.S)
+    found = []
+    for line in "\n".join(blocks).splitlines():
+        line = line.split("#")[0]
+        for part in line.split("&&"):
+            words = shlex.split(part)
+            if "studies" in words and "-m" in words:
+                found.append(words[words.index("studies") + 1:])
+    return found
+
+
+def _section(title: str) -> str:
+    return README.split(f"## {title}", 1)[1].split("\n## ", 1)[0]
+
+
+def test_study_table_lists_every_registered_study():
+    load_all()
+    rows = re.findall(r"^\| (`[^|]+`) \|", _section("Studies"), flags=re.M)
+    named = {n for row in rows for n in re.findall(r"`([a-z_0-9]+)`", row)}
+    assert named == set(STUDIES), f"README table {sorted(named)} vs registered {sorted(STUDIES)}"
+
+
+def test_scenario_table_lists_every_key():
+    rows = re.findall(r"^\| (`[^|]+`) \|", _section("Running one study, one case, or another scenario"),
+                      flags=re.M)
+    named = {n for row in rows for n in re.findall(r"`([A-Za-z_0-9]+)`", row)}
+    assert named == set(Scenario.keys()), f"README scenario table {sorted(named)} vs {sorted(Scenario.keys())}"
+
+
+def test_every_readme_command_parses_and_names_real_studies():
+    load_all()
+    commands = _commands()
+    assert any(c[:1] == ["all"] for c in commands) and any(c[:1] == ["case"] for c in commands)
+    parser = _parser()
+    for args in commands:
+        parsed = parser.parse_args(args)
+        for name in getattr(parsed, "names", []):
+            assert name in STUDIES, f"README runs unknown study {name!r}"
