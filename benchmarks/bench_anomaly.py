@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from continuation import compare_continuation
 from models.scenario import Scenario
 from studies.elliptic import ANOMALIES_DEG, ANOMALY_LENGTHS_M, anomaly_path
 
@@ -29,23 +30,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs of each sweep; the fastest counts")
     args = parser.parse_args()
-    if args.repeat < 1:
-        raise SystemExit(f"--repeat must be >= 1, got {args.repeat}")
     scenario = Scenario()
     t = time.perf_counter()
     anomaly_path(scenario, ANOMALY_LENGTHS_M[0], ANOMALIES_DEG[:1])
     print(f"warm-up (CasADi build + one solve): {time.perf_counter() - t:.2f} s")
-    results = {}
-    for name, cont in (("continued", True), ("cold", False)):
-        runs = [sweep(scenario, cont) for _ in range(args.repeat)]
-        wall, rows = min(runs, key=lambda r: r[0])
-        results[name] = wall
-        ok = sum(r["converged"] for r in rows)
-        iters = sum(r["iterations"] for r in rows)
-        print(f"{name:>9}: {wall:.3f} s for {len(rows)} cases (best of {args.repeat}), {ok} converged, "
-              f"{iters} Newton/Ipopt iterations")
-    print(f"ratio cold / continued: {results['cold'] / results['continued']:.2f}")
-
+    compare_continuation(lambda continuation: sweep(scenario, continuation), args.repeat)
 
 if __name__ == "__main__":
     main()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from continuation import compare_continuation
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
 from ocp.relay import solve_relay
@@ -37,19 +38,8 @@ def main() -> None:
     t = time.perf_counter()
     solve_relay(DeorbitProblem.circular(scenario, 400.0), 31200.0)
     print(f"warm-up (CasADi build + one solve): {time.perf_counter() - t:.2f} s")
-    results = {}
-    for name, cont in (("continued", True), ("cold", False)):
-        runs = [sweep(scenario, cont) for _ in range(args.repeat)]
-        wall, recs = min(runs, key=lambda r: r[0])
-        results[name] = wall
-        ok = sum(r["converged"] for r in recs)
-        iters = sum(r["iterations"] for r in recs)
-        retried = sum(r["attempts"] > 1 for r in recs)
-        print(f"{name:>9}: {wall:.3f} s for {len(recs)} cases (best of {args.repeat}), {ok} converged, "
-              f"{retried} retried, {iters} iterations")
-    print(f"ratio cold / continued: {results['cold'] / results['continued']:.2f}; "
-          f"continued sweep {'meets' if results['continued'] < 5 else 'MISSES'} the 5 s target")
-
+    best = compare_continuation(lambda continuation: sweep(scenario, continuation), args.repeat)
+    print(f"continued sweep {'meets' if best['continued'] < 5 else 'MISSES'} the 5 s target")
 
 if __name__ == "__main__":
     main()
