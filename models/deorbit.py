@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from models import tether
+from models.entry import EntryConditions, entry_conditions
 from models.orbits import KeplerOrbit
 from models.scenario import Scenario
 
@@ -72,6 +73,21 @@ class DeorbitProblem:
     locked_dynamics = staticmethod(tether.locked_dynamics)
     locked_tension = staticmethod(tether.locked_tension)
     capsule_inertial_state = staticmethod(tether.capsule_inertial_state)
+
+    def release(self, x_cut) -> tuple[float, float, float, EntryConditions]:
+        """Capsule cut at state ``x_cut``: (radius m, speed m/s, flight-path angle rad, entry).
+
+        A state that is not finite or already at/below the interface (from a failed
+        solve) gives :meth:`EntryConditions.missing` instead of an error.
+        """
+        s = self.scenario
+        radius, speed, gamma = (float(v) for v in self.capsule_inertial_state(
+            np.asarray(x_cut, dtype=float).tolist(), self.params.tolist(), s.capsule_fraction))
+        if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
+            cond = entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
+        else:
+            cond = EntryConditions.missing()
+        return radius, speed, gamma, cond
 
     def max_length(self) -> float:
         """Longest tether whose capsule stays above the interface at perigee, m."""

@@ -260,13 +260,8 @@ def _solution(problem, options, design, res: RootResult, q) -> RelaySolution:
         traj["X3"], problem.params)).ravel()
     tension = np.concatenate([np.full(n + 1, problem.scenario.T1_N), np.full(n, z[0]), locked_t[1:]])
     ok, reason = _validate(problem, res, traj, length)
-    p = problem.params
     s = problem.scenario
-    radius, speed, gamma = (float(v) for v in model[2](x3.tolist(), p.tolist(), s.capsule_fraction))
-    if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
-        cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
-    else:
-        cond = entry.EntryConditions.missing()
+    radius, speed, gamma, cond = problem.release(x3)
     if ok and not cond.reaches:
         reason = "converged, but the released capsule's perigee is above the interface"
     return RelaySolution(

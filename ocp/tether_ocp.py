@@ -191,12 +191,7 @@ def release_after_swing(problem, x_end: np.ndarray, length_m: float) -> Release:
     elif np.any(np.sign(theta) != np.sign(theta[0])):
         ok, reason = False, "the cut is not at the first return to the vertical"
     s = problem.scenario
-    radius, speed, gamma = (float(v) for v in tether.capsule_inertial_state(ca.DM(x3), problem.params,
-                                                                            s.capsule_fraction))
-    if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
-        cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
-    else:  # as ocp.relay: entry_conditions refuses a release at/below the interface or NaN
-        cond = entry.EntryConditions.missing()
+    radius, speed, gamma, cond = problem.release(x3)
     if ok and not cond.reaches:
         reason = "converged, but the released capsule's perigee is above the interface"
     return Release(float(res.z[0] / w), x3, float(s.capsule_fraction * x3[R] * abs(x3[V_THETA])),
