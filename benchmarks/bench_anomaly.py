@@ -4,7 +4,7 @@ Both run in this process after one warm-up solve that builds the CasADi function
 with the study's own path solver (:func:`studies.elliptic.anomaly_path`) on the
 382 x 400 km orbit: 0-360 deg every 10 deg for each of the study's tether lengths.
 Continued = each start anomaly warm-started from the previous one's answer; cold =
-every point from :func:`ocp.relay.cold_guess`.  Run:
+every point from :func:`ocp.problems.relay.cold_guess`.  Run:
 ``python benchmarks/bench_anomaly.py [--repeat N]``.
 """
 
@@ -14,6 +14,7 @@ import argparse
 import time
 
 from continuation import compare_continuation
+
 from models.scenario import Scenario
 from studies.elliptic import ANOMALIES_DEG, ANOMALY_LENGTHS_M, anomaly_path
 

@@ -66,7 +66,7 @@ def measure(engine_kwargs: dict, repeat: int, folder: Path) -> dict:
             plt.close("all")
             if best is None or engine.map_time < best.map_time:
                 best = engine
-        failed = sum(not r.get("converged", False) for r in best.records)
+        failed = sum(r.get("status") != "converged" for r in best.records)
         out[name] = {"wall_s": best.map_time, "cases": len(best.records), "failed": failed,
                      "case_s": sum(r["case_wall_time_s"] for r in best.records)}
     warm.close()

@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 from models import lowthrust as lt  # noqa: E402
 from models.atmosphere import _log_density_expr  # noqa: E402  (the model's own band sums)
 from models.constants import G0, MU_EARTH, R_EARTH, R_GEO  # noqa: E402
-from ocp import orbit_raising  # noqa: E402
+from ocp.problems import orbit_raising  # noqa: E402
 
 PROBLEM = lt.OrbitRaise(1e-5, 3000.0, 600e3, 0.001, math.radians(51.6))
 

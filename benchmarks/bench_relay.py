@@ -20,7 +20,7 @@ from scipy.optimize import fsolve
 
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
-from ocp.relay import RelayOptions, cold_guess, solve_relay
+from ocp.problems.relay import RelayOptions, cold_guess, solve_relay
 
 REPEATS = 15
 

@@ -20,9 +20,9 @@ from models import tether
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
 from ocp.integrators import rk4
-from ocp.relay import solve_relay
+from ocp.problems.relay import solve_relay
+from ocp.problems.tether_ocp import TetherOCPOptions, relay_guess, tether_data, tether_problem
 from ocp.shooting import multiple_shooting
-from ocp.tether_ocp import TetherOCPOptions, relay_guess, tether_data, tether_problem
 
 N = 200
 L = 31200.0
@@ -87,7 +87,7 @@ def main() -> None:
     guess = relay_guess(rel)
 
     start = time.perf_counter()
-    ms = multiple_shooting(tether_problem(), options.shooting())
+    ms = multiple_shooting(tether_problem(problem.model), options.shooting())
     build = time.perf_counter() - start
     cold_t, cold = best(lambda: ms.solve(data, guess))
     ms.solve(data, cold)  # builds the warm instance once

@@ -1,10 +1,10 @@
 """Benchmark: the 7 x 13 circular sweep with continuation against the same sweep cold.
 
 Both are solved in this run, after one warm-up solve that builds the CasADi
-functions, with the study's own path solver (:func:`studies.circular.solve_path`):
+functions, with the study's own path solver (:func:`studies.sweep.relay_path`):
 continued = each altitude row warm-started point to point along L (as the study
 does; rows are independent so they can run in parallel); cold = every point from
-:func:`ocp.relay.cold_guess`.  Target: the continued
+:func:`ocp.problems.relay.cold_guess`.  Target: the continued
 sweep under 5 s.  Run: ``python benchmarks/bench_sweep.py [--repeat N]``.
 """
 
@@ -14,17 +14,18 @@ import argparse
 import time
 
 from continuation import compare_continuation
+
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
-from ocp.relay import solve_relay
-from studies.circular import ALTITUDES_KM, LENGTHS_M, check_grid, solve_path
+from ocp.problems.relay import solve_relay
+from studies.sweep import ALTITUDES_KM, LENGTHS_M, check_grid, relay_path
 
 
 def sweep(scenario: Scenario, continuation: bool) -> tuple[float, list[dict]]:
     """Wall time (s) and records of the whole grid."""
     start, records = time.perf_counter(), []
     for h in ALTITUDES_KM:
-        records += solve_path(scenario, [{"altitude_km": h, "length_m": L} for L in LENGTHS_M],
+        records += relay_path(scenario, [{"altitude_km": h, "length_m": L} for L in LENGTHS_M],
                               continuation=continuation)
     return time.perf_counter() - start, records
 

@@ -1,11 +1,12 @@
-"""The tether deorbit problem: a scenario on a base orbit, as numbers for the solvers.
+"""The tether deorbit problem: a scenario, a base orbit and a tether model, as numbers for the solvers.
 
-A :class:`DeorbitProblem` gathers what the methods in :mod:`ocp` need: the
-dynamics (from :mod:`models.tether`), the initial state, the parameter vector,
-the friction tension, the capsule's share of the tether length and the entry
-interface.  It refuses, naming the value, geometries outside the model's
-domain: a base orbit below the interface, or a tether too long for the capsule
-to stay above the interface.
+A :class:`DeorbitProblem` gathers what the problem solvers in :mod:`ocp.problems`
+need: the tether model (:class:`models.tether.TetherModel`, rigid or elastic), the
+initial state, the parameter vector, the capsule's share of the tether length and
+the entry interface.  It refuses, naming the value, geometries outside the model's
+domain: a base orbit below the interface, or a tether too long for the capsule to
+stay above the interface.  Constructors: :meth:`DeorbitProblem.circular` and
+:meth:`DeorbitProblem.elliptic`.
 """
 
 from __future__ import annotations
@@ -14,18 +15,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models import tether
-from models.entry import EntryConditions, entry_conditions
+from models import elastic, orbits, tether
 from models.orbits import KeplerOrbit
 from models.scenario import Scenario
+
+TETHERS = {"rigid": tether.rigid, "elastic": elastic.elastic}
+"""Tether model factories by name: the rigid (inextensible) tether and the elastic one of eq. (1)."""
+
+
+def tether_model(name: str) -> tether.TetherModel:
+    """The tether model called ``name`` (one of :data:`TETHERS`)."""
+    if name not in TETHERS:
+        raise ValueError(f"tether must be one of {tuple(TETHERS)}, got {name!r}")
+    return TETHERS[name]()
+
+
+def _finite(name: str, value) -> float:
+    if value is None or not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value}")
+    return float(value)
 
 
 @dataclass(frozen=True)
 class DeorbitProblem:
-    """Scenario + base orbit + true anomaly at the start of deployment (rad)."""
+    """Scenario + base orbit + tether model + true anomaly at the start of deployment (rad)."""
 
     scenario: Scenario
     orbit: KeplerOrbit
+    model: tether.TetherModel
     nu0: float = 0.0
 
     def __post_init__(self) -> None:
@@ -40,54 +57,45 @@ class DeorbitProblem:
             raise ValueError(f"eccentricity must be < 1, got {self.orbit.eccentricity}")
 
     @classmethod
-    def circular(cls, scenario: Scenario, altitude_km: float) -> "DeorbitProblem":
+    def circular(cls, scenario: Scenario, altitude_km: float, *, tether: str = "rigid",
+                 true_anomaly_deg: float = 0.0) -> "DeorbitProblem":
         """Circular base orbit at ``altitude_km`` above the scenario's Earth radius."""
-        if not np.isfinite(altitude_km) or altitude_km <= scenario.interface_altitude_km:
+        altitude_km = _finite("altitude_km", altitude_km)
+        if altitude_km <= scenario.interface_altitude_km:
             raise ValueError(
                 f"altitude_km = {altitude_km} must be above the entry interface "
                 f"({scenario.interface_altitude_km} km)"
             )
         radius = scenario.earth_radius + altitude_km * 1e3
-        return cls(scenario, KeplerOrbit.circular(radius, scenario.mu_earth_m3_s2))
+        return cls(scenario, KeplerOrbit.circular(radius, scenario.mu_earth_m3_s2), tether_model(tether),
+                   _anomaly(true_anomaly_deg))
+
+    @classmethod
+    def elliptic(cls, scenario: Scenario, perigee_km: float, apogee_km: float, *,
+                 true_anomaly_deg: float = 0.0, tether: str = "rigid") -> "DeorbitProblem":
+        """Elliptic base orbit of perigee and apogee altitudes (km) above the scenario's Earth radius."""
+        perigee_km, apogee_km = _finite("perigee_km", perigee_km), _finite("apogee_km", apogee_km)
+        if apogee_km < perigee_km:
+            raise ValueError(f"apogee_km = {apogee_km} must be >= perigee_km = {perigee_km}")
+        orbit = KeplerOrbit(scenario.earth_radius + 1e3 * perigee_km, scenario.earth_radius + 1e3 * apogee_km,
+                            scenario.mu_earth_m3_s2)
+        return cls(scenario, orbit, tether_model(tether), _anomaly(true_anomaly_deg))
 
     # --- numbers handed to the solvers ---------------------------------------------
     @property
     def params(self) -> np.ndarray:
-        """Parameter vector p = (mu, e, p_orbit, M2) of :mod:`models.tether`."""
-        s = self.scenario
-        return np.array([s.mu_earth_m3_s2, self.orbit.eccentricity, self.orbit.focal_parameter,
-                         s.inverse_reduced_mass])
+        """Parameter vector p of the tether model (``model.param_names``)."""
+        return self.model.parameters(self.scenario, self.orbit)
 
     @property
     def x0(self) -> np.ndarray:
-        """Start of the controlled deployment: on the vertical, length r0, rate V_r0."""
-        s = self.scenario
-        return np.array([0.0, 0.0, s.r0_m, s.Vr0_m_s, self.nu0])
+        """Start of the controlled deployment (``model.initial_state``)."""
+        return self.model.initial_state(self.scenario, self.nu0)
 
     @property
     def mean_motion(self) -> float:
         """Mean motion of the base orbit, rad/s: the time scale of the solvers."""
         return float(np.sqrt(self.scenario.mu_earth_m3_s2 / self.orbit.semi_major_axis**3))
-
-    dynamics = staticmethod(tether.deployment_dynamics)
-    locked_dynamics = staticmethod(tether.locked_dynamics)
-    locked_tension = staticmethod(tether.locked_tension)
-    capsule_inertial_state = staticmethod(tether.capsule_inertial_state)
-
-    def release(self, x_cut) -> tuple[float, float, float, EntryConditions]:
-        """Capsule cut at state ``x_cut``: (radius m, speed m/s, flight-path angle rad, entry).
-
-        A state that is not finite or already at/below the interface (from a failed
-        solve) gives :meth:`EntryConditions.missing` instead of an error.
-        """
-        s = self.scenario
-        radius, speed, gamma = (float(v) for v in self.capsule_inertial_state(
-            np.asarray(x_cut, dtype=float).tolist(), self.params.tolist(), s.capsule_fraction))
-        if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
-            cond = entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
-        else:
-            cond = EntryConditions.missing()
-        return radius, speed, gamma, cond
 
     def max_length(self) -> float:
         """Longest tether whose capsule stays above the interface at perigee, m."""
@@ -102,3 +110,21 @@ class DeorbitProblem:
                 f"length_m = {length_m} must lie between r0 ({lo:.0f} m) and the longest "
                 f"tether this orbit allows above the interface ({hi:.0f} m)"
             )
+
+    def base_state(self, nu: float) -> dict:
+        """The base's radius (km), altitude (km) and flight-path angle (deg) at true anomaly ``nu`` (rad)."""
+        o, mu = self.orbit, self.scenario.mu_earth_m3_s2
+        e, p = o.eccentricity, o.focal_parameter
+        radius = float(orbits.radius(nu, e, p))
+        gamma = float(np.arctan2(float(orbits.radial_speed(nu, e, p, mu)),
+                                 radius * float(orbits.orbital_rate(nu, e, p, mu))))
+        return {"radius_km": radius / 1e3, "altitude_km": (radius - self.scenario.earth_radius) / 1e3,
+                "flight_path_angle_deg": float(np.degrees(gamma))}
+
+
+def _anomaly(true_anomaly_deg: float) -> float:
+    """The start anomaly in rad, refusing values outside [-360, 360] deg."""
+    value = _finite("true_anomaly_deg", true_anomaly_deg)
+    if not -360.0 <= value <= 360.0:
+        raise ValueError(f"true_anomaly_deg must lie in [-360, 360], got {value}")
+    return float(np.radians(value))

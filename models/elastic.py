@@ -63,15 +63,13 @@ Ishkov S.A., Sheynikov I.V. (2009), eq. (1); see the project's NOTES, part A.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from models import tether
-from models.deorbit import DeorbitProblem
-from models.tether import NU, R, THETA, V_R, V_THETA
+from models.tether import NU, THETA, V_R, V_THETA, R
 
 STATE_NAMES = tether.STATE_NAMES + ("rs", "Vs_r")
 STATE_UNITS = tether.STATE_UNITS + ("m", "m/s")
@@ -160,44 +158,28 @@ def energy_balance() -> ca.Function:
     return ca.Function("elastic_energy", [x, p], [energy, dissipation, power], ["x", "p"], ["E", "D", "P"])
 
 
-def capsule_inertial_state(x, p, capsule_fraction):
-    """Capsule's geocentric radius, speed and flight-path angle: :func:`models.tether.capsule_inertial_state` at rs."""
-    return tether.capsule_inertial_state(_capsule(x), p, capsule_fraction)
-
-
 def frequency(length_m, scenario) -> float:
     """Axial natural frequency sigma = sqrt(E S M2 / r) of the taut tether at length r, rad/s."""
     return float(np.sqrt(scenario.tether_axial_stiffness_N * scenario.inverse_reduced_mass / length_m))
 
 
-@dataclass(frozen=True)
-class ElasticDeorbitProblem(DeorbitProblem):
-    """:class:`models.deorbit.DeorbitProblem` with the elastic tether (7 states, 6 parameters).
+def elastic_parameters(scenario, orbit) -> np.ndarray:
+    """p = (mu, e, p_orbit, M2, ES, zeta) of one case."""
+    return np.append(tether.rigid_parameters(scenario, orbit),
+                     [scenario.tether_axial_stiffness_N, scenario.tether_damping_ratio])
 
-    The deployment starts in static equilibrium: the tether stretched by the
-    friction tension, ``rs0 = r0 (1 + T1 / E S)``, and the capsule moving with the
-    payout, ``Vs_r0 = V_r0``.
-    """
 
-    @property
-    def params(self) -> np.ndarray:
-        """p = (mu, e, p_orbit, M2, ES, zeta)."""
-        s = self.scenario
-        return np.append(super().params, [s.tether_axial_stiffness_N, s.tether_damping_ratio])
+def elastic_initial_state(scenario, nu0: float) -> np.ndarray:
+    """Start of the controlled deployment in static equilibrium: stretched by the friction
+    tension, ``rs0 = r0 (1 + T1 / E S)``, the capsule moving with the payout, ``Vs_r0 = V_r0``."""
+    rs0 = scenario.r0_m * (1 + scenario.T1_N / scenario.tether_axial_stiffness_N)
+    return np.append(tether.rigid_initial_state(scenario, nu0), [rs0, scenario.Vr0_m_s])
 
-    @property
-    def x0(self) -> np.ndarray:
-        """Start of the controlled deployment, with the static stretch of T1."""
-        s = self.scenario
-        rs0 = s.r0_m * (1 + s.T1_N / s.tether_axial_stiffness_N)
-        return np.append(super().x0, [rs0, s.Vr0_m_s])
 
-    dynamics = staticmethod(deployment_dynamics)
-    locked_dynamics = staticmethod(locked_dynamics)
-    locked_tension = staticmethod(locked_tension)
-    capsule_inertial_state = staticmethod(capsule_inertial_state)
-
-    @classmethod
-    def of(cls, problem: DeorbitProblem) -> "ElasticDeorbitProblem":
-        """The same scenario, orbit and start anomaly with the elastic tether."""
-        return cls(problem.scenario, problem.orbit, problem.nu0)
+@lru_cache(maxsize=None)
+def elastic() -> tether.TetherModel:
+    """The elastic tether of this module as a :class:`models.tether.TetherModel`."""
+    return tether.TetherModel("elastic", STATE_NAMES, STATE_UNITS, PARAM_NAMES, deployment_dynamics(),
+                              locked_dynamics(), locked_tension(),
+                              tether.capsule_state_function(_capsule, NX, NP, "elastic_capsule_state"),
+                              elastic_parameters, elastic_initial_state)

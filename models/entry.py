@@ -11,8 +11,8 @@ angular-momentum integrals (no atmosphere above the interface):
     \\cos\\gamma_e = h / (r_e v_e), \\quad \\gamma_e < 0 .
 
 Time and downrange to the interface come from Kepler's equation.  The paper's
-analytic chain, eqs. (7)-(11) of Ishkov & Sheynikov 2009, is given separately
-(:func:`paper_entry`), both as printed and with the capsule's release radius.
+analytic chain, eqs. (7)-(11) of Ishkov & Sheynikov 2009, is in
+:mod:`models.ishkov2009` (:func:`~models.ishkov2009.paper_entry`).
 """
 
 from __future__ import annotations
@@ -108,56 +108,3 @@ def entry_conditions(radius, speed, gamma, mu, interface_radius) -> EntryConditi
 
     dt = np.mod(mean_anomaly(fe) - mean_anomaly(f0), 2 * np.pi) / mean_motion
     return EntryConditions(True, float(gamma_e), float(v_e), float(dt), float(downrange), float(r_p), float(r_a))
-
-
-# --- the paper's analytic chain ---------------------------------------------------------
-
-
-def theta_max_fit_deg(length_m):
-    """Paper's fit (7) of section 1.5: theta_max = -0.0005887 L - 39.072, deg (L in m).
-
-    Claimed within 0.5 % of the boundary-value results for 250-550 km and L = 25-37 km.
-    """
-    return -0.0005887 * np.asarray(length_m, dtype=float) - 39.072
-
-
-def paper_entry(orbit_radius, length, theta_max, mu, interface_radius, *,
-                release_radius_reading=False, theta_op=0.0):
-    """Entry angle and speed from the paper's chain (7)-(11) of sections 1.3 and 1.5.
-
-    Parameters
-    ----------
-    orbit_radius : float or array
-        R_op, the base's orbit radius, m.
-    length : float or array
-        Tether length L, m.
-    theta_max : float or array
-        Tether deflection at the lock, rad (from the BVP or from fit (7)).
-    mu, interface_radius : float
-        m^3/s^2 and m.
-    release_radius_reading : bool
-        False: R_op in the speed (7) and angle (8) formulas, as printed.  True: the
-        capsule's release radius R_op - L there instead (the capsule, not the base,
-        is released; this reading matches Table 1's entry speeds).
-    theta_op : float
-        Flight-path angle of the base at the cut, rad (0 on a circular orbit).
-
-    Returns
-    -------
-    (entry angle rad, entry speed m/s, delta_v m/s); the angle is NaN where the
-    arccos argument exceeds 1 (the printed chain then has no entry).
-    """
-    r_op = np.asarray(orbit_radius, dtype=float)
-    length = np.asarray(length, dtype=float)
-    w = np.sqrt(mu / r_op**3)
-    d2 = r_op**2 + length**2 - 2 * r_op * length * np.cos(theta_max)  # (8): squared distance at lock
-    dv = np.sqrt(2 * mu * (1 / (r_op - length) - 1 / np.sqrt(d2)) + w**2 * ((r_op - length) ** 2 - d2))
-    v_op = np.sqrt(mu / r_op) * (r_op - length) / r_op  # (11)
-    v1 = np.sqrt(v_op**2 + dv**2 - 2 * v_op * dv * np.cos(-theta_op))
-    theta_1 = theta_op - dv / v_op * np.sin(-theta_op)  # (9) of 1.3
-    r_cut = r_op - length if release_radius_reading else r_op
-    v_ex = np.sqrt(v1**2 + 2 * mu * (1 / interface_radius - 1 / r_cut))  # (7) of 1.3
-    with np.errstate(invalid="ignore"):
-        cosine = v1 * r_cut * np.cos(theta_1) / (v_ex * interface_radius)
-        angle = -np.arccos(np.where(cosine <= 1, cosine, np.nan))  # (8) of 1.3, descending
-    return angle, v_ex, dv

@@ -26,7 +26,8 @@ Corrections of the print: the tension term is ``M2 T`` with the paper's own
 inverse reduced mass ``M2 = 1/m_A + 1/M_s`` (the print's ``T/m_A`` is its limit
 for an infinitely heavy base, and the relative motion of two bodies obeys the
 reduced mass); omega is carried as the function of nu it is, not as a state.
-The elastic variant of eq. (1) is not modelled here.
+The elastic variant of eq. (1) is :mod:`models.elastic`.  :func:`rigid` bundles
+this model's functions into the :class:`TetherModel` every solver takes.
 
 Jacobi integral (circular orbit, e = 0, per unit reduced mass; Hill's equations
 in polar form):
@@ -43,8 +44,10 @@ is conserved during deployment.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Callable, NamedTuple
 
 import casadi as ca
+import numpy as np
 
 from models import orbits
 
@@ -143,3 +146,66 @@ def capsule_inertial_state(x, p, capsule_fraction):
     speed = ca.sqrt(vel_x**2 + vel_y**2)
     gamma = ca.asin((pos_x * vel_x + pos_y * vel_y) / (radius * speed))
     return radius, speed, gamma
+
+
+class TetherModel(NamedTuple):
+    """A tether model as every solver takes it: its CasADi functions, sizes and names.
+
+    deployment, locked : ``f(x, u, p) -> xdot``, the paying-out tether under the
+        commanded tension ``u = T`` (N) and the locked swing (u unused).
+    locked_tension : ``T(x, p)``, the tension on the locked swing, N.
+    capsule_state : ``(x, p, s) -> (radius m, speed m/s, flight-path angle rad)`` of
+        the capsule, ``s = M_s / (M_s + m_A)`` its share of the tether length.
+    parameters : ``(scenario, orbit) -> p``, the parameter vector of one case.
+    initial_state : ``(scenario, nu0) -> x0``, the start of the controlled deployment.
+
+    Indices 0-4 of every model's state are (theta, V_theta, r, V_r, nu).
+    """
+
+    name: str
+    state_names: tuple
+    state_units: tuple
+    param_names: tuple
+    deployment: ca.Function
+    locked: ca.Function
+    locked_tension: ca.Function
+    capsule_state: ca.Function
+    parameters: Callable
+    initial_state: Callable
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return self.deployment.size1_in(0)
+
+    @property
+    def n_params(self) -> int:
+        """Number of parameters."""
+        return self.deployment.size1_in(2)
+
+
+def capsule_state_function(capsule_view: Callable, nx: int, n_params: int, name: str) -> ca.Function:
+    """``(x, p, s) -> (radius, speed, gamma)`` of :func:`capsule_inertial_state` at ``capsule_view(x)``."""
+    x, p, s = ca.SX.sym("x", nx), ca.SX.sym("p", n_params), ca.SX.sym("s")
+    radius, speed, gamma = capsule_inertial_state(capsule_view(x), p, s)
+    return ca.Function(name, [x, p, s], [radius, speed, gamma], ["x", "p", "s"], ["radius", "speed", "gamma"])
+
+
+def rigid_parameters(scenario, orbit) -> np.ndarray:
+    """p = (mu, e, p_orbit, M2) of one case [m^3/s^2, -, m, 1/kg]."""
+    return np.array([scenario.mu_earth_m3_s2, orbit.eccentricity, orbit.focal_parameter,
+                     scenario.inverse_reduced_mass])
+
+
+def rigid_initial_state(scenario, nu0: float) -> np.ndarray:
+    """Start of the controlled deployment: on the vertical, length r0, rate V_r0, anomaly nu0."""
+    return np.array([0.0, 0.0, scenario.r0_m, scenario.Vr0_m_s, nu0])
+
+
+@lru_cache(maxsize=None)
+def rigid() -> TetherModel:
+    """The rigid (inextensible) tether of this module as a :class:`TetherModel`."""
+    return TetherModel("rigid", STATE_NAMES, STATE_UNITS, PARAM_NAMES, deployment_dynamics(),
+                       locked_dynamics(), locked_tension(),
+                       capsule_state_function(lambda x: x, 5, 4, "tether_capsule_state"),
+                       rigid_parameters, rigid_initial_state)

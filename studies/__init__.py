@@ -1,19 +1,27 @@
 """Study scripts of the package: one module per table or figure group of a paper.
 
 ``python -m studies list`` shows them.  Each module registers its studies (and
-single-case commands) on import; :func:`load_all` imports them all.
+single-case commands) on import; :func:`load_all` imports them all.  The runner is
+``__main__`` (command line), ``registry`` (studies, case commands, statuses),
+``engine`` (cases on an executor, the case store), ``output`` (files) and
+``plotting`` (figure helpers).
 """
 
 from importlib import import_module
 
 STUDY_MODULES = (
+    "studies.table1",
     "studies.circular",
-    "studies.deorbit",
-    "studies.dispersion",
-    "studies.lowthrust",
-    "studies.elliptic",
+    "studies.fits",
+    "studies.analytic",
     "studies.optimal",
+    "studies.elliptic",
+    "studies.elastic",
+    "studies.lowthrust",
+    "studies.dispersion",
 )
+"""The study modules, one per study family; none imports another (shared code lives in
+:mod:`studies.sweep` and the runner's modules)."""
 
 
 def load_all() -> None:

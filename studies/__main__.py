@@ -17,8 +17,8 @@ from pathlib import Path
 
 from models.scenario import Scenario
 from studies import load_all
-from studies.engine import CaseEngine, CaseStore, code_version
-from studies.output import case_counts, git_revision, json_ready, versions, write_index, write_study
+from studies.engine import CaseEngine, CaseStore, code_version, json_ready
+from studies.output import case_counts, git_revision, versions, write_index, write_study
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
 
 
@@ -129,8 +129,9 @@ def main(argv: list[str] | None = None) -> int:
             return _run_studies(args.names if args.command == "run" else list(STUDIES), args)
         record = CASE_COMMANDS[args.case_name].run(args, _scenario(args))
         print(json.dumps(json_ready(record), indent=2, allow_nan=False))
-        if not record.get("converged"):
-            print(f"not converged: {record.get('reason', 'see JSON')}", file=sys.stderr)
+        if record.get("status") != "converged":
+            print(f"{record.get('status', 'failed').replace('_', ' ')}: {record.get('reason', 'see JSON')}",
+                  file=sys.stderr)
             return 1
         return 0
     except (ValueError, TypeError) as exc:

@@ -30,6 +30,8 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from models.scenario import Scenario
 
 
@@ -42,8 +44,8 @@ def code_version() -> str:
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
     for folder in ("models", "ocp", "studies"):
-        for path in sorted((root / folder).glob("*.py")):
-            digest.update(path.name.encode())
+        for path in sorted((root / folder).rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
@@ -54,7 +56,7 @@ def _run_case(fn: Callable[[dict, dict], dict], scenario: dict, case: dict) -> d
     try:
         record = dict(fn(scenario, case))
     except Exception as exc:  # a failed case is data, not a crash of the sweep
-        record = {"converged": False, "reason": f"{type(exc).__name__}: {exc}",
+        record = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}",
                   "traceback": traceback.format_exc(limit=3)}
     record.setdefault("case_wall_time_s", time.perf_counter() - start)
     return record
@@ -94,15 +96,29 @@ class CaseStore:
     def put(self, key: str, study: str, record: dict) -> None:
         """Store one finished case at once (committed)."""
         self._db.execute("INSERT OR REPLACE INTO cases VALUES (?, ?, ?)",
-                         (key, study, json.dumps(record, default=_json_default)))
+                         (key, study, json.dumps(json_ready(record, strict=False))))
         self._db.commit()
 
 
-def _json_default(value):
+def json_ready(value, *, strict: bool = True):
+    """Plain JSON data: numpy scalars to floats, other objects to strings.
+
+    ``strict`` turns NaN and inf into None (strict JSON has neither: manifests,
+    ``case`` output); otherwise they stay floats (the case store, read back by Python).
+    """
+    if isinstance(value, dict):
+        return {str(k): json_ready(v, strict=strict) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v, strict=strict) for v in value]
+    if isinstance(value, (bool, str)) or value is None:
+        return value
     try:
-        return float(value)
+        number = float(value)
     except (TypeError, ValueError):
         return str(value)
+    if isinstance(value, int):
+        return value
+    return number if np.isfinite(number) or not strict else None
 
 
 class CaseEngine:
@@ -181,7 +197,7 @@ class CaseEngine:
             results[i] = record
             if store and self.store is not None:
                 self.store.put(keys[i], study, record)
-            bar.failures += not record.get("converged", False)
+            bar.failures += record.get("status") != "converged"
             bar.set_postfix(failed=bar.failures, refresh=False)
             bar.update(1)
 
@@ -196,7 +212,7 @@ class CaseEngine:
                     try:
                         record, store = fut.result(), True
                     except Exception as exc:  # the executor, not the case, failed
-                        record = {"converged": False, "reason": f"executor: {type(exc).__name__}: {exc}"}
+                        record = {"status": "failed", "reason": f"executor: {type(exc).__name__}: {exc}"}
                         store = False
                     finish(futures[fut], record, store)
             finally:

@@ -15,11 +15,12 @@ import itertools
 import numpy as np
 import pandas as pd
 
+from models import avdeev2009 as av
 from models import lowthrust as lt
 from models.constants import R_EARTH, R_GEO
-from ocp import orbit_raising
+from ocp.problems import orbit_raising
 from studies.plotting import figure, mark_failed
-from studies.registry import StudyContext, StudyOutput, case_command, study
+from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 FORCES = {"full": (True, True), "no_j2": (False, True), "no_drag": (True, False),
           "central": (False, False)}
@@ -29,7 +30,7 @@ ESTIMATES = {  # error column -> (estimate field of lt.Estimates, numeric record
     "duration_5": ("duration", "t_days", 1 / 86400.0),
     "revolutions_max_8": ("revolutions_max", "revolutions", 1.0),
     "revolutions_9": ("revolutions", "revolutions", 1.0),
-    "fuel_fraction_10": ("propellant_fraction", "fuel_fraction", 1.0),
+    "propellant_fraction_10": ("propellant_fraction", "propellant_fraction", 1.0),
     "delta_v_6": ("delta_v", "delta_v_km_s", 1e-3),
 }
 
@@ -56,10 +57,10 @@ def _estimate_columns(frame: pd.DataFrame, reading: str) -> pd.DataFrame:
     rt = frame.get("target_radius_km", pd.Series(R_GEO / 1e3, index=frame.index)).to_numpy() * 1e3
     n, isp = frame.thrust_to_weight.to_numpy(), frame.isp_s.to_numpy()
     return pd.DataFrame({
-        "duration": lt.duration(n, isp, r1, rt), "delta_v": lt.delta_v(r1, rt),
-        "revolutions_max": lt.revolutions_constant_mass(n, r1, rt),
-        "revolutions": lt.revolutions(n, isp, r1, rt),
-        "propellant_fraction": lt.propellant_fraction(isp, r1, rt),
+        "duration": av.duration(n, isp, r1, rt), "delta_v": av.delta_v(r1, rt),
+        "revolutions_max": av.revolutions_constant_mass(n, r1, rt),
+        "revolutions": av.revolutions(n, isp, r1, rt),
+        "propellant_fraction": av.propellant_fraction(isp, r1, rt),
     }, index=frame.index)
 
 
@@ -75,7 +76,7 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
 
     h, i, n = (a.ravel() for a in np.meshgrid(h1s, isps, ns, indexing="ij"))
     fig1 = pd.DataFrame({"h1_km": h, "isp_s": i, "thrust_to_weight": n,
-                         "t_days": lt.duration(n, i, R_EARTH + h * 1e3, R_GEO) / 86400.0})
+                         "t_days": av.duration(n, i, R_EARTH + h * 1e3, R_GEO) / 86400.0})
     fig, ax = figure()
     styles = ["-", "--", ":"]
     for (hk, ik), part in fig1.groupby(["h1_km", "isp_s"]):
@@ -88,8 +89,8 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
     # fig. 2: revolutions, n = 1e-4, h1 = 600 km, with numerical spirals (perigee 600 km)
     r1 = R_EARTH + 600e3
     fig2 = pd.DataFrame({"isp_s": isp_axis,
-                         "revolutions_max_8": lt.revolutions_constant_mass(1e-4, r1, R_GEO),
-                         "revolutions_9": lt.revolutions(1e-4, isp_axis, r1, R_GEO)})
+                         "revolutions_max_8": av.revolutions_constant_mass(1e-4, r1, R_GEO),
+                         "revolutions_9": av.revolutions(1e-4, isp_axis, r1, R_GEO)})
     e0s = [0.001, 0.1] if quick else [0.001, 0.01, 0.1]
     cases = [{"thrust_to_weight": 1e-4, "isp_s": float(ik), "altitude_km": 600.0, "e0": e,
               "inclination_deg": 51.6, "forces": "full"}
@@ -99,28 +100,28 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
     ax2.plot(fig2.isp_s, fig2.revolutions_max_8, "k--", label="(8) no mass decrease")
     ax2.plot(fig2.isp_s, fig2.revolutions_9, "k-", label="(9) with mass decrease")
     for j, (e, part) in enumerate(numeric.groupby("e0")):
-        ok = part.converged.astype(bool)
+        ok = converged(part)
         ax2.plot(part.isp_s[ok], part.revolutions[ok], "o", color=f"C{j}",
                  label=f"integration, e0 = {e:g}")
-        mark_failed(ax2, part.isp_s, part.revolutions, part.converged)
+        mark_failed(ax2, part.isp_s, part.revolutions, converged(part))
     ax2.set(xlabel="specific impulse I, s", ylabel="revolutions to GEO radius",
             title="Fig. 2: revolutions (n = 1e-4, h1 = 600 km; spirals: perigee 600 km, i = 51.6 deg)")
     ax2.legend(fontsize=7)
 
     h, i = (a.ravel() for a in np.meshgrid(h1s, isp_axis, indexing="ij"))
     fig3 = pd.DataFrame({"h1_km": h, "isp_s": i,
-                         "fuel_fraction": lt.propellant_fraction(i, R_EARTH + h * 1e3, R_GEO)})
+                         "propellant_fraction": av.propellant_fraction(i, R_EARTH + h * 1e3, R_GEO)})
     fig3b, ax3 = figure()
     for j, (hk, part) in enumerate(fig3.groupby("h1_km")):
-        ax3.plot(part.isp_s, part.fuel_fraction, color=f"C{j}", label=f"h1 = {hk:.0f} km")
+        ax3.plot(part.isp_s, part.propellant_fraction, color=f"C{j}", label=f"h1 = {hk:.0f} km")
     ax3.set(xlabel="specific impulse I, s", ylabel="propellant fraction G_f/G0 (10)",
             title="Fig. 3: propellant to the geostationary radius (independent of n)")
     ax3.legend(fontsize=7)
 
-    numeric_cols = ["e0", "isp_s", "revolutions", "t_days", "fuel_fraction", "converged", "reason",
+    numeric_cols = ["e0", "isp_s", "revolutions", "t_days", "propellant_fraction", "status", "reason",
                     "wall_time_s"]
-    done = numeric[numeric.converged.astype(bool)]
-    rel9 = (done.revolutions / lt.revolutions(1e-4, done.isp_s.to_numpy(), r1, R_GEO) - 1).groupby(done.e0).mean()
+    done = numeric[converged(numeric)]
+    rel9 = (done.revolutions / av.revolutions(1e-4, done.isp_s.to_numpy(), r1, R_GEO) - 1).groupby(done.e0).mean()
     if len(rel9) >= 2:
         trend = ("fall further below (9) as e0 grows" if rel9.is_monotonic_decreasing and rel9.iloc[-1] < 0
                  else "do not fall steadily below (9) as e0 grows")
@@ -133,7 +134,7 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
     summary = (
         "Estimates from a circular start of altitude h1 (both readings of r1 coincide there), "
         "target r* = R_GEO = 42164.17 km. Fig. 2 adds numerical spirals (Gauss equations with J2 "
-        f"and drag) from a 600 km perigee: {int(numeric.converged.sum())}/{len(numeric)} reached "
+        f"and drag) from a 600 km perigee: {int(converged(numeric).sum())}/{len(numeric)} reached "
         "the target. " + trend
     )
     return StudyOutput(
@@ -150,11 +151,11 @@ def _errors(full: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for reading in lt.R1_READINGS:
         est = _estimate_columns(full, reading)
-        frame = full[keys + ["converged"]].copy()
+        frame = full[keys + ["status"]].copy()
         frame.insert(4, "r1_reading", reading)
         for col, (field, key, scale) in ESTIMATES.items():
             numeric = full[key].to_numpy(dtype=float)
-            frame[col] = np.where(full.converged, est[field].to_numpy() * scale / numeric - 1, np.nan)
+            frame[col] = np.where(converged(full), est[field].to_numpy() * scale / numeric - 1, np.nan)
         rows.append(frame)
     return pd.concat(rows, ignore_index=True)
 
@@ -168,10 +169,10 @@ def _claims(errors: pd.DataFrame, full: pd.DataFrame, contributions: pd.DataFram
     rows = []
     drag_dv = contributions.drag_d_delta_v_m_s.abs().max()
     j2_dv = contributions.j2_d_delta_v_m_s.abs().max()
-    ok = full[full.converged.astype(bool)]
-    spread = ok.groupby(["isp_s", "e0", "inclination_deg"]).fuel_fraction.agg(
+    ok = full[converged(full)]
+    spread = ok.groupby(["isp_s", "e0", "inclination_deg"]).propellant_fraction.agg(
         lambda s: (s.max() - s.min()) / s.mean() if len(s) > 1 else np.nan)
-    for reading, err in errors[errors.converged.astype(bool)].groupby("r1_reading", sort=False):
+    for reading, err in errors[converged(errors)].groupby("r1_reading", sort=False):
         by_e0 = err.groupby("e0")
         t_max = by_e0.duration_5.apply(lambda s: s.abs().max())
         rows.append({"claim": "(5) duration: error <= 10 %, growing with e0", "r1_reading": reading,
@@ -193,7 +194,7 @@ def _claims(errors: pd.DataFrame, full: pd.DataFrame, contributions: pd.DataFram
         e9_big = err[err.e0 > 0.001].revolutions_9.abs().max()
         rows.append({"claim": "(9) revolutions: error <= 25 % for larger e0", "r1_reading": reading,
                      "measured": f"max |err| {e9_big:.2%}", "verdict": _verdict(e9_big <= 0.25)})
-        e10 = err.fuel_fraction_10.abs().max()
+        e10 = err.propellant_fraction_10.abs().max()
         rows.append({"claim": "(10) propellant fraction independent of n", "r1_reading": reading,
                      "measured": f"integration: max spread over n {spread.max():.3%}; "
                                  f"estimate max |err| {e10:.2%}",
@@ -234,14 +235,14 @@ def _contributions(records: pd.DataFrame) -> pd.DataFrame:
     keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
     runs = {name: part.set_index(keys) for name, part in records.groupby("forces")}
     full = runs["full"]
-    out = full[["converged"]].copy()
+    out = full[["status"]].copy()
     for name, label in (("no_j2", "j2"), ("no_drag", "drag")):
         other = runs[name]
-        out["converged"] = out.converged.astype(bool) & other.converged.astype(bool)
+        out["status"] = out.status.where(converged(other), other.status)
         out[f"{label}_d_t_rel"] = full.t_days / other.t_days - 1
         out[f"{label}_d_revolutions"] = full.revolutions - other.revolutions
         out[f"{label}_d_delta_v_m_s"] = (full.delta_v_km_s - other.delta_v_km_s) * 1e3
-        out[f"{label}_d_fuel_rel"] = full.fuel_fraction / other.fuel_fraction - 1
+        out[f"{label}_d_propellant_rel"] = full.propellant_fraction / other.propellant_fraction - 1
     return out.reset_index()
 
 
@@ -256,7 +257,6 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
               "forces": forces}
              for forces in FORCES for n, i, e, inc in itertools.product(*grid)]
     records = pd.DataFrame(ctx.map(_raise_case, cases, desc="spirals"))
-    records["converged"] = records.converged.astype(bool)
     full = records[records.forces == "full"].reset_index(drop=True)
     errors = _errors(full)
     contributions = _contributions(records)
@@ -272,7 +272,7 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
             jitter = np.where(part.isp_s > 2000, 1.08, 1 / 1.08)
             ax.semilogx(part.e0 * jitter, 100 * part[col], markers[reading], ms=4, alpha=0.6,
                         label=f"r1 = {reading.replace('_', ' ')}")
-            mark_failed(ax, part.e0, 100 * part[col], part.converged)
+            mark_failed(ax, part.e0, 100 * part[col], converged(part))
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(f"{col}\nerror, %", fontsize=7)
     axes[0].legend(fontsize=7)
@@ -281,12 +281,12 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
     axes[-1].set_xlabel("initial eccentricity e0")
 
     wall = records.wall_time_s.sum()
-    ok_err = errors[errors.converged.astype(bool)]
+    ok_err = errors[converged(errors)]
     worst = {r: part[list(ESTIMATES)].abs().max() for r, part in ok_err.groupby("r1_reading", sort=False)}
     worst_central = central_check[list(ESTIMATES)].abs().max()
     summary = "\n".join([
         f"{len(records)} spirals ({len(full)} cases x {len(FORCES)} force sets: "
-        f"{', '.join(FORCES)}); {int((~records.converged).sum())} did not reach the target. "
+        f"{', '.join(FORCES)}); {int((~converged(records)).sum())} did not reach the target. "
         f"Integration: RK4 over the true longitude, 32 steps per revolution, {wall:.1f} s of "
         "integration in all. Start: perigee altitude 600 km, e0 and i from the grid, target "
         "semi-major axis = R_GEO.",
@@ -310,8 +310,8 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
         f"{contributions.drag_d_delta_v_m_s.abs().max():.2f} m/s (ballistic coefficient "
         "0.01 m^2/kg, Vallado exponential atmosphere).",
     ])
-    numeric_cols = ["forces", "thrust_to_weight", "isp_s", "e0", "inclination_deg", "converged",
-                    "reason", "t_days", "revolutions", "fuel_fraction", "delta_v_km_s",
+    numeric_cols = ["forces", "thrust_to_weight", "isp_s", "e0", "inclination_deg", "status",
+                    "reason", "t_days", "revolutions", "propellant_fraction", "delta_v_km_s",
                     "final_eccentricity", "min_perigee_altitude_km", "steps", "event_residual",
                     "wall_time_s"]
     return StudyOutput(
@@ -356,16 +356,16 @@ def case_raise(args, scenario) -> dict:
         "t_days_estimate": est.duration / 86400.0, "t_days_numeric": num["t_days"],
         "revolutions_estimate": est.revolutions, "revolutions_estimate_max": est.revolutions_max,
         "revolutions_numeric": num["revolutions"],
-        "fuel_fraction_estimate": est.propellant_fraction, "fuel_fraction_numeric": num["fuel_fraction"],
+        "propellant_fraction_estimate": est.propellant_fraction, "propellant_fraction_numeric": num["propellant_fraction"],
         "delta_v_km_s_estimate": est.delta_v / 1e3, "delta_v_km_s_numeric": num["delta_v_km_s"],
-        "converged": num["converged"], "reason": num["reason"],
+        "status": num["status"], "reason": num["reason"],
         "r1_reading": args.r1, "r1_km": est.r1 / 1e3,
         "estimates_by_r1_reading": {
             r: {"r1_km": e.r1 / 1e3, "t_days": e.duration / 86400.0, "revolutions": e.revolutions,
-                "revolutions_max": e.revolutions_max, "fuel_fraction": e.propellant_fraction,
+                "revolutions_max": e.revolutions_max, "propellant_fraction": e.propellant_fraction,
                 "delta_v_km_s": e.delta_v / 1e3} for r, e in both.items()},
         "j2": problem.j2, "drag": problem.drag,
         "ballistic_coefficient_m2_kg": problem.ballistic_coefficient,
         "dry_mass_fraction": problem.dry_mass_fraction,
-        **{k: v for k, v in num.items() if k not in ("converged", "reason")},
+        **{k: v for k, v in num.items() if k not in ("status", "reason")},
     }

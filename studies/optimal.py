@@ -2,7 +2,7 @@
 
 Reference: Ishkov S.A., Sheynikov I.V. (2009), section 1.2 (the optimal program,
 Hamiltonian (5), relay law (6)).  The free optimum is solved by direct multiple
-shooting (:mod:`ocp.tether_ocp`) without assuming the relay law, and its structure
+shooting (:mod:`ocp.problems.tether_ocp`) without assuming the relay law, and its structure
 is read off and checked against the minimum principle (:mod:`ocp.structure`).
 """
 
@@ -15,11 +15,12 @@ import pandas as pd
 
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
-from models.tether import R, THETA
-from ocp.relay import solve_relay
-from ocp.tether_ocp import GUESSES, TetherOCPOptions, solve_optimal
+from models.tether import THETA, R
+from ocp.problems.relay import solve_relay
+from ocp.problems.tether_ocp import GUESSES, TetherOCPOptions, solve_optimal, tether_problem
+from ocp.shooting import multiple_shooting
 from studies.plotting import figure, mark_failed
-from studies.registry import StudyContext, StudyOutput, case_command, study
+from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 ALTITUDE_KM = 400.0
 LENGTH_M = 31200.0
@@ -40,7 +41,7 @@ def optimal_record(scenario: dict, case: dict) -> dict:
     tmax = case.get("tmax_N")
     if tmax is None:
         if not rel.converged:
-            return {"converged": False, "reason": f"relay BVP failed, so Tmax = k T2 is undefined: {rel.reason}"}
+            return {"status": "not_converged", "reason": f"relay BVP failed, so Tmax = k T2 is undefined: {rel.reason}"}
         tmax = case["tmax_over_T2"] * rel.T2_N
     guess = case.get("guess", "relay")
     note = ""
@@ -54,19 +55,12 @@ def optimal_record(scenario: dict, case: dict) -> dict:
     record["reason"] += note
     record["tmax_over_T2"] = tmax / rel.T2_N if rel.converged else float("nan")
     record["altitude_km"] = case["altitude_km"]
-    record["build_time_s"] = _build_time(options)
+    record["build_time_s"] = multiple_shooting(tether_problem(problem.model), options.shooting()).build_time_s
     sh, st = opt.shooting, opt.structure
     record["curves"] = {"t": sh.t.tolist(), "T": sh.u[:, 0].tolist(), "r": sh.x[:, R].tolist(),
                         "theta": sh.x[:, THETA].tolist(),
                         "sigma": (st.switching_function / st.sigma_scale).tolist()}
     return record
-
-
-def _build_time(options: TetherOCPOptions) -> float:
-    from ocp.shooting import multiple_shooting
-    from ocp.tether_ocp import tether_problem
-
-    return multiple_shooting(tether_problem(), options.shooting()).build_time_s
 
 
 def _relay_curves(scenario: dict, altitude_km: float, length_m: float) -> dict:
@@ -82,7 +76,7 @@ _COLUMNS = ["tmax_N", "tmax_over_T2", "guess", "theta_K_deg_relay", "theta_K_deg
             "entry_speed_km_s_optimal", "deployment_time_s_relay", "deployment_time_s_optimal",
             "T2_N_relay", "max_tension_N_optimal", "switch_count", "sequence", "initial_hold_s", "switch_lengths_m",
             "sign_agrees", "hamiltonian_spread", "duration_limit_active", "ipopt_status", "iterations",
-            "wall_time_s", "constraint_violation", "converged"]
+            "wall_time_s", "constraint_violation", "status"]
 
 
 def _fmt_list(values, digits=0) -> str:
@@ -96,7 +90,7 @@ def _table(records: list[dict], columns) -> pd.DataFrame:
         for key in ("switch_lengths_m", "switch_times_s"):
             if key in row and isinstance(row[key], list):
                 row[key] = _fmt_list(row[key])
-        row["converged"] = bool(r.get("converged", False))
+        row["status"] = r.get("status", "failed")
         rows.append(row)
     return pd.DataFrame(rows, columns=list(columns))
 
@@ -112,9 +106,9 @@ def _plain_verdict(records: list[dict]) -> str:
         tag = (f"Tmax = {r['tmax_N']:.4f} N ({r['tmax_over_T2']:.3f} T2): theta_K {r['theta_K_deg_optimal']:.3f} deg "
                f"vs relay {r['theta_K_deg_relay']:.3f} deg (gain {r['gain_deg']:.3f} deg), "
                f"structure {r['sequence']} ({r['switch_count']} switches)")
-        if not r["converged"]:
+        if not converged(r):
             tag += f"; NOT converged: {r['reason']}"
-        tag += "; bang-bang with one switch" if r["bang_bang_one_switch"] else "; not bang-bang with one switch"
+        tag += "; bang-bang with one switch" if r["relay_structure"] else "; not bang-bang with one switch"
         lines.append(f"- {tag}.")
     return "\n".join(lines)
 
@@ -133,15 +127,15 @@ def _reading(records: list[dict], theta_tol_deg: float = 1e-2) -> str:
     for r in at_t2:
         same = abs(r["theta_K_deg_optimal"] - r["theta_K_deg_relay"]) <= theta_tol_deg
         out.append(
-            f"At Tmax = T2 Ipopt {'converged' if r['converged'] else 'did not converge'} "
+            f"At Tmax = T2 Ipopt {'converged' if converged(r) else 'did not converge'} "
             f"({r['ipopt_status']}, constraint violation {r['constraint_violation']:.1e}); the point it "
-            f"returns is {'' if r['bang_bang_one_switch'] else 'not '}bang-bang with one switch, its switching "
+            f"returns is {'' if r['relay_structure'] else 'not '}bang-bang with one switch, its switching "
             f"function {'has' if r['sign_agrees'] else 'does not have'} the sign the minimum principle asks, "
             f"and theta_K is {'' if same else 'not '}the relay law's to {theta_tol_deg:g} deg "
             f"(difference {r['theta_K_deg_optimal'] - r['theta_K_deg_relay']:+.2e} deg).")
-    above = [r for r in done if r["tmax_over_T2"] > 1.0 + 1e-6 and r["converged"]]
+    above = [r for r in done if r["tmax_over_T2"] > 1.0 + 1e-6 and converged(r)]
     if above:
-        relay_like = [r for r in above if r["bang_bang_one_switch"]]
+        relay_like = [r for r in above if r["relay_structure"]]
         better = [r for r in above if r["gain_deg"] > theta_tol_deg]
         bounded = [r for r in above if any("V_r" in a["state_bounds"] for a in r.get("arcs", []))]
         out.append(
@@ -154,7 +148,7 @@ def _reading(records: list[dict], theta_tol_deg: float = 1e-2) -> str:
         out.append("So above T2 the optimum is " + ("not the relay law in any converged case." if k == 0 else
                    "the relay law in every converged case." if k == n else
                    f"the relay law in {k} of {n} converged cases."))
-    failed = [r for r in done if r["tmax_over_T2"] > 1.0 + 1e-6 and not r["converged"]]
+    failed = [r for r in done if r["tmax_over_T2"] > 1.0 + 1e-6 and not converged(r)]
     if failed:
         out.append(f"{len(failed)} case(s) above T2 did not converge (see reason).")
     return "Reading: " + " ".join(out)
@@ -178,9 +172,9 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
                                             if other and "theta_K_deg_optimal" in other and "theta_K_deg_optimal" in r
                                             else float("nan"))
     table = _table(records, _COLUMNS)
-    guesses = _table(main, ["tmax_N", "theta_K_deg_optimal", "naive_minus_relay_guess_deg", "converged"])
+    guesses = _table(main, ["tmax_N", "theta_K_deg_optimal", "naive_minus_relay_guess_deg", "status"])
     arcs = pd.DataFrame([{"tmax_N": r["tmax_N"], "guess": r["guess"], "arc": i, **a,
-                          "state_bounds": ",".join(a["state_bounds"]), "converged": bool(r["converged"])}
+                          "state_bounds": ",".join(a["state_bounds"]), "status": r["status"]}
                          for r in records if "arcs" in r for i, a in enumerate(r["arcs"])])
     rel = _relay_curves(ctx.scenario.to_dict(), ALTITUDE_KM, LENGTH_M)
     fig, axes = figure(4, 1, width=7.0, height=2.4)
@@ -191,8 +185,8 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
         if "curves" not in r:
             continue
         c = r["curves"]
-        style = "-" if r["converged"] else ":"
-        label = f"optimal, Tmax = {r['tmax_N']:.3f} N" + ("" if r["converged"] else " (not converged)")
+        style = "-" if converged(r) else ":"
+        label = f"optimal, Tmax = {r['tmax_N']:.3f} N" + ("" if converged(r) else " (not converged)")
         axes[0].step(c["t"][:-1], c["T"], style, where="post", label=label)
         axes[1].plot(c["t"], np.asarray(c["r"]) / 1e3, style)
         axes[2].plot(c["t"], np.degrees(c["theta"]), style)
@@ -206,7 +200,7 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     gain_fig, ax = figure(1, 1)
     x = [r.get("tmax_N", np.nan) for r in main]
     y = [r.get("gain_deg", np.nan) for r in main]
-    good = [bool(r.get("converged")) for r in main]
+    good = [converged(r) for r in main]
     ax.plot([v for v, g in zip(x, good) if g], [v for v, g in zip(y, good) if g], "o-", label="converged")
     mark_failed(ax, x, y, good)
     ax.set_xlabel("Tmax, N")
@@ -239,20 +233,20 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
         r["intervals"] = c["intervals"]
     table = _table(records, ["intervals", "theta_K_deg_optimal", "gain_deg", "switch_count", "sequence",
                              "initial_hold_s", "switch_times_s", "switch_lengths_m", "sign_agrees", "hamiltonian_spread",
-                             "ipopt_status", "iterations", "wall_time_s", "build_time_s", "converged"])
+                             "ipopt_status", "iterations", "wall_time_s", "build_time_s", "status"])
     fig, axes = figure(2, 1, width=7.0, height=2.6)
     for r in records:
         if "curves" in r:
             c = r["curves"]
-            style = "-" if r["converged"] else ":"
-            label = f"N = {r['intervals']}" + ("" if r["converged"] else " (not converged)")
+            style = "-" if converged(r) else ":"
+            label = f"N = {r['intervals']}" + ("" if converged(r) else " (not converged)")
             axes[0].step(c["t"][:-1], c["T"], style, where="post", label=label)
             axes[1].plot(c["t"], c["sigma"], style, label=label)
     axes[0].set_ylabel("T, N")
     axes[1].set_ylabel("sigma / max|sigma|")
     axes[1].set_xlabel("t, s")
     axes[0].legend(fontsize=7)
-    ok = [r for r in records if r.get("converged")]
+    ok = [r for r in records if converged(r)]
     spread = (max(r["theta_K_deg_optimal"] for r in ok) - min(r["theta_K_deg_optimal"] for r in ok)) if ok else np.nan
     same = len({r["sequence"] for r in ok}) == 1
     summary = (f"Tmax = {tmax} N, N = {', '.join(str(n) for n in meshes)}: theta_K varies by {spread:.2e} deg "

@@ -14,15 +14,16 @@ import platform
 import shutil
 import subprocess
 import tempfile
+from collections import Counter
 from importlib import metadata
 from pathlib import Path
 
 import matplotlib
-import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from studies.engine import json_ready  # noqa: E402
 from studies.registry import Study, StudyOutput  # noqa: E402
 
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
@@ -103,28 +104,14 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
 
 
 def case_counts(cases: list[dict]) -> str:
-    """'N cases (k not converged[, j refused])': refused records (``refused: True``) are inputs
-    outside the model's domain, kept as rows that say so; they are not solver failures."""
-    refused = sum(1 for c in cases if c.get("refused", False))
-    failed = sum(1 for c in cases if not c.get("converged", False) and not c.get("refused", False))
-    return f"{len(cases)} cases ({failed} not converged" + (f", {refused} refused)" if refused else ")")
+    """'N cases (k not converged[, j refused][, f failed])' from the records' ``status``.
 
-
-def json_ready(value):
-    """Plain JSON data: numpy scalars to floats, NaN and inf to None (strict JSON has neither)."""
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, (bool, str)) or value is None:
-        return value
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return str(value)
-    if isinstance(value, int):
-        return value
-    return number if np.isfinite(number) else None
+    Refused records are inputs outside the model's domain, kept as rows that say so;
+    failed ones raised or have no status.  Neither is a solver's non-convergence.
+    """
+    counts = Counter(c.get("status", "failed") for c in cases)
+    extra = "".join(f", {counts[s]} {s}" for s in ("refused", "failed") if counts[s])
+    return f"{len(cases)} cases ({counts['not_converged']} not converged{extra})"
 
 
 def write_index(out_dir: Path) -> Path:

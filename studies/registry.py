@@ -5,7 +5,12 @@ A study is a function ``run(ctx: StudyContext) -> StudyOutput`` registered with
 and figures.  It does not write files: the runner does (:mod:`studies.output`).
 A case command is a single-case CLI verb (``python -m studies case NAME``)
 registered with :func:`case_command`; it returns one JSON-ready dict with a
-``converged`` key.
+``status`` key.
+
+Every case record, table row and figure marker carries one ``status`` (:data:`STATUSES`):
+``converged``; ``not_converged`` (the solver or a physical check said no);
+``refused`` (an input outside the model's domain, kept as a row that says so); or
+``failed`` (the case raised, or has no status).
 """
 
 from __future__ import annotations
@@ -77,6 +82,17 @@ class CaseCommand:
     help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace, Scenario], dict]
+
+
+STATUSES = ("converged", "not_converged", "refused", "failed")
+"""The outcome of one case (see module doc)."""
+
+
+def converged(rows):
+    """Whether the status is ``converged``: a bool for one record (dict), a boolean Series for a table."""
+    if isinstance(rows, dict):
+        return rows.get("status") == "converged"
+    return rows["status"].eq("converged")
 
 
 STUDIES: dict[str, Study] = {}

@@ -8,7 +8,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 from models.deorbit import DeorbitProblem  # noqa: E402
 from models.scenario import Scenario  # noqa: E402
-from ocp.relay import solve_relay  # noqa: E402
+from ocp.problems.relay import solve_relay  # noqa: E402
 
 
 @pytest.fixture(scope="session")

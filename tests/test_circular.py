@@ -10,11 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models.entry import theta_max_fit_deg
+from models.ishkov2009 import theta_max_fit_deg
 from models.scenario import Scenario
-from studies import circular
+from ocp.fitting import least_squares
+from studies import analytic, circular, fits, sweep
 from studies.engine import CaseEngine
-from studies.registry import StudyContext
+from studies.registry import StudyContext, converged
 
 SCENARIO = Scenario()
 PAPER_FIT7 = {"a_deg_per_m": -0.0005887, "b_deg": -39.072}  # section 1.5, eq. (7)
@@ -22,13 +23,13 @@ PAPER_FIT7 = {"a_deg_per_m": -0.0005887, "b_deg": -39.072}  # section 1.5, eq. (
 
 def _path(altitude_km, lengths_m, **overrides):
     points = [{"altitude_km": altitude_km, "length_m": float(L), **overrides} for L in lengths_m]
-    return circular.solve_path(SCENARIO, points)
+    return sweep.relay_path(SCENARIO, points)
 
 
 @pytest.fixture(scope="module")
 def row_400():
     """theta_max(L) at 400 km on the study's 1 km grid (continued along L)."""
-    return _path(400.0, circular.LENGTHS_M)
+    return _path(400.0, sweep.LENGTHS_M)
 
 
 # --- fit (7) over the paper's range -----------------------------------------------------
@@ -42,7 +43,7 @@ def test_theta_max_against_paper_fit7(altitude_km):
     # curved where (7) is a straight line, so twice the claimed accuracy is allowed.
     lengths = (25000.0, 31000.0, 37000.0)
     for rec in _path(altitude_km, lengths):
-        assert rec["converged"], rec["reason"]
+        assert converged(rec), rec["reason"]
         fit = theta_max_fit_deg(rec["length_m"])
         rel = abs(rec["theta_K_deg"] / fit - 1)
         assert rel < 0.01, (f"theta_max at {altitude_km} km, L = {rec['length_m']} m should be within 1 % "
@@ -59,7 +60,7 @@ def test_theta_max_nearly_independent_of_altitude():
 
 def test_theta_max_decreases_monotonically_with_length(row_400):
     th = np.array([r["theta_K_deg"] for r in row_400])
-    assert all(r["converged"] for r in row_400)
+    assert all(converged(r) for r in row_400)
     slopes = np.diff(th) / 1000.0
     assert np.all(slopes < 0), f"theta_max must grow in magnitude with L, slopes {slopes}"
     # the slope stays within a factor 2 of the paper's -5.887e-4 deg/m over the range
@@ -71,7 +72,7 @@ def test_theta_max_continuous_in_length():
     # steps converges (it changes by the curvature times the step, well under 5 %).
     base = 31000.0
     recs = _path(400.0, (base, base + 1.0, base + 10.0, base + 100.0))
-    assert all(r["converged"] for r in recs)
+    assert all(converged(r) for r in recs)
     th0 = recs[0]["theta_K_deg"]
     quotients = [(r["theta_K_deg"] - th0) / (r["length_m"] - base) for r in recs[1:]]
     assert np.allclose(quotients, quotients[-1], rtol=0.05), quotients
@@ -89,32 +90,32 @@ def test_continuation_starts_from_left_neighbour(row_400):
 
 def test_failed_warm_start_is_retried_cold(monkeypatch):
     """A warm start that fails (here: replaced by a NaN guess) falls back to a cold start."""
-    real = circular.solve_relay
+    real = sweep.solve_relay
 
     def hopeless_when_warm(problem, length_m, guess=None, **kw):
         return real(problem, length_m, guess=None if guess is None else [np.nan] * 4, **kw)
 
-    monkeypatch.setattr(circular, "solve_relay", hopeless_when_warm)
+    monkeypatch.setattr(sweep, "solve_relay", hopeless_when_warm)
     points = [{"altitude_km": 400.0, "length_m": 31000.0}, {"altitude_km": 400.0, "length_m": 31500.0}]
-    first, second = circular.solve_path(SCENARIO, points)
+    first, second = sweep.relay_path(SCENARIO, points)
     assert first["start"] == "cold" and first["attempts"] == 1
-    assert second["converged"] and second["start"] == "cold" and second["attempts"] == 2, second
+    assert converged(second) and second["start"] == "cold" and second["attempts"] == 2, second
 
 
 def test_failed_point_is_reported_after_retries():
     # T1 above 3 w^2 r0 / M2 (about 0.18 N at 400 km): the capsule cannot leave r0.
     points = [{"altitude_km": 400.0, "length_m": 31000.0},
               {"altitude_km": 400.0, "length_m": 31000.0, "T1_N": 0.25}]
-    ok, bad = circular.solve_path(SCENARIO, points)
-    assert ok["converged"]
-    assert not bad["converged"] and bad["attempts"] == 2 and "converge" in bad["reason"], bad
+    ok, bad = sweep.relay_path(SCENARIO, points)
+    assert converged(ok)
+    assert not converged(bad) and bad["attempts"] == 2 and "converge" in bad["reason"], bad
 
 
 def test_failed_cases_marked_in_table_and_figure():
     ctx = StudyContext(SCENARIO, True, CaseEngine(None, quiet=True), "test_circular")
-    frame = circular.run_paths(ctx, [[{"altitude_km": 400.0, "length_m": 31000.0},
+    frame = sweep.run_paths(ctx, [[{"altitude_km": 400.0, "length_m": 31000.0},
                                       {"altitude_km": 400.0, "length_m": 32000.0, "T1_N": 0.25}]], "t")
-    assert frame["converged"].tolist() == [True, False]
+    assert frame["status"].tolist() == ["converged", "not_converged"]
     frame["theta_max_fit7_deg"] = theta_max_fit_deg(frame["length_m"])
     frame["max_deploy_tension_N"] = frame["T2_N"]
     fig = circular._fig4(frame, SCENARIO)
@@ -129,8 +130,8 @@ def test_refit_recovers_exact_coefficients():
     k = np.linspace(0.77, 0.94, 12)
     h = np.tile([250.0, 400.0, 550.0], 4)
     true = np.array([72.451, -113.23, -0.000623, 45.45])  # the paper's (13)
-    design = circular._design_k(k, h)
-    fit = circular.least_squares(design, design @ true, ("c2", "c1", "cR", "c0"))
+    design = fits._design_k(k, h)
+    fit = least_squares(design, design @ true, ("c2", "c1", "cR", "c0"))
     assert np.allclose(fit.coefficients, true, rtol=1e-8, atol=1e-12), fit.coefficients
     assert np.max(np.abs(fit.residuals)) < 1e-9
 
@@ -144,7 +145,7 @@ def test_refit_standard_errors_are_honest():
     design = np.column_stack([L, np.ones_like(L)])
     true, sigma = np.array([PAPER_FIT7["a_deg_per_m"], PAPER_FIT7["b_deg"]]), 0.05
     expected = sigma * np.sqrt(np.diag(np.linalg.inv(design.T @ design)))
-    fits = [circular.least_squares(design, design @ true + rng.normal(0, sigma, L.size), ("a", "b"))
+    fits = [least_squares(design, design @ true + rng.normal(0, sigma, L.size), ("a", "b"))
             for _ in range(400)]
     coefs = np.array([f.coefficients for f in fits])
     assert np.allclose(coefs.mean(axis=0), true, atol=4 * expected / np.sqrt(400).item())
@@ -155,11 +156,11 @@ def test_refit_standard_errors_are_honest():
 def test_least_squares_refuses_bad_data():
     design = np.column_stack([np.ones(5), np.ones(5)])
     with pytest.raises(ValueError, match="rank"):
-        circular.least_squares(design, np.arange(5.0), ("a", "b"))
+        least_squares(design, np.arange(5.0), ("a", "b"))
     with pytest.raises(ValueError, match="more than 2"):
-        circular.least_squares(np.ones((2, 2)), np.ones(2), ("a", "b"))
+        least_squares(np.ones((2, 2)), np.ones(2), ("a", "b"))
     with pytest.raises(ValueError, match="finite"):
-        circular.least_squares(np.eye(3)[:, :2], np.array([1.0, np.nan, 2.0]), ("a", "b"))
+        least_squares(np.eye(3)[:, :2], np.array([1.0, np.nan, 2.0]), ("a", "b"))
 
 
 # --- domain -------------------------------------------------------------------------------
@@ -175,7 +176,7 @@ def test_least_squares_refuses_bad_data():
 ])
 def test_grid_outside_domain_refused(altitudes, lengths, family, match):
     with pytest.raises(ValueError, match=match):
-        circular.check_grid(SCENARIO, altitudes, lengths, family)
+        sweep.check_grid(SCENARIO, altitudes, lengths, family)
 
 
 class _NoWork:
@@ -192,23 +193,23 @@ def test_study_refuses_grid_before_any_work():
 # --- smoke runs ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("run", [circular.circular_sweep, circular.fits, circular.analytic_chain])
+@pytest.mark.parametrize("run", [circular.circular_sweep, fits.fits, analytic.analytic_chain])
 def test_quick_study_runs(run):
     ctx = StudyContext(SCENARIO, True, CaseEngine(None, quiet=True), run.__name__)
     out = run(ctx)
     assert out.tables and out.figures and out.summary
     for name, table in out.tables.items():
-        assert "converged" in table.columns or name.startswith("fit_"), name
-    assert out.cases and all({"converged", "solver_status", "iterations", "wall_time_s"} <= set(c)
+        assert "status" in table.columns or name.startswith("fit_"), name
+    assert out.cases and all({"status", "solver_status", "iterations", "wall_time_s"} <= set(c)
                              for c in out.cases)
-    if run is circular.fits:
+    if run is fits.fits:
         coef = out.tables["fit_coefficients"]
         assert np.all(np.isfinite(coef["fitted"])) and np.all(coef["std_error"] > 0)
 
 
 def test_fine_grid_refines_the_default():
     """--fine halves both steps of the paper's 50 km x 1 km grid over the same range."""
-    from studies.circular import grids
+    from studies.sweep import grids
 
     alts, lens, _, _ = grids(False)
     fine_alts, fine_lens, _, _ = grids(False, True)

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
+from models.scenario import Scenario
 from studies import load_all
 from studies.engine import CaseEngine
 from studies.output import write_study
 from studies.registry import STUDIES, StudyContext, StudyOutput, get_study
-from models.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,9 +28,9 @@ def test_case_deorbit_json_and_exit_zero():
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout)
     for key in ("r_n_m", "T2_N", "theta_K_deg", "deployment_time_s", "swing_time_s", "delta_v_m_s",
-                "entry_angle_deg", "entry_speed_km_s", "converged"):
+                "entry_angle_deg", "entry_speed_km_s", "status"):
         assert key in out
-    assert out["converged"] is True and abs(out["r_n_m"] - 26034) < 1.0
+    assert out["status"] == "converged" and abs(out["r_n_m"] - 26034) < 1.0
 
 
 def test_case_deorbit_elliptic_reports_the_base_at_the_cut():
@@ -38,14 +38,14 @@ def test_case_deorbit_elliptic_reports_the_base_at_the_cut():
                "--length-m", "30000")
     assert run.returncode == 0, run.stderr
     out = json.loads(run.stdout)
-    assert out["converged"] and 382 <= out["base_altitude_at_cut_km"] <= 400
+    assert out["status"] == "converged" and 382 <= out["base_altitude_at_cut_km"] <= 400
     assert abs(out["base_flight_path_angle_at_cut_deg"]) < 0.2  # e = 0.0013: |gamma| <= e rad
 
 
 def test_case_not_converged_exit_one():
     run = _cli("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "T1_N=2")
     assert run.returncode == 1
-    assert json.loads(run.stdout)["converged"] is False
+    assert json.loads(run.stdout)["status"] == "not_converged"
     assert run.stderr.startswith("not converged") and "Traceback" not in run.stderr
 
 
@@ -59,7 +59,7 @@ def test_case_not_converged_exit_one():
     (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", "/nonexistent.toml"),
      "does not exist"),
     (("run", "no_such_study"), "unknown study"),
-    (("case", "deorbit", "--perigee-km", "382", "--length-m", "30000"), "apogee_km"),
+    (("case", "deorbit", "--perigee-km", "382", "--length-m", "30000"), "--apogee-km"),
     (("case", "deorbit", "--perigee-km", "50", "--apogee-km", "400", "--length-m", "30000"), "perigee"),
 ])
 def test_bad_input_exit_two_one_line(args, needle, tmp_path):

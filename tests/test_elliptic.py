@@ -1,4 +1,4 @@
-"""Elliptic base orbits and the elastic tether (models/elastic.py, studies/elliptic.py)."""
+"""Elliptic base orbits and the elastic tether (models/elastic.py, studies/elliptic.py, studies/elastic.py)."""
 
 import casadi as ca
 import numpy as np
@@ -8,14 +8,16 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from models import elastic, tether
-from models.elastic import RS, VS, ElasticDeorbitProblem
+from models.deorbit import DeorbitProblem
+from models.elastic import RS, VS
 from models.orbits import KeplerOrbit
 from models.scenario import Scenario
-from models.tether import NU, R, THETA, V_R, V_THETA
+from models.tether import NU, THETA, V_R, V_THETA, R
 from ocp.integrators import rk4
-from ocp.relay import design_length, solve_relay
-from studies.elliptic import (ELASTIC_OPTIONS, anomaly_path, cut_state, dip_explanation, orbit_problem,
-                              perigee_limit_km)
+from ocp.problems.relay import base_at_lock_and_cut, design_length, options_for, solve_relay
+from studies.elliptic import anomaly_path, dip_explanation, perigee_limit_km
+
+ELASTIC_OPTIONS = options_for(elastic.elastic())
 
 MU = Scenario().mu_earth_m3_s2
 L400 = 31200.0  # Table 1's length at 400 km
@@ -31,7 +33,7 @@ def scenario():
 
 def test_equal_perigee_and_apogee_is_the_circular_case(scenario, relay_400):
     # e = 0 exactly: the start anomaly must not matter; agreement to the Newton tolerance
-    problem = orbit_problem(scenario, perigee_km=400.0, apogee_km=400.0, true_anomaly_deg=77.0)
+    problem = DeorbitProblem.elliptic(scenario, 400.0, 400.0, true_anomaly_deg=77.0)
     assert problem.orbit.eccentricity == 0.0
     sol = solve_relay(problem, L400)
     assert sol.converged, sol.reason
@@ -44,7 +46,7 @@ def test_small_eccentricity_tends_to_circular_linearly(scenario, relay_400):
     """Same semi-major axis, perigee/apogee 400 -/+ d km: the entry angle moves by O(e)."""
     diffs = []
     for d_km in (0.4, 0.2, 0.1):
-        p = orbit_problem(scenario, perigee_km=400.0 - d_km, apogee_km=400.0 + d_km, true_anomaly_deg=90.0)
+        p = DeorbitProblem.elliptic(scenario, 400.0 - d_km, 400.0 + d_km, true_anomaly_deg=90.0)
         sol = solve_relay(p, L400)
         assert sol.converged, sol.reason
         diffs.append(sol.entry.flight_path_angle_deg - relay_400.entry.flight_path_angle_deg)
@@ -114,7 +116,7 @@ def _elastic_rhs(fn, u, p):
 
 def _params(zeta, stiffness=2e4):
     s = Scenario(tether_axial_stiffness_N=stiffness, tether_damping_ratio=zeta)
-    return s, ElasticDeorbitProblem.circular(s, 400.0).params
+    return s, DeorbitProblem.circular(s, 400.0, tether="elastic").params
 
 
 @pytest.mark.parametrize("zeta", [0.0, 0.05])
@@ -185,7 +187,7 @@ def test_stiff_limit_is_the_inextensible_tether(relay_400, problem_400):
     errors = []
     for stiffness in (2e5, 2e6, 2e7):
         scen = problem_400.scenario.replace(tether_axial_stiffness_N=stiffness)
-        ep = ElasticDeorbitProblem(scen, problem_400.orbit)
+        ep = DeorbitProblem(scen, problem_400.orbit, elastic.elastic())
         ends = _simulate(ep, relay_400, (elastic.deployment_dynamics(), elastic.locked_dynamics()))
         err_lock = abs(ends[1][THETA] - rigid[1][THETA])
         err_cut = max(abs(ends[2][THETA] - rigid[2][THETA]), abs(ends[2][V_THETA] - rigid[2][V_THETA]) * 1e3)
@@ -201,7 +203,7 @@ def test_stiff_limit_is_the_inextensible_tether(relay_400, problem_400):
 
 def test_elastic_relay_bvp_default_tether(problem_400, relay_400):
     """The elastic model through the same relay BVP; a Dyneema tether changes the result by little."""
-    ep = ElasticDeorbitProblem.of(problem_400)
+    ep = DeorbitProblem(problem_400.scenario, problem_400.orbit, elastic.elastic())
     sol = solve_relay(ep, L400, guess=relay_400, options=ELASTIC_OPTIONS)
     assert sol.converged, sol.reason
     assert sol.solve.residual_norm < 1e-10
@@ -223,7 +225,8 @@ def test_elastic_design_mode_close_to_the_rigid_design(problem_400):
     angle changes by about -0.1 deg per km of L near 31 km, so the designs differ by < 20 m.
     """
     rigid = design_length(problem_400)
-    elastic_sol = design_length(ElasticDeorbitProblem.of(problem_400), guess=rigid, options=ELASTIC_OPTIONS)
+    elastic_sol = design_length(DeorbitProblem(problem_400.scenario, problem_400.orbit, elastic.elastic()),
+                                guess=rigid, options=ELASTIC_OPTIONS)
     assert elastic_sol.converged, elastic_sol.reason
     assert elastic_sol.entry.flight_path_angle_deg == pytest.approx(-1.5, abs=1e-8)
     assert 0 < abs(elastic_sol.length_m - rigid.length_m) < 20.0
@@ -233,11 +236,11 @@ def test_elastic_design_mode_close_to_the_rigid_design(problem_400):
 
 
 def test_design_mode_on_the_elliptic_orbit(scenario):
-    problem = orbit_problem(scenario, perigee_km=382.0, apogee_km=400.0, true_anomaly_deg=180.0)
+    problem = DeorbitProblem.elliptic(scenario, 382.0, 400.0, true_anomaly_deg=180.0)
     sol = design_length(problem)
     assert sol.converged, sol.reason
     assert sol.entry.flight_path_angle_deg == pytest.approx(scenario.entry_angle_target_deg, abs=1e-6)
-    cut = cut_state(problem, sol)
+    cut = base_at_lock_and_cut(problem, sol)
     assert 382.0 - 1e-6 < cut["base_altitude_at_cut_km"] < 400.0 + 1e-6
     assert abs(cut["base_flight_path_angle_at_cut_deg"]) <= np.degrees(problem.orbit.eccentricity) + 1e-9
 
@@ -245,7 +248,7 @@ def test_design_mode_on_the_elliptic_orbit(scenario):
 def test_anomaly_sweep_dip_follows_the_base_at_the_cut(scenario):
     rows = anomaly_path(scenario, L400, [float(v) for v in range(0, 361, 30)])
     table = pd.DataFrame(rows)
-    assert table.converged.all()
+    assert table.status.eq("converged").all()
     # 0 and 360 deg are the same start: the continued sweep must close on itself
     assert table.entry_angle_deg.iloc[0] == pytest.approx(table.entry_angle_deg.iloc[-1], abs=1e-8)
     d = dip_explanation(table)
@@ -261,14 +264,14 @@ def test_anomaly_sweep_dip_follows_the_base_at_the_cut(scenario):
 
 
 @pytest.mark.parametrize("e", [0.13, 0.30])
-def test_perigee_limit_is_where_orbit_problem_starts_accepting(scenario, e):
+def test_perigee_limit_is_where_the_problem_starts_accepting(scenario, e):
     """The a-altitude the elliptic_sma summary quotes: perigee a (1 - e) at the interface radius."""
     limit = perigee_limit_km(scenario, e, scenario.interface_radius)
 
     def orbit(h_km):
         a = scenario.earth_radius + 1e3 * h_km
-        return orbit_problem(scenario, perigee_km=(a * (1 - e) - scenario.earth_radius) / 1e3,
-                             apogee_km=(a * (1 + e) - scenario.earth_radius) / 1e3)
+        return DeorbitProblem.elliptic(scenario, (a * (1 - e) - scenario.earth_radius) / 1e3,
+                                       (a * (1 + e) - scenario.earth_radius) / 1e3)
 
     orbit(limit + 1.0)  # 1 km above: accepted
     with pytest.raises(ValueError, match="interface"):
@@ -278,19 +281,19 @@ def test_perigee_limit_is_where_orbit_problem_starts_accepting(scenario, e):
 # --- refusals ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({}, "either altitude_km"),
-    ({"altitude_km": 400.0, "perigee_km": 380.0, "apogee_km": 400.0}, "either altitude_km"),
-    ({"perigee_km": 380.0}, "either altitude_km"),
-    ({"perigee_km": 400.0, "apogee_km": 380.0}, "apogee_km"),
-    ({"perigee_km": 300.0, "apogee_km": np.inf}, "apogee_km"),
-    ({"altitude_km": 400.0, "true_anomaly_deg": np.nan}, "true_anomaly_deg"),
-    ({"altitude_km": 400.0, "tether": "spring"}, "tether"),
-    ({"perigee_km": 100.0, "apogee_km": 800.0}, "interface"),
+@pytest.mark.parametrize("make, match", [
+    (lambda s: DeorbitProblem.elliptic(s, 400.0, 380.0), "apogee_km"),
+    (lambda s: DeorbitProblem.elliptic(s, 300.0, np.inf), "apogee_km"),
+    (lambda s: DeorbitProblem.elliptic(s, np.nan, 400.0), "perigee_km"),
+    (lambda s: DeorbitProblem.circular(s, 400.0, true_anomaly_deg=np.nan), "true_anomaly_deg"),
+    (lambda s: DeorbitProblem.circular(s, 400.0, true_anomaly_deg=400.0), "true_anomaly_deg"),
+    (lambda s: DeorbitProblem.circular(s, 400.0, tether="spring"), "tether"),
+    (lambda s: DeorbitProblem.elliptic(s, 100.0, 800.0), "interface"),
+    (lambda s: DeorbitProblem.circular(s, np.inf), "altitude_km"),
 ])
-def test_orbit_problem_refuses(scenario, kwargs, match):
+def test_deorbit_problem_refuses(scenario, make, match):
     with pytest.raises(ValueError, match=match):
-        orbit_problem(scenario, **kwargs)
+        make(scenario)
 
 
 def test_scenario_refuses_bad_tether_keys():

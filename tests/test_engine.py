@@ -130,7 +130,7 @@ def test_zero_sigma_dispersion_collapses_to_the_nominal():
 def _sometimes_raises(scenario: dict, case: dict) -> dict:
     if case["x"] == 2:
         raise RuntimeError("deliberate failure at x = 2")
-    return {"converged": True, "value": case["x"] ** 2}
+    return {"status": "converged", "value": case["x"] ** 2}
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
@@ -138,13 +138,13 @@ def test_a_raising_case_is_recorded_failed_and_the_sweep_continues(tmp_path, job
     engine = CaseEngine(CaseStore(tmp_path / "cases.sqlite"), jobs=jobs, quiet=True)
     cases = [{"x": x} for x in range(5)]
     records = engine.map("boom", _sometimes_raises, Scenario(), cases)
-    assert [r["converged"] for r in records] == [True, True, False, True, True]
+    assert [r["status"] for r in records] == ["converged", "converged", "failed", "converged", "converged"]
     assert "RuntimeError: deliberate failure at x = 2" in records[2]["reason"]
     assert [r.get("value") for r in records] == [0, 1, None, 9, 16]
     assert len(_rows(tmp_path / "cases.sqlite", "boom")) == 5
     again = CaseEngine(CaseStore(tmp_path / "cases.sqlite"), jobs=1, quiet=True).map(
         "boom", _sometimes_raises, Scenario(), cases)
-    assert [r["reason"] if not r["converged"] else r["value"] for r in again] == \
+    assert [r["reason"] if r["status"] != "converged" else r["value"] for r in again] == \
         [0, 1, records[2]["reason"], 9, 16]
 
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from models.entry import entry_conditions, paper_entry, theta_max_fit_deg
+from models.entry import entry_conditions
+from models.ishkov2009 import paper_entry, theta_max_fit_deg
 
 MU = 3.986004e14
 R_E = 6378137.0 + 120e3

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
+from models import avdeev2009 as av
 from models import lowthrust as lt
 from models.atmosphere import FLOOR_ALTITUDE, density
 from models.constants import G0, J2_EPS, MU_EARTH, R_EARTH, R_GEO
 from models.scenario import Scenario
-from ocp import orbit_raising
+from ocp.problems import orbit_raising
 from studies import load_all
 from studies.__main__ import main
 from studies.engine import CaseEngine
@@ -25,25 +26,25 @@ GRID = dict(thrust_to_weight=np.array([1e-5, 3e-5, 1e-4])[:, None],
 # --- estimates: internal identities ------------------------------------------------------
 def test_estimates_identities_over_a_grid():
     n, isp = GRID["thrust_to_weight"], GRID["isp_s"]
-    t = lt.duration(n, isp, R600, R_GEO)
+    t = av.duration(n, isp, R600, R_GEO)
     assert t.shape == (3, 4)  # vectorised, broadcast
-    dv = lt.delta_v(R600, R_GEO)
+    dv = av.delta_v(R600, R_GEO)
     # (6): -g I ln(1 - n t*/I) equals the difference of circular speeds
     np.testing.assert_allclose(-G0 * isp * np.log(1 - n * t / isp), dv, rtol=1e-12)
     # (10): the propellant fraction is n t*/I, whatever n
-    np.testing.assert_allclose(lt.propellant_fraction(isp, R600, R_GEO) * np.ones_like(t), n * t / isp,
+    np.testing.assert_allclose(av.propellant_fraction(isp, R600, R_GEO) * np.ones_like(t), n * t / isp,
                                rtol=1e-12)
     # r(t) (the inversion of (5)) reaches r* at t*
-    np.testing.assert_allclose(lt.radius_at_time(t, n, isp, R600), R_GEO, rtol=1e-10)
+    np.testing.assert_allclose(av.radius_at_time(t, n, isp, R600), R_GEO, rtol=1e-10)
     # element-wise calls equal the broadcast ones
-    assert lt.revolutions(1e-5, 3000.0, R600, R_GEO) == pytest.approx(
-        lt.revolutions(n, isp, R600, R_GEO)[0, 2], rel=1e-14)
+    assert av.revolutions(1e-5, 3000.0, R600, R_GEO) == pytest.approx(
+        av.revolutions(n, isp, R600, R_GEO)[0, 2], rel=1e-14)
 
 
 def test_delta_v_600_km_to_geo_edelbaum():
     # Edelbaum (1961): coplanar circle-to-circle low-thrust delta-V = v1 - v2;
     # 600 km: sqrt(mu/6978.137 km) = 7557.9 m/s, GEO: 3074.7 m/s -> 4483.2 m/s (printed to 0.1 m/s)
-    assert float(lt.delta_v(R600, R_GEO)) == pytest.approx(4483.2, abs=0.1)
+    assert float(av.delta_v(R600, R_GEO)) == pytest.approx(4483.2, abs=0.1)
 
 
 @pytest.mark.parametrize("n,isp,r1,rt", [(1e-5, 700.0, R600, R_GEO), (1e-4, 5000.0, R600, R_GEO),
@@ -54,19 +55,19 @@ def test_revolutions_closed_form_against_quadrature(n, isp, r1, rt):
     integral, err = quad(lambda r: math.exp(beta / math.sqrt(r) - beta / math.sqrt(r1)) / r**3, r1, rt,
                          epsabs=0, epsrel=1e-13, limit=200)
     printed = MU_EARTH / (4 * math.pi * G0 * n) * integral  # eq. (9) as printed, upper limit r*
-    assert float(lt.revolutions(n, isp, r1, rt)) == pytest.approx(printed, rel=1e-11)
+    assert float(av.revolutions(n, isp, r1, rt)) == pytest.approx(printed, rel=1e-11)
 
 
 def test_closed_form_series_branch_agree_at_the_switch():
     # q(s) = int_0^1 x^3 e^{sx} dx: series (s <= 2) and closed form (s > 2) meet continuously
     for s in (0.0, 0.3, 2.0, 2.0 + 1e-12, 3.0, 12.0):
         ref, _ = quad(lambda x: x**3 * math.exp(s * x), 0, 1, epsabs=0, epsrel=1e-13)
-        assert float(lt._q(s)) == pytest.approx(ref, rel=1e-12)
+        assert float(av._q(s)) == pytest.approx(ref, rel=1e-12)
 
 
 def test_revolutions_tend_to_constant_mass_estimate_as_isp_grows():
     isp = np.array([1e3, 1e4, 1e5, 1e6, 1e7])
-    ratio = lt.revolutions(1e-4, isp, R600, R_GEO) / lt.revolutions_constant_mass(1e-4, R600, R_GEO)
+    ratio = av.revolutions(1e-4, isp, R600, R_GEO) / av.revolutions_constant_mass(1e-4, R600, R_GEO)
     assert np.all(np.diff(ratio) > 0) and np.all(ratio < 1)  # mass loss only shortens the spiral
     # the gap is O(beta / sqrt(r1)) = 7.7e-5 at I = 1e7 s
     assert abs(ratio[-1] - 1) < 2e-4
@@ -94,11 +95,11 @@ def test_problem_refuses_bad_input(change, name):
 
 
 @pytest.mark.parametrize("call,name", [
-    (lambda: lt.duration(1.2, 3000, R600, R_GEO), "thrust_to_weight"),
-    (lambda: lt.duration([1e-4, 0.0], 3000, R600, R_GEO), "thrust_to_weight"),
-    (lambda: lt.revolutions(1e-4, -1, R600, R_GEO), "isp_s"),
-    (lambda: lt.revolutions_constant_mass(1e-4, R_GEO, R600), "r_target"),
-    (lambda: lt.propellant_fraction(3000, 0.0, R_GEO), "r1"),
+    (lambda: av.duration(1.2, 3000, R600, R_GEO), "thrust_to_weight"),
+    (lambda: av.duration([1e-4, 0.0], 3000, R600, R_GEO), "thrust_to_weight"),
+    (lambda: av.revolutions(1e-4, -1, R600, R_GEO), "isp_s"),
+    (lambda: av.revolutions_constant_mass(1e-4, R_GEO, R600), "r_target"),
+    (lambda: av.propellant_fraction(3000, 0.0, R_GEO), "r1"),
     (lambda: lt.OrbitRaise(**BASE).r1("mean"), "r1 reading"),
     (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4), "steps_per_revolution"),
     (lambda: density(50e3), "altitude"),
@@ -268,7 +269,7 @@ def test_atmosphere_table_values_and_monotone():
 def test_studies_quick_smoke(name):
     load_all()
     out = get_study(name).run(StudyContext(Scenario(), True, CaseEngine(None, quiet=True), name))
-    assert out.cases and all(c["converged"] for c in out.cases)
+    assert out.cases and all(c["status"] == "converged" for c in out.cases)
     assert all(not t.empty for t in out.tables.values()) and out.figures and out.summary
     if name == "lowthrust_accuracy":
         claims = out.tables["claims"]
@@ -290,10 +291,10 @@ def test_case_raise_json_exit_codes(capsys):
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("t_days_estimate", "t_days_numeric", "revolutions_estimate", "revolutions_estimate_max",
-                "revolutions_numeric", "fuel_fraction_estimate", "fuel_fraction_numeric",
-                "delta_v_km_s_estimate", "delta_v_km_s_numeric", "converged", "r1_reading"):
+                "revolutions_numeric", "propellant_fraction_estimate", "propellant_fraction_numeric",
+                "delta_v_km_s_estimate", "delta_v_km_s_numeric", "status", "r1_reading"):
         assert key in out
-    assert out["converged"] is True and out["r1_reading"] == "perigee"
+    assert out["status"] == "converged" and out["r1_reading"] == "perigee"
     assert out["final_semi_major_axis_km"] == pytest.approx(R_GEO / 1e3, rel=1e-10)
     assert main(args[:-1] + ["50"]) == 2
     assert "perigee_altitude" in capsys.readouterr().err

@@ -6,10 +6,10 @@ from scipy.integrate import solve_ivp
 
 from models import tether
 from models.deorbit import DeorbitProblem
-from models.entry import theta_max_fit_deg
+from models.ishkov2009 import theta_max_fit_deg
 from models.scenario import Scenario
-from models.tether import R, THETA, V_R, V_THETA
-from ocp.relay import RelayOptions, cold_guess, design_length, solve_relay
+from models.tether import THETA, V_R, V_THETA, R
+from ocp.problems.relay import RelayOptions, cold_guess, design_length, solve_relay
 
 # Table 1 of Ishkov & Sheynikov 2009, 400 km row: L, r_n (printed to 1 m), T2 (printed to 1e-5 N),
 # entry speed (printed to 0.1 m/s).

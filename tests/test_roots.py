@@ -5,7 +5,6 @@ import pytest
 
 from ocp.roots import RootSolver
 
-
 ROOT = -1.7692923542386314  # the real root of z^3 - 2 z + 2
 
 

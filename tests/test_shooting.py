@@ -16,8 +16,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ocp.shooting import (Guess, OptimalControlProblem, ProblemData, ShootingOptions,
-                          multiple_shooting)
+from ocp.shooting import Guess, OptimalControlProblem, ProblemData, ShootingOptions, multiple_shooting
 from ocp.structure import analyse
 
 

@@ -17,9 +17,10 @@ from scipy.integrate import solve_ivp
 from models import tether
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
-from models.tether import R, THETA, V_R, V_THETA
-from ocp.relay import solve_relay
-from ocp.tether_ocp import TetherOCPOptions, release_after_swing, solve_optimal
+from models.tether import THETA, V_R, V_THETA, R
+from ocp.problems.relay import solve_relay
+from ocp.problems.release import swing_to_vertical
+from ocp.problems.tether_ocp import TetherOCPOptions, solve_optimal
 
 L = 31200.0
 N = 100
@@ -92,7 +93,7 @@ def test_pontryagin_check_of_the_optimum():
     # free final time, objective without t_f: H = 0 (relative to its size)
     assert np.max(np.abs(st.hamiltonian)) < 1e-2 * st.hamiltonian_scale
     assert st.switching_function[1] > 0  # T = T1 first: sigma = -M2 psi_Vr > 0
-    assert not opt.is_bang_bang_one_switch  # the finding: not the relay law above T2
+    assert not opt.is_relay_structure  # the finding: not the relay law above T2
     assert [a.kind for a in opt.core_arcs][:4] == ["lower", "upper", "lower", "upper"]
 
 
@@ -101,7 +102,7 @@ def test_at_tmax_equal_T2_the_answer_is_the_relay_law_and_is_flagged():
     opt = optimum(rel.T2_N)
     assert not opt.converged and not opt.shooting.success
     assert "T2" in opt.reason
-    assert opt.is_bang_bang_one_switch and opt.structure.sign_agrees
+    assert opt.is_relay_structure and opt.structure.sign_agrees
     assert np.degrees(opt.theta_K) == pytest.approx(np.degrees(rel.theta_K), abs=1e-3)
     assert opt.switch_lengths_m()[0] == pytest.approx(rel.r_n_m, abs=20.0)  # h V_r / 2 ~ 300 m, impulse reading
 
@@ -114,11 +115,11 @@ def test_tmax_below_T2_is_diagnosed():
 
 
 def test_release_without_a_usable_end_state_does_not_raise():
-    """A NaN end state (a diverged NLP) gives a failed release with no entry, as ocp.relay does."""
+    """A NaN end state (a diverged NLP) gives a failed release with no entry, as the relay BVP does."""
     problem, _ = setting()
-    rel = release_after_swing(problem, np.full(5, np.nan), L)
-    assert not rel.converged and "did not converge" in rel.reason
-    assert not rel.entry.reaches and np.isnan(rel.entry.flight_path_angle)
+    swing = swing_to_vertical(problem, np.full(5, np.nan), 1000.0)
+    assert not swing.converged and "did not converge" in swing.reason
+    assert not swing.cut.entry.reaches and np.isnan(swing.cut.entry.flight_path_angle)
 
 
 def test_bad_input_is_refused_before_work():
@@ -137,12 +138,12 @@ def test_case_command_json_and_exit_codes(capsys):
     assert main(["case", "optimal", "--tmax-N", "2.5", "--intervals", "50"]) == 0
     record = json.loads(capsys.readouterr().out)
     for key in ("theta_K_deg_relay", "theta_K_deg_optimal", "entry_angle_deg_relay", "entry_angle_deg_optimal",
-                "switch_count", "arcs", "ipopt_status", "iterations", "converged"):
+                "switch_count", "arcs", "ipopt_status", "iterations", "status"):
         assert key in record
     assert main(["case", "optimal", "--tmax-N", "0.01"]) == 2  # below T1: bad input
     capsys.readouterr()
     assert main(["case", "optimal", "--tmax-N", "1.0", "--intervals", "50"]) == 1  # infeasible
-    assert json.loads(capsys.readouterr().out)["converged"] is False
+    assert json.loads(capsys.readouterr().out)["status"] == "not_converged"
 
 
 def test_studies_smoke_quick():
@@ -155,16 +156,16 @@ def test_studies_smoke_quick():
     for name in ("relay_vs_optimal", "mesh_convergence"):
         out = get_study(name).run(StudyContext(Scenario(), True, engine, name))
         assert out.tables and out.figures and out.cases
-        assert all("converged" in c for c in out.cases)
+        assert all("status" in c for c in out.cases)
         if name == "relay_vs_optimal":
             relay_start = {round(c["tmax_over_T2"], 2): c for c in out.cases if c["guess"] == "relay"}
             at_t2, above = relay_start[1.0], relay_start[1.33]
             # at Tmax = T2 the returned point is the relay law: bang-bang, one switch
-            assert at_t2["bang_bang_one_switch"] and at_t2["switch_count"] == 1
+            assert at_t2["relay_structure"] and at_t2["switch_count"] == 1
             assert abs(at_t2["gain_deg"]) < THETA_TOL_DEG
             # above T2 the free optimum is not the relay law and beats it
-            assert above["converged"], above["reason"]
-            assert not above["bang_bang_one_switch"] and above["gain_deg"] > THETA_TOL_DEG
+            assert above["status"] == "converged", above["reason"]
+            assert not above["relay_structure"] and above["gain_deg"] > THETA_TOL_DEG
             # the summary is computed from these records
             assert f"gain {above['gain_deg']:.3f} deg" in out.summary
             assert "not the relay law in any converged case" in out.summary

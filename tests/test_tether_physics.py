@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 from scipy.special import ellipk
 
 from models import tether
-from models.tether import R, THETA, V_R, V_THETA
+from models.tether import THETA, V_R, V_THETA, R
 from ocp.integrators import rk4
 
 
@@ -42,7 +42,7 @@ def test_swing_delta_v_and_time_closed_form(relay_400, problem_400):
     theta_k = abs(relay_400.theta_K)
     dv_closed = s * 31200.0 * np.sqrt(3) * w * np.sin(theta_k)
     t_closed = ellipk(np.sin(theta_k) ** 2) / (np.sqrt(3) * w)
-    assert relay_400.delta_v_m_s == pytest.approx(dv_closed, rel=1e-7)
+    assert relay_400.cut.delta_v_m_s == pytest.approx(dv_closed, rel=1e-7)
     assert relay_400.swing_time_s == pytest.approx(t_closed, rel=1e-7)
 
 

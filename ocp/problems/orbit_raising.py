@@ -18,8 +18,13 @@ import numpy as np
 
 from models.atmosphere import FLOOR_ALTITUDE
 from models.constants import G0, R_EARTH
-from models.lowthrust import (STOP_QUANTITIES, OrbitRaise, gauss_longitude,
-                              revolutions_constant_mass, stop_quantities)
+from models.lowthrust import (
+    STOP_QUANTITIES,
+    OrbitRaise,
+    gauss_longitude,
+    revolutions_constant_mass,
+    stop_quantities,
+)
 from ocp.propagate import march
 
 
@@ -81,9 +86,10 @@ class RaiseResult:
     def to_record(self) -> dict:
         """Flat dict of the scalar results, in the units of the names (days, km, deg)."""
         return {
-            "converged": self.converged, "reason": self.reason, "stop_on": self.stop_on,
+            "status": "converged" if self.converged else "not_converged", "reason": self.reason,
+            "stop_on": self.stop_on,
             "t_days": self.time / 86400.0, "revolutions": self.revolutions,
-            "mass_fraction": self.mass_fraction, "fuel_fraction": self.propellant_fraction,
+            "mass_fraction": self.mass_fraction, "propellant_fraction": self.propellant_fraction,
             "delta_v_km_s": self.delta_v / 1e3,
             "final_semi_major_axis_km": self.semi_major_axis / 1e3,
             "final_focal_parameter_km": self.focal_parameter / 1e3,

@@ -18,10 +18,8 @@ relay law (6): the problem goes to the generic transcription of
 (the paper's Hamiltonian (5) is linear in T with coefficient ``-M2 psi_Vr``).
 
 After the deployment the tether is locked and swings back to the vertical, where
-it is cut; the released capsule is propagated to the entry interface as for the
-relay law (the same RK4 with the relay's default ``RelayOptions().steps_per_phase``
-steps, the same entry model and the same guard when the release state does not
-reach the interface).
+it is cut; the released capsule is propagated to the entry interface by the same
+release as the relay law's (:mod:`ocp.problems.release`).
 
 Bounds that are not physics, each inactive at the optimum unless the result says
 so: r >= r0 / 10 (keeps 1/r finite when reel-in is allowed), r below the
@@ -37,14 +35,17 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from models import entry, tether
-from models.tether import R, THETA, V_THETA
-from ocp import relay
-from ocp.integrators import rk4
-from ocp.relay import RelayOptions, RelaySolution, solve_relay
-from ocp.roots import RootResult, RootSolver
-from ocp.shooting import (Guess, OptimalControlProblem, ProblemData, ShootingOptions,
-                          ShootingResult, multiple_shooting)
+from models.tether import STATE_NAMES, THETA, V_THETA, R, TetherModel
+from ocp.problems.relay import LENGTH_SCALE, RelaySolution, cold_guess, solve_relay
+from ocp.problems.release import Swing, swing_to_vertical
+from ocp.shooting import (
+    Guess,
+    OptimalControlProblem,
+    ProblemData,
+    ShootingOptions,
+    ShootingResult,
+    multiple_shooting,
+)
 from ocp.structure import Structure, analyse
 
 GUESSES = ("relay", "naive")
@@ -90,11 +91,18 @@ class TetherOCPOptions:
 
 
 @lru_cache(maxsize=None)
-def tether_problem() -> OptimalControlProblem:
-    """Structure of the OCP: tether dynamics, objective theta(t_K); terminal values are bounds."""
+def tether_problem(model: TetherModel) -> OptimalControlProblem:
+    """Structure of the OCP: the model's deployment dynamics, objective theta(t_K); terminal values are bounds.
+
+    Only the rigid tether's five states are transcribed (the elastic model's axial
+    oscillation would need a far finer grid): another model is refused.
+    """
+    if model.nx != 5:
+        raise ValueError(f"the free tension OCP takes the rigid tether (5 states), got {model.name!r} "
+                         f"({model.nx} states)")
     xf, tf, q = ca.SX.sym("xf", 5), ca.SX.sym("tf"), ca.SX.sym("q", 0)
     objective = ca.Function("theta_K", [xf, tf, q], [xf[THETA]], ["xf", "tf", "q"], ["phi"])
-    return OptimalControlProblem(tether.deployment_dynamics(), objective)
+    return OptimalControlProblem(model.deployment, objective)
 
 
 def check_tmax(problem, tmax_N: float) -> None:
@@ -112,9 +120,9 @@ def tether_data(problem, length_m: float, tmax_N: float, options: TetherOCPOptio
     s = problem.scenario
     w = problem.mean_motion
     inf = np.inf
-    ls = relay.LENGTH_SCALE
+    ls = LENGTH_SCALE
     return ProblemData(
-        problem=tether_problem(), params=problem.params, initial_state=problem.x0,
+        problem=tether_problem(problem.model), params=problem.params, initial_state=problem.x0,
         control_lower=s.T1_N, control_upper=tmax_N,
         tf_lower=0.01 / w, tf_upper=2 * np.pi * options.max_duration_orbits / w,
         state_lower=[-np.pi, -inf, 0.1 * s.r0_m, 0.0 if options.reel_in_limit else -inf, -inf],
@@ -147,57 +155,6 @@ def naive_guess(problem, length_m: float, tmax_N: float, samples: int = 21) -> G
     return Guess(duration * tau, x, np.full(samples, 0.5 * (s.T1_N + tmax_N)))
 
 
-@lru_cache(maxsize=None)
-def _swing_solver(steps: int) -> tuple[RootSolver, ca.Function]:
-    """theta(ts) = 0 on the locked swing in ``steps`` RK4 steps; unknown z = ts * w, parameters (x_B, p, w)."""
-    z, q = ca.SX.sym("z", 1), ca.SX.sym("q", 10)
-    swing = rk4(tether.locked_dynamics(), steps)
-    x3, traj = swing(q[:5], 0, q[5:9], z[0] / q[9])
-    residual = ca.Function("swing_residual", [z, q], [x3[THETA]], ["z", "q"], ["res"])
-    chain = ca.Function("swing_chain", [z, q], [x3, traj], ["z", "q"], ["x3", "X"])
-    return RootSolver(residual, [0.0], [np.inf], 1e-12, 30), chain
-
-
-@dataclass(frozen=True)
-class Release:
-    """Locked swing from the end of deployment to the vertical, cut and entry."""
-
-    swing_time_s: float
-    state: np.ndarray
-    delta_v_m_s: float
-    radius_m: float
-    speed_m_s: float
-    flight_path_angle: float
-    entry: entry.EntryConditions
-    solve: RootResult
-    converged: bool
-    reason: str
-
-
-def release_after_swing(problem, x_end: np.ndarray, length_m: float) -> Release:
-    """Swing back to the vertical, cut, entry: the relay's swing (inextensible tether, RK4 in
-    ``RelayOptions().steps_per_phase`` steps, cut at the first return to the vertical)
-    from the end state ``x_end`` of a deployment.  Never raises on non-convergence."""
-    solver, chain = _swing_solver(RelayOptions().steps_per_phase)
-    w = problem.mean_motion
-    q = np.concatenate([x_end, problem.params, [w]])
-    res = solver.solve([relay.cold_guess(problem, length_m)[3]], q)
-    x3, traj = (np.asarray(v) for v in chain(res.z, q))
-    x3 = x3.ravel()
-    theta = traj[THETA, :-1]
-    ok, reason = res.success, "converged"
-    if not res.success:
-        reason = f"swing to the vertical did not converge ({res.status})"
-    elif np.any(np.sign(theta) != np.sign(theta[0])):
-        ok, reason = False, "the cut is not at the first return to the vertical"
-    s = problem.scenario
-    radius, speed, gamma, cond = problem.release(x3)
-    if ok and not cond.reaches:
-        reason = "converged, but the released capsule's perigee is above the interface"
-    return Release(float(res.z[0] / w), x3, float(s.capsule_fraction * x3[R] * abs(x3[V_THETA])),
-                   radius, speed, gamma, cond, res, ok, reason)
-
-
 @dataclass(frozen=True)
 class OptimalDeployment:
     """Free optimum of one case (SI, angles in rad) with its structure and the relay beside it.
@@ -214,7 +171,7 @@ class OptimalDeployment:
     guess: str
     shooting: ShootingResult
     structure: Structure
-    release: Release
+    release: Swing
     relay: RelaySolution | None
     converged: bool
     reason: str
@@ -271,7 +228,8 @@ class OptimalDeployment:
         return np.array([a.end_s for a in self.core_arcs[:-1]])
 
     @property
-    def is_bang_bang_one_switch(self) -> bool:
+    def is_relay_structure(self) -> bool:
+        """The core arcs are the relay law's: T1, then one switch to Tmax."""
         arcs = self.core_arcs
         return len(arcs) == 2 and [a.kind for a in arcs] == ["lower", "upper"]
 
@@ -281,12 +239,12 @@ class OptimalDeployment:
 
     def arcs(self) -> list[dict]:
         """All arcs (the initial hold included) as dicts: kind, start_s, end_s, active state bounds."""
-        return [a.to_dict(tether.STATE_NAMES) for a in self.structure.arcs]
+        return [a.to_dict(STATE_NAMES) for a in self.structure.arcs]
 
     def summary(self) -> dict:
         """Flat JSON-ready dict; relay values beside the optimum when available."""
         st, sh, rel = self.structure, self.shooting, self.release
-        e = rel.entry
+        e = rel.cut.entry
         out = {
             "length_m": self.length_m, "tmax_N": self.tmax_N, "reel_in_limit": self.reel_in_limit,
             "guess": self.guess, "theta_K_deg_optimal": float(np.degrees(self.theta_K)),
@@ -294,10 +252,10 @@ class OptimalDeployment:
             "entry_speed_km_s_optimal": e.speed / 1e3 if e.reaches else float("nan"),
             "entry_reached_optimal": e.reaches,
             "deployment_time_s_optimal": self.deployment_time_s, "swing_time_s_optimal": rel.swing_time_s,
-            "max_tension_N_optimal": self.max_tension_N, "delta_v_m_s_optimal": rel.delta_v_m_s,
+            "max_tension_N_optimal": self.max_tension_N, "delta_v_m_s_optimal": rel.cut.delta_v_m_s,
             "switch_count": len(self.core_arcs) - 1,
-            "sequence": "-".join(a.label(tether.STATE_NAMES) for a in self.core_arcs),
-            "bang_bang_one_switch": self.is_bang_bang_one_switch, "initial_hold_s": self.initial_hold_s,
+            "sequence": "-".join(a.label(STATE_NAMES) for a in self.core_arcs),
+            "relay_structure": self.is_relay_structure, "initial_hold_s": self.initial_hold_s,
             "arcs": self.arcs(), "switch_times_s": self.switch_times_s.tolist(),
             "switch_lengths_m": self.switch_lengths_m().tolist(),
             "sign_agrees": st.sign_agrees, "hamiltonian_spread": st.hamiltonian_spread,
@@ -305,7 +263,7 @@ class OptimalDeployment:
             "ipopt_status": sh.status, "iterations": sh.iterations, "wall_time_s": sh.wall_time_s,
             "constraint_violation": sh.constraint_violation, "acceptable_only": sh.acceptable_only,
             "restoration_failed": sh.restoration_failed, "intervals": sh.options.intervals,
-            "converged": self.converged, "reason": self.reason,
+            "status": "converged" if self.converged else "not_converged", "reason": self.reason,
         }
         if self.relay is not None:
             r = self.relay
@@ -314,7 +272,7 @@ class OptimalDeployment:
                 "entry_angle_deg_relay": r.entry.flight_path_angle_deg if r.entry.reaches else float("nan"),
                 "entry_speed_km_s_relay": r.entry.speed / 1e3 if r.entry.reaches else float("nan"),
                 "deployment_time_s_relay": r.deployment_time_s, "T2_N_relay": r.T2_N,
-                "r_n_m_relay": r.r_n_m, "relay_converged": r.converged,
+                "r_n_m_relay": r.r_n_m, "relay_status": "converged" if r.converged else "not_converged",
                 "gain_deg": float(np.degrees(r.theta_K - self.theta_K)),
             })
         return out
@@ -377,14 +335,14 @@ def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
         kind = guess
     else:
         start, kind = guess, "warm" if isinstance(guess, ShootingResult) else "given"
-    result = multiple_shooting(tether_problem(), options.shooting()).solve(data, start)
+    result = multiple_shooting(tether_problem(problem.model), options.shooting()).solve(data, start)
     structure = analyse(result)
-    release = release_after_swing(problem, result.x[-1], length_m)
+    release = swing_to_vertical(problem, result.x[-1], cold_guess(problem, length_m)[3] / problem.mean_motion)
     reason = diagnose(result, tmax, rel)
     converged = result.success and release.converged
     if result.success and not release.converged:
         reason = f"{reason}; but {release.reason}"
-    elif converged and not release.entry.reaches:
+    elif converged and not release.cut.entry.reaches:
         reason = f"{reason}; {release.reason}"
     return OptimalDeployment(length_m=float(length_m), tmax_N=tmax, reel_in_limit=options.reel_in_limit,
                              guess=kind, shooting=result, structure=structure, release=release,

@@ -1,4 +1,4 @@
-"""Tether deorbit chain on circular orbits: Table 1, the calibration, ``case deorbit``.
+"""Table 1 and the calibration of the open scenario values; the ``case deorbit`` command.
 
 Reference: Ishkov S.A., Sheynikov I.V. (2009), "Determination of the parameters of
 an orbital tether system for the descent of small capsules from orbit", Table 1
@@ -11,22 +11,19 @@ import numpy as np
 import pandas as pd
 
 from models.deorbit import DeorbitProblem
-from models.entry import theta_max_fit_deg
+from models.ishkov2009 import CALIBRATION_ROW, TABLE1, theta_max_fit_deg
 from models.scenario import Scenario
-from ocp.relay import RelayOptions, RelaySolution, calibrate, design_length, solve_relay
-from studies.plotting import figure, mark_failed
-from studies.registry import StudyContext, StudyOutput, case_command, study
-
-# Table 1 of the paper: (L m, altitude km, r_n m, T2 N, entry angle deg, entry speed km/s)
-TABLE1 = pd.DataFrame(
-    [(32000, 250, 25500, 1.60050, -1.51100, 7.7793),
-     (29000, 300, 22993, 0.94242, -1.51800, 7.8221),
-     (29500, 350, 22416, 0.92293, -1.51630, 7.8502),
-     (31200, 400, 26034, 1.50370, -1.50070, 7.8731),
-     (36900, 500, 34750, 1.22620, -1.50360, 7.9096)],
-    columns=["length_m", "altitude_km", "r_n_m", "T2_N", "entry_angle_deg", "entry_speed_km_s"],
+from ocp.problems.calibration import calibrate
+from ocp.problems.relay import (
+    RelayOptions,
+    RelaySolution,
+    base_at_lock_and_cut,
+    design_length,
+    options_for,
+    solve_relay,
 )
-CALIBRATION_ROW = 3  # the 400 km row: the issue's choice, and the one fits (12)-(13) centre on
+from studies.plotting import figure, mark_failed
+from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 
 def deorbit_record(problem: DeorbitProblem, length_m: float | None, guess=None, *,
@@ -37,9 +34,7 @@ def deorbit_record(problem: DeorbitProblem, length_m: float | None, guess=None, 
     else:
         sol = solve_relay(problem, length_m, guess=guess, options=options)
     record = sol.summary()
-    s = problem.scenario
-    record["release_altitude_km"] = (sol.release_radius_m - s.earth_radius) / 1e3
-    record["altitude_km"] = (problem.orbit.semi_major_axis - s.earth_radius) / 1e3
+    record["altitude_km"] = (problem.orbit.semi_major_axis - problem.scenario.earth_radius) / 1e3
     return record, sol
 
 
@@ -50,30 +45,31 @@ def _table1_case(scenario: dict, case: dict) -> dict:
     at_l, _ = deorbit_record(problem, case["length_m"])
     design, _ = deorbit_record(problem, None)
     cal = calibrate(problem, case["length_m"], case["r_n_m"], case["T2_N"])
-    row_cal = {"T1_N": cal.T1_N, "r0_m": cal.r0_m, "converged": cal.success, "reason": cal.reason,
-               "status": cal.solve.status, "iterations": cal.solve.iterations,
+    row_cal = {"T1_N": cal.T1_N, "r0_m": cal.r0_m, "status": "converged" if cal.success else "not_converged",
+               "reason": cal.reason,
+               "solver_status": cal.solve.status, "iterations": cal.solve.iterations,
                "residual_norm": cal.solve.residual_norm}
     if cal.success:  # what the row's own parameter set gives
         own_scen = scen.replace(T1_N=cal.T1_N, r0_m=cal.r0_m)
         own, _ = deorbit_record(DeorbitProblem.circular(own_scen, case["altitude_km"]), case["length_m"])
         row_cal.update(theta_K_deg=own["theta_K_deg"], entry_angle_deg=own["entry_angle_deg"],
                        entry_speed_km_s=own["entry_speed_km_s"])
-    reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design", design)) if not r["converged"]]
-    return {"converged": at_l["converged"] and design["converged"],
+    reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design", design)) if not converged(r)]
+    return {"status": "converged" if converged(at_l) and converged(design) else "not_converged",
             "reason": "; ".join(reasons) or "converged", "at_L": at_l, "design": design,
             "calibration": row_cal}
 
 
 def _part(records: list[dict], key: str) -> pd.DataFrame:
     """One sub-record per case; a case that raised becomes a row marked not converged."""
-    return pd.DataFrame([r.get(key) or {"converged": False, "reason": r.get("reason", "failed")}
+    return pd.DataFrame([r.get(key) or {"status": "failed", "reason": r.get("reason", "failed")}
                          for r in records])
 
 
 def _row_calibration_verdict(per_row: pd.DataFrame) -> str:
     """What the per-row (T1, r0) calibration shows, read off its table."""
-    ok = per_row[per_row.converged.astype(bool)]
-    bad = per_row[~per_row.converged.astype(bool)]
+    ok = per_row[converged(per_row)]
+    bad = per_row[~converged(per_row)]
     text = ("Per-row calibration ((T1, r0) solved for each row's r_n and T2 at the default capsule "
             f"mass): physical for the rows at {ok.altitude_km.tolist()} km")
     if len(bad):
@@ -102,7 +98,7 @@ def table1(ctx: StudyContext) -> StudyOutput:
         "d_entry_angle_deg": at_l.entry_angle_deg - paper.entry_angle_deg,
         "entry_speed_paper_km_s": paper.entry_speed_km_s, "entry_speed_km_s": at_l.entry_speed_km_s,
         "d_entry_speed_m_s": 1e3 * (at_l.entry_speed_km_s - paper.entry_speed_km_s),
-        "entry_reached": at_l.entry_reached.fillna(False).astype(bool), "converged": at_l.converged,
+        "entry_reached": at_l.entry_reached.fillna(False).astype(bool), "status": at_l.status,
     })
     target = ctx.scenario.entry_angle_target_deg
     designed = pd.DataFrame({
@@ -110,31 +106,31 @@ def table1(ctx: StudyContext) -> StudyOutput:
         "d_L_m": design.length_m - paper.length_m, "r_n_m": design.r_n_m, "T2_N": design.T2_N,
         "k": design.k, "entry_angle_deg": design.entry_angle_deg,
         "entry_speed_km_s": design.entry_speed_km_s, "deployment_time_s": design.deployment_time_s,
-        "converged": design.converged,
+        "status": design.status,
     })
     per_row = pd.DataFrame({
         "altitude_km": paper.altitude_km, "L_m": paper.length_m, "T1_N": cal.T1_N, "r0_m": cal.r0_m,
         "theta_K_deg": cal.get("theta_K_deg"), "theta_max_fit7_deg": theta_max_fit_deg(paper.length_m),
         "entry_angle_deg": cal.get("entry_angle_deg"), "entry_angle_paper_deg": paper.entry_angle_deg,
-        "converged": cal.converged, "reason": cal.reason,
+        "status": cal.status, "reason": cal.reason,
     })
     default = ctx.scenario
     fig, (ax1, ax2) = figure(ncols=2, width=10)
     ax1.plot(paper.altitude_km, paper.length_m / 1e3, "ks--", label="paper, Table 1")
     ax1.plot(paper.altitude_km, design.length_m / 1e3, "o-", label=f"design mode, {target} deg")
-    mark_failed(ax1, paper.altitude_km, design.length_m / 1e3, design.converged)
+    mark_failed(ax1, paper.altitude_km, design.length_m / 1e3, converged(design))
     ax1.set(xlabel="orbit altitude, km", ylabel="tether length L, km", title="Length for the target angle")
     ax2.plot(paper.altitude_km, paper.entry_angle_deg, "ks--", label="paper, Table 1")
     ax2.plot(paper.altitude_km, at_l.entry_angle_deg, "o-", label="this package at the paper's L")
     ax2.plot(paper.altitude_km, per_row.entry_angle_deg.astype(float), "v:", label="per-row (T1, r0)")
-    mark_failed(ax2, paper.altitude_km, at_l.entry_angle_deg, at_l.converged)
-    mark_failed(ax2, paper.altitude_km, per_row.entry_angle_deg.astype(float), per_row.converged,
+    mark_failed(ax2, paper.altitude_km, at_l.entry_angle_deg, converged(at_l))
+    mark_failed(ax2, paper.altitude_km, per_row.entry_angle_deg.astype(float), converged(per_row),
                 label="per-row: no physical (T1, r0)")
     ax2.set(xlabel="orbit altitude, km", ylabel="entry angle, deg", title="Entry angle at the interface")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    n_bad = int((~compare.converged).sum() + (~designed.converged).sum())
+    n_bad = int((~converged(compare)).sum() + (~converged(designed)).sum())
     summary = "\n".join([
         f"Default scenario: capsule {default.capsule_mass_kg} kg, T1 {default.T1_N} N, r0 {default.r0_m} m, "
         f"interface {default.interface_altitude_km} km (calibrated on the "
@@ -161,7 +157,8 @@ def _calibration_case(scenario: dict, case: dict) -> dict:
     problem = DeorbitProblem.circular(start, float(row.altitude_km))
     theta_fit = float(np.radians(theta_max_fit_deg(row.length_m)))
     cal = calibrate(problem, float(row.length_m), float(row.r_n_m), float(row.T2_N), theta_fit)
-    record = {"converged": cal.success, "reason": cal.reason, "method": cal.solve.method,
+    record = {"status": "converged" if cal.success else "not_converged", "reason": cal.reason,
+              "method": cal.solve.method,
               "iterations": cal.solve.iterations, "residual_norm": cal.solve.residual_norm,
               "wall_time_s": cal.solve.wall_time_s, "capsule_mass_kg": cal.capsule_mass_kg,
               "T1_N": cal.T1_N, "r0_m": cal.r0_m, **case}
@@ -184,7 +181,7 @@ def calibration(ctx: StudyContext) -> StudyOutput:
     row = TABLE1.iloc[CALIBRATION_ROW]
     table = pd.DataFrame(records)[["start_mass_kg", "start_T1_N", "start_r0_m", "capsule_mass_kg", "T1_N",
                                    "r0_m", "check_r_n_m", "check_T2_N", "check_theta_K_deg", "iterations",
-                                   "residual_norm", "converged"]]
+                                   "residual_norm", "status"]]
     targets = pd.DataFrame({
         "quantity": ["r_n_m", "T2_N", "theta_K_deg"],
         "target": [row.r_n_m, row.T2_N, float(theta_max_fit_deg(row.length_m))],
@@ -210,7 +207,7 @@ def _deorbit_arguments(parser) -> None:
     orbit.add_argument("--true-anomaly-deg", type=float, default=0.0,
                        help="true anomaly of the base at the start of deployment, deg (default 0)")
     parser.add_argument("--tether", choices=("rigid", "elastic"), default="rigid",
-                        help="inextensible (default) or elastic tether of eq. (1)")
+                        help="rigid (default) or elastic tether of eq. (1)")
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--length-m", type=float, help="tether length L, m")
     group.add_argument("--design", action="store_true",
@@ -220,11 +217,15 @@ def _deorbit_arguments(parser) -> None:
 @case_command("deorbit", "relay BVP, swing, cut and entry for one orbit and tether length",
               _deorbit_arguments)
 def case_deorbit(args, scenario: Scenario) -> dict:
-    from studies.elliptic import cut_state, orbit_problem, relay_options  # elliptic imports this module
-
-    problem = orbit_problem(scenario, altitude_km=args.altitude_km, perigee_km=args.perigee_km,
-                            apogee_km=args.apogee_km, true_anomaly_deg=args.true_anomaly_deg,
-                            tether=args.tether)
+    elliptic = args.perigee_km is not None or args.apogee_km is not None
+    if (args.altitude_km is None) == (not elliptic) or (elliptic and None in (args.perigee_km, args.apogee_km)):
+        raise ValueError("give either --altitude-km (circular orbit) or both --perigee-km and --apogee-km")
+    if elliptic:
+        problem = DeorbitProblem.elliptic(scenario, args.perigee_km, args.apogee_km,
+                                          true_anomaly_deg=args.true_anomaly_deg, tether=args.tether)
+    else:
+        problem = DeorbitProblem.circular(scenario, args.altitude_km, tether=args.tether,
+                                          true_anomaly_deg=args.true_anomaly_deg)
     record, sol = deorbit_record(problem, None if args.design else args.length_m,
-                                 options=relay_options(problem))
-    return {**record, **cut_state(problem, sol), "tether": args.tether}
+                                 options=options_for(problem.model))
+    return {**record, **base_at_lock_and_cut(problem, sol), "tether": args.tether}

@@ -1,0 +1,140 @@
+"""Study ``fits``: the paper's analytic fits (7), (12), (13) refitted from this package's numbers.
+
+Ishkov & Sheynikov 2009, section 1.5: (7) theta_max = a L + b, (12) T = c2 k^2 + c1 k
++ c0 at 400 km and (13) T = c2 k^2 + c1 k + cR R_op + c0, refitted by least squares
+(:mod:`ocp.fitting`) from the circular grid (:mod:`studies.sweep`), with standard
+errors and maximum deviations beside the printed coefficients and claimed accuracies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from models.ishkov2009 import CLAIMED_ACCURACY, PRINTED_FITS, tension_fit_N, theta_max_fit_deg
+from ocp.fitting import LinearFit, least_squares
+from studies.plotting import figure, mark_failed_at_floor
+from studies.registry import StudyContext, StudyOutput, converged, study
+from studies.sweep import (
+    FAMILY_COLUMNS,
+    FIT12_ALTITUDE_KM,
+    case_records,
+    grids,
+    status_line,
+    sweep_and_families,
+)
+
+
+def _fit7(frame):
+    ok = frame[converged(frame)]
+    L, th = ok["length_m"].to_numpy(), ok["theta_K_deg"].to_numpy()
+    return least_squares(np.column_stack([L, np.ones_like(L)]), th, ("a_deg_per_m", "b_deg")), L, th
+
+
+def _design_k(k, h_km=None):
+    cols = [k**2, k] + ([h_km] if h_km is not None else []) + [np.ones_like(k)]
+    return np.column_stack(cols)
+
+
+def _coef_rows(fit_name, family, fit: LinearFit, printed: dict):
+    return [{"fit": fit_name, "family": family, "term": n, "printed": printed.get(n, np.nan),
+             "fitted": c, "std_error": e}
+            for n, c, e in zip(fit.names, fit.coefficients, fit.standard_errors)]
+
+
+def _accuracy_row(fit_name, family, fit: LinearFit, y, printed_pred, n_failed):
+    dev_printed = y - printed_pred
+    return {"fit": fit_name, "family": family, "n_points": len(y), "n_failed_excluded": n_failed,
+            "refit_max_dev_plus": float(fit.residuals.max()),
+            "refit_max_dev_minus": float(fit.residuals.min()),
+            "refit_max_rel_dev_pct": float(100 * np.max(np.abs(fit.residuals / y))),
+            "printed_max_dev_plus": float(dev_printed.max()),
+            "printed_max_dev_minus": float(dev_printed.min()),
+            "printed_max_rel_dev_pct": float(100 * np.max(np.abs(dev_printed / y))),
+            "claimed": CLAIMED_ACCURACY[fit_name]}
+
+
+@study("fits", "The paper's analytic fits (7), (12), (13) refitted from this package's numbers",
+       "Ishkov & Sheynikov 2009, section 1.5, eqs. (7), (12), (13)")
+def fits(ctx: StudyContext) -> StudyOutput:
+    alts, lens, fam_lens, families = grids(ctx.quick, ctx.fine)
+    sweep, family = sweep_and_families(ctx, alts, lens, alts, fam_lens, families)
+
+    fit7, L7, th7 = _fit7(sweep)
+    coef = _coef_rows("7", "sweep", fit7, PRINTED_FITS["7"])
+    acc = [_accuracy_row("7", "sweep", fit7, th7, theta_max_fit_deg(L7), int((~converged(sweep)).sum()))]
+    fig_data = {}
+    for key in families:
+        sub = family[(family["family"] == key) & converged(family)]
+        n_failed = int(((family["family"] == key) & ~converged(family)).sum())
+        at = sub[sub["altitude_km"] == FIT12_ALTITUDE_KM]
+        k12, T12 = at["k"].to_numpy(), at["T2_N"].to_numpy()
+        fit12 = least_squares(_design_k(k12), T12, ("c2_N", "c1_N", "c0_N"))
+        k13, h13, T13 = sub["k"].to_numpy(), sub["altitude_km"].to_numpy(), sub["T2_N"].to_numpy()
+        fit13 = least_squares(_design_k(k13, h13), T13, ("c2_N", "c1_N", "cR_N_per_km", "c0_N"))
+        coef += _coef_rows("12", key, fit12, PRINTED_FITS["12"]) + _coef_rows("13", key, fit13, PRINTED_FITS["13"])
+        acc += [_accuracy_row("12", key, fit12, T12, tension_fit_N(k12), n_failed),
+                _accuracy_row("13", key, fit13, T13, tension_fit_N(k13, h13), n_failed)]
+        fig_data[key] = (k12, T12, fit12, k13, fit13)
+    coef_table, acc_table = pd.DataFrame(coef), pd.DataFrame(acc)
+
+    fig, axes = figure(ncols=3, width=15, height=4.5)
+    ok = sweep[converged(sweep)]
+    for h, group in ok.groupby("altitude_km"):
+        axes[0].plot(group["length_m"] / 1e3, 100 * (theta_max_fit_deg(group["length_m"]) / group["theta_K_deg"] - 1),
+                     marker=".", label=f"printed (7), {h:.0f} km")
+    axes[0].plot(L7 / 1e3, -100 * fit7.residuals / th7, "k.", ms=3, label="refit")
+    axes[0].axhspan(-0.5, 0.5, color="0.9", zorder=0, label="claimed 0.5 %")
+    mark_failed_at_floor(axes[0], sweep.loc[~converged(sweep), "length_m"] / 1e3)
+    axes[0].set(xlabel="L, km", ylabel="fit - BVP, % of theta_max", title="(7): theta_max = a L + b")
+    k = np.linspace(0.74, 0.96, 60)
+    for key, (k12, T12, fit12, k13, fit13) in fig_data.items():
+        line = axes[1].plot(k12, T12, ".", label=f"BVP, vary {key}")[0]
+        axes[1].plot(k, _design_k(k) @ fit12.coefficients, color=line.get_color(), label=f"refit, {key}")
+        axes[2].plot(k13, fit13.residuals, ".", label=f"vary {key}")
+    axes[1].plot(k, tension_fit_N(k), "k", lw=2, alpha=0.5, label="printed (12)")
+    axes[1].set(xlabel="k", ylabel="T2, N", title=f"(12) at {FIT12_ALTITUDE_KM:.0f} km", ylim=(0.8, 3.0))
+    axes[2].axhspan(-0.06, 0.04, color="0.9", zorder=0, label="claimed +0.04/-0.06 N")
+    axes[2].set(xlabel="k", ylabel="BVP - refit, N", title="(13) residuals, all altitudes")
+    for ax in axes:
+        ax.legend(fontsize=6)
+
+    c7 = fit7.as_dict()
+    a7 = acc_table.iloc[0]
+    lines = [
+        status_line(sweep, "Sweep"), status_line(family, "k families"), "",
+        f"(7): a = {c7['a_deg_per_m']:.4e} +/- {fit7.standard_errors[0]:.1e} deg/m (printed -5.887e-04), "
+        f"b = {c7['b_deg']:.3f} +/- {fit7.standard_errors[1]:.3f} deg (printed -39.072); refit max deviation "
+        f"{a7['refit_max_rel_dev_pct']:.2f} %, printed formula against these BVP results "
+        f"{a7['printed_max_rel_dev_pct']:.2f} % (claimed 0.5 %).",
+        "k variation: at fixed T1 and r0 the BVP has one solution per (altitude, L), so k is varied "
+        "(a) by the friction tension T1 (family T1_N, r0 kept) and (b) by the first-stage length "
+        "r0 = L_first (family r0_m, T1 kept), at the lengths "
+        f"{', '.join(f'{L / 1e3:.0f}' for L in fam_lens)} km; each family is fitted on its own.",
+    ]
+    for key in families:
+        f12 = coef_table[(coef_table["fit"] == "12") & (coef_table["family"] == key)]
+        r13 = acc_table[(acc_table["fit"] == "13") & (acc_table["family"] == key)].iloc[0]
+        c13 = coef_table[(coef_table["fit"] == "13") & (coef_table["family"] == key)].set_index("term")
+        within = bool(np.all(np.abs(f12["fitted"] - f12["printed"]) <= 2 * f12["std_error"]))
+        lines.append(
+            f"family {key}: (12) c2, c1, c0 = " + ", ".join(
+                f"{v:.2f} +/- {e:.2f}" for v, e in zip(f12["fitted"], f12["std_error"]))
+            + f" (printed 72.451, -113.23, 45.217: {'all' if within else 'not all'} within 2 standard "
+            f"errors); (13) cR = {c13.loc['cR_N_per_km', 'fitted']:.2e} "
+            f"+/- {c13.loc['cR_N_per_km', 'std_error']:.1e} N/km (printed -6.23e-04), max deviation "
+            f"+{r13['refit_max_dev_plus']:.3f} / {r13['refit_max_dev_minus']:.3f} N (claimed +0.04/-0.06 N).")
+    lines += [
+        "Units of R_op in (13): orbit altitude in km.  Only then do (12) and (13) agree at 400 km: "
+        "45.45 - 0.000623 * 400 = 45.201 against 45.217 in (12) (radius in km would give "
+        f"{45.45 - 0.000623 * (ctx.scenario.earth_radius_km + 400):.2f}).  The refitted slope cR is per km "
+        "as well; it is the same whether altitude or radius is used, only c0 shifts.",
+    ]
+    return StudyOutput(
+        tables={"fit_coefficients": coef_table, "fit_accuracy": acc_table,
+                "k_families": family[FAMILY_COLUMNS]},
+        figures={"fits": fig},
+        cases=case_records(sweep, ["altitude_km", "length_m"])
+        + case_records(family, ["family", "family_value", "altitude_km", "length_m"]),
+        summary="\n".join(lines),
+    )
