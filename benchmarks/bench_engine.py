@@ -98,7 +98,8 @@ def main() -> None:
             n = r["cases"]
             overhead = (r["wall_s"] - r["case_s"]) / n / (r["case_s"] / n)
             extra = f"{100 * overhead:12.2f}%" if label == "1 local (in process)" else f"{'':>13}"
-            print(f"{label:<22} {res['warm_up_s']:9.2f} {name:<15} {n:5d} {r['failed']:6d} {r['wall_s']:9.3f} "
+            print(f"{label:<22} {res['warm_up_s']:9.2f} {name:<15} {n:5d} {r['failed']:6d} "
+                  f"{r['wall_s']:9.3f} "
                   f"{base[name]['wall_s'] / r['wall_s']:8.2f} {extra}")
     print("speed-up target >= 1.8 on 2 cores; overhead target < 5 % of the case's own time "
           "(engine time minus the cases' own wall times, per case, on 1 worker)")

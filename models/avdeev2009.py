@@ -6,16 +6,18 @@ burn; central field, p ~ r.  With rho = r1/r*, beta = sqrt(mu)/(I g), s = beta/s
 
 .. math::
 
-    t_* = \\frac{I}{n}\\Bigl\\{1 - \\exp\\Bigl[-\\frac{\\sqrt{\\mu/r_1}}{I g}(1-\\sqrt\\rho)\\Bigr]\\Bigr\\}   (5)
+    t_* = \\frac{I}{n}\\Bigl\\{1 - \\exp\\Bigl[-\\frac{\\sqrt{\\mu/r_1}}{I g}
+          (1-\\sqrt\\rho)\\Bigr]\\Bigr\\}   (5)
 
-    \\Delta V = -g I \\ln(1 - n t_*/I) = \\sqrt{\\mu/r_1}\\,(1-\\sqrt\\rho)                              (6)
+    \\Delta V = -g I \\ln(1 - n t_*/I) = \\sqrt{\\mu/r_1}\\,(1-\\sqrt\\rho)   (6)
 
-    n_{r,\\max} = \\frac{\\mu}{8\\pi n g r_1^2}(1-\\rho^2)                                              (8)
+    n_{r,\\max} = \\frac{\\mu}{8\\pi n g r_1^2}(1-\\rho^2)   (8)
 
-    n_r = \\frac{\\mu}{4\\pi g n} e^{-\\beta/\\sqrt{r_1}} \\int_{r_1}^{r_*} \\frac{e^{\\beta/\\sqrt r}}{r^3} dr
-        = \\frac{\\mu}{2\\pi g n} e^{-s_1}\\Bigl[\\frac{q(s_1)}{r_1^2} - \\frac{q(s_*)}{r_*^2}\\Bigr]       (9)
+    n_r = \\frac{\\mu}{4\\pi g n} e^{-\\beta/\\sqrt{r_1}}
+          \\int_{r_1}^{r_*} \\frac{e^{\\beta/\\sqrt r}}{r^3} dr
+        = \\frac{\\mu}{2\\pi g n} e^{-s_1}\\Bigl[\\frac{q(s_1)}{r_1^2} - \\frac{q(s_*)}{r_*^2}\\Bigr]   (9)
 
-    G_f/G_0 = n t_*/I = 1 - \\exp[-\\beta/\\sqrt{r_1}\\,(1-\\sqrt\\rho)]                                 (10)
+    G_f/G_0 = n t_*/I = 1 - \\exp[-\\beta/\\sqrt{r_1}\\,(1-\\sqrt\\rho)]   (10)
 
 where q(s) = int_0^1 x^3 e^{s x} dx = (e^s (s^3 - 3 s^2 + 6 s - 6) + 6) / s^4 is
 the closed form of (9) (substitution s = beta/sqrt(r)).  Corrections of the print:

@@ -107,4 +107,5 @@ def entry_conditions(radius, speed, gamma, mu, interface_radius) -> EntryConditi
         return ecc_anomaly - ecc * np.sin(ecc_anomaly)
 
     dt = np.mod(mean_anomaly(fe) - mean_anomaly(f0), 2 * np.pi) / mean_motion
-    return EntryConditions(True, float(gamma_e), float(v_e), float(dt), float(downrange), float(r_p), float(r_a))
+    return EntryConditions(True, float(gamma_e), float(v_e), float(dt), float(downrange), float(r_p),
+                           float(r_a))

@@ -61,7 +61,8 @@ def tension_fit_N(k, altitude_km=None):
         c = PRINTED_FITS["12"]
         return c["c2_N"] * k**2 + c["c1_N"] * k + c["c0_N"]
     c = PRINTED_FITS["13"]
-    return c["c2_N"] * k**2 + c["c1_N"] * k + c["cR_N_per_km"] * np.asarray(altitude_km, dtype=float) + c["c0_N"]
+    return c["c2_N"] * k**2 + c["c1_N"] * k + c["cR_N_per_km"] * np.asarray(altitude_km,
+                                                                            dtype=float) + c["c0_N"]
 
 
 

@@ -23,9 +23,11 @@ transversal and the orbit normal:
 .. math::
 
     \\dot p = \\frac{2p}{w}\\sqrt{\\frac{p}{\\mu}}\\,T, \\quad
-    \\dot f = \\sqrt{\\frac{p}{\\mu}}\\Bigl[S\\sin L + \\frac{(w+1)\\cos L + f}{w} T - \\frac{g\\,\\chi}{w} W\\Bigr],
+    \\dot f = \\sqrt{\\frac{p}{\\mu}}\\Bigl[S\\sin L + \\frac{(w+1)\\cos L + f}{w} T
+              - \\frac{g\\,\\chi}{w} W\\Bigr],
 
-    \\dot g = \\sqrt{\\frac{p}{\\mu}}\\Bigl[-S\\cos L + \\frac{(w+1)\\sin L + g}{w} T + \\frac{f\\,\\chi}{w} W\\Bigr], \\quad
+    \\dot g = \\sqrt{\\frac{p}{\\mu}}\\Bigl[-S\\cos L + \\frac{(w+1)\\sin L + g}{w} T
+              + \\frac{f\\,\\chi}{w} W\\Bigr], \\quad
     \\dot h = \\sqrt{\\frac{p}{\\mu}}\\frac{s^2 \\cos L}{2w} W, \\quad
     \\dot k = \\sqrt{\\frac{p}{\\mu}}\\frac{s^2 \\sin L}{2w} W,
 

@@ -69,7 +69,8 @@ def verdict(table: pd.DataFrame) -> tuple[dict, list[str]]:
         err = cmp[f"{name}_angle_err_deg"]
         missing = cmp[~cmp[f"{name}_entry"]]
         band_err = band[f"{name}_angle_err_deg"].abs()
-        ok = bool(band[f"{name}_entry"].all()) and len(band) > 0 and float(band_err.max()) <= USABLE_ANGLE_ERROR_DEG
+        ok = (bool(band[f"{name}_entry"].all()) and len(band) > 0
+              and float(band_err.max()) <= USABLE_ANGLE_ERROR_DEG)
         usable[name] = ok
         where = ""
         if err.notna().any():
@@ -100,7 +101,8 @@ def analytic_chain(ctx: StudyContext) -> StudyOutput:
     for name, ls in styles.items():
         for i, (h, group) in enumerate(table.groupby("altitude_km")):
             lab = f"{name}, {h:.0f} km"
-            axes[0].plot(group["length_m"] / 1e3, group[f"{name}_angle_err_deg"], ls, color=f"C{i}", label=lab)
+            axes[0].plot(group["length_m"] / 1e3, group[f"{name}_angle_err_deg"], ls, color=f"C{i}",
+                         label=lab)
             axes[1].plot(group["length_m"] / 1e3, group[f"{name}_speed_err_m_s"], ls, color=f"C{i}")
     for ax in axes:
         mark_failed_at_floor(ax, table.loc[~converged(table), "length_m"] / 1e3)

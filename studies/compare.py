@@ -37,11 +37,13 @@ def _numeric(series: pd.Series) -> pd.Series | None:
     return converted if converted.notna().sum() == series.notna().sum() else None
 
 
-def compare_tables(a: pd.DataFrame, b: pd.DataFrame, skip, renames: dict) -> tuple[dict, list[str], list[str]]:
+def compare_tables(a: pd.DataFrame, b: pd.DataFrame, skip, renames: dict) -> tuple[dict, list[str],
+                                                                                   list[str]]:
     """(column -> (kind, worst difference)), columns only in a, columns only in b."""
     a = a.rename(columns=renames)
     if "converged" in a.columns and "converged" not in b.columns and "status" in b.columns:
-        a = a.assign(status=np.where(a.pop("converged").astype(str).str.lower() == "true", "converged", "other"))
+        a = a.assign(status=np.where(a.pop("converged").astype(str).str.lower() == "true", "converged",
+                                     "other"))
         b = b.assign(status=np.where(b["status"] == "converged", "converged", "other"))
     common = [c for c in a.columns if c in b.columns and not any(fnmatch.fnmatch(c, s) for s in skip)]
     diffs = {}
@@ -91,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         bad = {c: d for c, d in diffs.items()
                if (d[0] == "relative" and d[1] > args.rtol) or (d[0] != "relative" and d[1] > 0)}
         worst = max((d[1] for d in diffs.values() if d[0] == "relative"), default=0.0)
-        line = f"{name}: {len(a)} vs {len(b)} rows, {len(diffs)} common columns, max relative difference {worst:.1e}"
+        line = (f"{name}: {len(a)} vs {len(b)} rows, {len(diffs)} common columns, "
+                f"max relative difference {worst:.1e}")
         if only_a:
             line += f"; only before: {', '.join(only_a)}"
         if only_b:

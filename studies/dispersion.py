@@ -63,7 +63,8 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
     c = nominal_vector(problem, sol)
     steps = options.steps_per_phase
     first = case.get("first", 0)
-    d = sample(case["samples"], case["seed"], case["case_index"], disp)[first:first + case.get("count", case["samples"])]
+    rows = slice(first, first + case.get("count", case["samples"]))
+    d = sample(case["samples"], case["seed"], case["case_index"], disp)[rows]
     start = time.perf_counter()
     gamma, speed = evaluate(problem.model, d, c, steps)
     wall = time.perf_counter() - start
@@ -85,7 +86,8 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
         sig = disp.sigma_vector()
         oat = np.vstack([np.zeros(N_PERTURBATION), np.diag(sig), -np.diag(sig)])
         g_oat, _ = evaluate(problem.model, oat, c, steps)
-        dev2 = 0.5 * ((g_oat[1:1 + N_PERTURBATION] - g_oat[0]) ** 2 + (g_oat[1 + N_PERTURBATION:] - g_oat[0]) ** 2)
+        plus, minus = g_oat[1:1 + N_PERTURBATION], g_oat[1 + N_PERTURBATION:]
+        dev2 = 0.5 * ((plus - g_oat[0]) ** 2 + (minus - g_oat[0]) ** 2)
         record["chain_nominal_entry_angle_deg"] = float(g_oat[0])
         record["effects_deg"] = {name: float(np.sqrt(np.sum(dev2[ix]))) for name, ix in SOURCES.items()}
     return record
@@ -144,7 +146,8 @@ def _histogram_figure(cases, stats, n):
         if "histogram" not in st:
             continue
         line = ax.step(centres, st["histogram"], where="mid",
-                       label=f"{case['altitude_km']:.0f} km" + (f", {st['no_entry']} no entry" if st["no_entry"] else ""))[0]
+                       label=f"{case['altitude_km']:.0f} km"
+                       + (f", {st['no_entry']} no entry" if st["no_entry"] else ""))[0]
         if st["no_entry"]:  # no angle: drawn beyond the shallow edge, height = count
             ax.plot([HIST_EDGES_DEG[-1]], [st["no_entry"]], marker=">", color=line.get_color(), clip_on=False)
     failed = [(case, st) for case, st in zip(cases, stats) if "histogram" not in st]
@@ -155,9 +158,11 @@ def _histogram_figure(cases, stats, n):
     for edge in CORRIDOR_DEG:
         ax.axvline(edge, color="k", ls="--", lw=1)
     outside = sum(st.get("outside_histogram", 0) for st in stats)
-    note = f"; {outside} samples beyond {HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg in the edge bins" \
+    note = (f"; {outside} samples beyond {HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg "
+            "in the edge bins") \
         if outside else ""
-    ax.set(xlabel="entry angle at the interface, deg", ylabel=f"samples per {np.diff(HIST_EDGES_DEG)[0]:.3f} deg",
+    ax.set(xlabel="entry angle at the interface, deg",
+           ylabel=f"samples per {np.diff(HIST_EDGES_DEG)[0]:.3f} deg",
            title=f"Entry-angle dispersion, {n} samples per case (corridor dashed){note}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -183,7 +188,8 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
         base = {"altitude_km": case["altitude_km"], "L_m": case["length_m"]}
         bad = [r for r in chunks if not converged(r)]
         if bad:
-            rows.append({**base, "status": bad[0].get("status", "failed"), "reason": bad[0].get("reason", "failed")})
+            rows.append({**base, "status": bad[0].get("status", "failed"), "reason": bad[0].get("reason",
+                                                                                                "failed")})
             stats.append({"nominal_entry_angle_deg": float(row.entry_angle_deg)})  # Table 1, for the marker
             continue
         st = case_statistics(chunks)
@@ -207,7 +213,8 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
         dominant = sensitivity[cols].mean().idxmax()
         ok = stats_table[converged(stats_table)]
         lines += [f"Corridor ({CORRIDOR_DEG[0]} to {CORRIDOR_DEG[1]} deg) fraction per case: " +
-                  ", ".join(f"{a:.0f} km {f:.3f}" for a, f in zip(ok.altitude_km, ok.corridor_fraction)) + ".",
+                  ", ".join(f"{a:.0f} km {f:.3f}" for a, f in zip(ok.altitude_km,
+                                                                  ok.corridor_fraction)) + ".",
                   f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
                   f"({sensitivity[dominant].mean():.3f} deg).",
                   "Realisation: switch on the length counter (r_n + error), lock at the nominal clock time, "

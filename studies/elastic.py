@@ -39,7 +39,8 @@ def _elastic_case(scenario_dict: dict, case: dict) -> dict:
         stretch = x[:, 5] - x[:, 2]
         force = np.asarray(tension()(x.T, elastic.params)).ravel()
         tether_state = {"min_stretch_m": float(stretch.min()), "stretch_at_cut_m": float(stretch[-1]),
-                        "max_elastic_tension_N": float(force.max()), "slack_fraction": float(np.mean(stretch <= 0))}
+                        "max_elastic_tension_N": float(force.max()),
+                        "slack_fraction": float(np.mean(stretch <= 0))}
     else:
         tether_state = dict.fromkeys(("min_stretch_m", "stretch_at_cut_m", "max_elastic_tension_N",
                                       "slack_fraction"), nan)
@@ -69,7 +70,8 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
         out.append({
             **c, "theta_K_rigid_deg": r.get("theta_K_deg"), "theta_K_elastic_deg": e.get("theta_K_deg"),
             "d_theta_K_deg": _diff(e, r, "theta_K_deg"),
-            "entry_angle_rigid_deg": r.get("entry_angle_deg"), "entry_angle_elastic_deg": e.get("entry_angle_deg"),
+            "entry_angle_rigid_deg": r.get("entry_angle_deg"),
+            "entry_angle_elastic_deg": e.get("entry_angle_deg"),
             "d_entry_angle_deg": _diff(e, r, "entry_angle_deg"),
             "d_entry_speed_m_s": None if _diff(e, r, "entry_speed_km_s") is None
             else 1e3 * _diff(e, r, "entry_speed_km_s"),
@@ -88,7 +90,8 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
         f"Elastic tether: E S = {s.tether_axial_stiffness_N:g} N, zeta = {s.tether_damping_ratio:g}; "
         f"{ELASTIC_STEPS_PER_PHASE} RK4 steps per phase (step_check_*: the change at half of them).",
         f"Over {len(ok)} converged of {len(table)} cases: max |d theta_K| = "
-        f"{ok.d_theta_K_deg.abs().max():.2e} deg, max |d entry angle| = {ok.d_entry_angle_deg.abs().max():.2e} "
+        f"{ok.d_theta_K_deg.abs().max():.2e} deg, max |d entry angle| = "
+        f"{ok.d_entry_angle_deg.abs().max():.2e} "
         f"deg, max |d entry speed| = {ok.d_entry_speed_m_s.abs().max():.2e} m/s.",
         f"Stretch at the cut {ok.stretch_at_cut_m.min():.2f} to {ok.stretch_at_cut_m.max():.2f} m; "
         f"{int((ok.min_stretch_m < 0).sum())} of {len(ok)} cases go slack at some sample (min_stretch_m < 0; "

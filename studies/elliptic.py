@@ -139,7 +139,8 @@ def _converged_only(part: pd.DataFrame, column) -> pd.Series:
 @study("elliptic_sma", "Entry angle vs semi-major-axis altitude on elliptic orbits (fig. 8)",
        "Ishkov & Sheynikov 2009, section 2, fig. 8")
 def elliptic_sma(ctx: StudyContext) -> StudyOutput:
-    grid = QUICK_SMA if ctx.quick else {"eccentricities": SMA_ECCENTRICITIES, "altitudes_km": SMA_ALTITUDES_KM}
+    grid = QUICK_SMA if ctx.quick else {"eccentricities": SMA_ECCENTRICITIES,
+                                        "altitudes_km": SMA_ALTITUDES_KM}
     heights = list(grid["altitudes_km"])
     cases = [{"eccentricity": e, "nu0_deg": nu0, "altitudes_km": heights}
              for e in grid["eccentricities"] for nu0 in (*SMA_ANOMALIES_DEG, None)]
@@ -175,7 +176,8 @@ def elliptic_sma(ctx: StudyContext) -> StudyOutput:
     earth_km = {e: perigee_limit_km(s, e, s.earth_radius) for e in eccs}
     lowest = {e: valid[(valid.eccentricity == e) & valid.nu0_deg.notna()].sma_altitude_km.min() for e in eccs}
     lines.append(
-        f"The perigee a (1 - e) of an elliptic orbit is above the {s.interface_altitude_km:g} km interface only "
+        f"The perigee a (1 - e) of an elliptic orbit is above the {s.interface_altitude_km:g} km "
+        "interface only "
         "from a-altitudes of " + ", ".join(f"{interface_km[e]:.0f} km (e = {e:g})" for e in eccs)
         + " and above the Earth from " + ", ".join(f"{earth_km[e]:.0f} km" for e in eccs)
         + "; the lowest elliptic a-altitude solved on this grid: "
@@ -251,8 +253,10 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
     explain = []
     ratio = table.deployment_time_s / table.half_period_s
     for L, part in table.groupby("length_m"):
-        ax1.plot(part.nu0_deg, _converged_only(part, "entry_angle_deg"), "o-", ms=3, label=f"L = {L / 1e3:g} km")
-        ax2.plot(part.nu0_deg, _converged_only(part, ratio[part.index]), "o-", ms=3, label=f"L = {L / 1e3:g} km")
+        ax1.plot(part.nu0_deg, _converged_only(part, "entry_angle_deg"), "o-", ms=3,
+                 label=f"L = {L / 1e3:g} km")
+        ax2.plot(part.nu0_deg, _converged_only(part, ratio[part.index]), "o-", ms=3,
+                 label=f"L = {L / 1e3:g} km")
         if converged(part).sum() >= 4:
             explain.append({"length_m": L, **dip_explanation(part)})
     ax2.axhline(1.0, color="k", lw=0.8)
@@ -275,7 +279,8 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
             f"nu0 = {d['dip_nu0_deg']:.0f} deg (lock at nu = {d['dip_nu_lock_deg']:.0f}, cut at "
             f"{d['dip_nu_cut_deg']:.0f} deg); deployment / half period = "
             f"{d['deployment_over_half_period']:.2f} (with the swing "
-            f"{d['deployment_and_swing_over_half_period']:.2f}); spread {d['spread_deg']:.3f} deg, of which the "
+            f"{d['deployment_and_swing_over_half_period']:.2f}); spread {d['spread_deg']:.3f} deg, of "
+            "which the "
             f"base's flight-path angle and altitude at the cut explain R^2 = {d['r2']:.4f}.")
     if explain:
         d = explain[0]
@@ -287,8 +292,9 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
             f"angle changes by {d['d_entry_per_km']:+.4f} deg, per deg of the base's flight-path angle "
             f"by {d['d_entry_per_fpa']:+.3f} deg. The shallowest entry (nu0 = {d['dip_nu0_deg']:.0f} deg) "
             f"has its cut {from_perigee:.0f} deg of anomaly from perigee "
-            f"({'closer to perigee than to apogee' if from_perigee < 90 else 'closer to apogee than to perigee'}). "
-            f"There the deployment alone lasts {alone:.2f} half orbits and deployment plus swing {total:.2f}: "
+            f"(closer to {'perigee than to apogee' if from_perigee < 90 else 'apogee than to perigee'}). "
+            f"There the deployment alone lasts {alone:.2f} half orbits and deployment plus swing "
+            f"{total:.2f}: "
             f"{closer} is the nearer to the paper's 'deployment about half an orbit'. "
             "Expected from the paper, not checked here: the dip near nu0 = 180 deg.")
     tables = {"elliptic_anomaly": table}

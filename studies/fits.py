@@ -72,7 +72,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
         fit12 = least_squares(_design_k(k12), T12, ("c2_N", "c1_N", "c0_N"))
         k13, h13, T13 = sub["k"].to_numpy(), sub["altitude_km"].to_numpy(), sub["T2_N"].to_numpy()
         fit13 = least_squares(_design_k(k13, h13), T13, ("c2_N", "c1_N", "cR_N_per_km", "c0_N"))
-        coef += _coef_rows("12", key, fit12, PRINTED_FITS["12"]) + _coef_rows("13", key, fit13, PRINTED_FITS["13"])
+        coef += _coef_rows("12", key, fit12, PRINTED_FITS["12"]) + _coef_rows("13", key, fit13,
+                                                                              PRINTED_FITS["13"])
         acc += [_accuracy_row("12", key, fit12, T12, tension_fit_N(k12), n_failed),
                 _accuracy_row("13", key, fit13, T13, tension_fit_N(k13, h13), n_failed)]
         fig_data[key] = (k12, T12, fit12, k13, fit13)
@@ -81,7 +82,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
     fig, axes = figure(ncols=3, width=15, height=4.5)
     ok = sweep[converged(sweep)]
     for h, group in ok.groupby("altitude_km"):
-        axes[0].plot(group["length_m"] / 1e3, 100 * (theta_max_fit_deg(group["length_m"]) / group["theta_K_deg"] - 1),
+        axes[0].plot(group["length_m"] / 1e3,
+                     100 * (theta_max_fit_deg(group["length_m"]) / group["theta_K_deg"] - 1),
                      marker=".", label=f"printed (7), {h:.0f} km")
     axes[0].plot(L7 / 1e3, -100 * fit7.residuals / th7, "k.", ms=3, label="refit")
     axes[0].axhspan(-0.5, 0.5, color="0.9", zorder=0, label="claimed 0.5 %")

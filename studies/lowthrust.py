@@ -121,7 +121,8 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
     numeric_cols = ["e0", "isp_s", "revolutions", "t_days", "propellant_fraction", "status", "reason",
                     "wall_time_s"]
     done = numeric[converged(numeric)]
-    rel9 = (done.revolutions / av.revolutions(1e-4, done.isp_s.to_numpy(), r1, R_GEO) - 1).groupby(done.e0).mean()
+    rel9 = (done.revolutions / av.revolutions(1e-4, done.isp_s.to_numpy(), r1,
+                                              R_GEO) - 1).groupby(done.e0).mean()
     if len(rel9) >= 2:
         trend = ("fall further below (9) as e0 grows" if rel9.is_monotonic_decreasing and rel9.iloc[-1] < 0
                  else "do not fall steadily below (9) as e0 grows")
@@ -222,7 +223,8 @@ def _error_sources(errors: pd.DataFrame, central_err: pd.DataFrame) -> str:
     if reading.isna().all() or forces.isna().all():
         return "Too few converged cases to separate the reading of r1 from J2 and drag."
     dominant = [c for c in cols if reading[c] > forces[c]]
-    verdict = ("the reading of r1 matters more than J2 and drag for every estimate" if len(dominant) == len(cols)
+    verdict = ("the reading of r1 matters more than J2 and drag for every estimate"
+               if len(dominant) == len(cols)
                else "J2 and drag matter more than the reading of r1 for every estimate" if not dominant
                else f"the reading of r1 matters more for {', '.join(dominant)} only")
     return ("Full-force errors, largest change by the reading of r1 (perigee vs a0) / by J2 and drag "
@@ -356,7 +358,8 @@ def case_raise(args, scenario) -> dict:
         "t_days_estimate": est.duration / 86400.0, "t_days_numeric": num["t_days"],
         "revolutions_estimate": est.revolutions, "revolutions_estimate_max": est.revolutions_max,
         "revolutions_numeric": num["revolutions"],
-        "propellant_fraction_estimate": est.propellant_fraction, "propellant_fraction_numeric": num["propellant_fraction"],
+        "propellant_fraction_estimate": est.propellant_fraction,
+        "propellant_fraction_numeric": num["propellant_fraction"],
         "delta_v_km_s_estimate": est.delta_v / 1e3, "delta_v_km_s_numeric": num["delta_v_km_s"],
         "status": num["status"], "reason": num["reason"],
         "r1_reading": args.r1, "r1_km": est.r1 / 1e3,

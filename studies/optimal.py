@@ -1,4 +1,5 @@
-"""Free optimal tension control vs the relay law: ``relay_vs_optimal``, ``mesh_convergence``, ``case optimal``.
+"""Free optimal tension control vs the relay law: ``relay_vs_optimal``, ``mesh_convergence``,
+``case optimal``.
 
 Reference: Ishkov S.A., Sheynikov I.V. (2009), section 1.2 (the optimal program,
 Hamiltonian (5), relay law (6)).  The free optimum is solved by direct multiple
@@ -41,7 +42,8 @@ def optimal_record(scenario: dict, case: dict) -> dict:
     tmax = case.get("tmax_N")
     if tmax is None:
         if not rel.converged:
-            return {"status": "not_converged", "reason": f"relay BVP failed, so Tmax = k T2 is undefined: {rel.reason}"}
+            return {"status": "not_converged",
+                    "reason": f"relay BVP failed, so Tmax = k T2 is undefined: {rel.reason}"}
         tmax = case["tmax_over_T2"] * rel.T2_N
     guess = case.get("guess", "relay")
     note = ""
@@ -74,7 +76,8 @@ def _relay_curves(scenario: dict, altitude_km: float, length_m: float) -> dict:
 _COLUMNS = ["tmax_N", "tmax_over_T2", "guess", "theta_K_deg_relay", "theta_K_deg_optimal", "gain_deg",
             "entry_angle_deg_relay", "entry_angle_deg_optimal", "entry_speed_km_s_relay",
             "entry_speed_km_s_optimal", "deployment_time_s_relay", "deployment_time_s_optimal",
-            "T2_N_relay", "max_tension_N_optimal", "switch_count", "sequence", "initial_hold_s", "switch_lengths_m",
+            "T2_N_relay", "max_tension_N_optimal", "switch_count", "sequence", "initial_hold_s",
+            "switch_lengths_m",
             "sign_agrees", "hamiltonian_spread", "duration_limit_active", "ipopt_status", "iterations",
             "wall_time_s", "constraint_violation", "status"]
 
@@ -103,7 +106,8 @@ def _plain_verdict(records: list[dict]) -> str:
         if "theta_K_deg_optimal" not in r:
             lines.append(f"- case failed: {r.get('reason')}")
             continue
-        tag = (f"Tmax = {r['tmax_N']:.4f} N ({r['tmax_over_T2']:.3f} T2): theta_K {r['theta_K_deg_optimal']:.3f} deg "
+        tag = (f"Tmax = {r['tmax_N']:.4f} N ({r['tmax_over_T2']:.3f} T2): theta_K "
+               f"{r['theta_K_deg_optimal']:.3f} deg "
                f"vs relay {r['theta_K_deg_relay']:.3f} deg (gain {r['gain_deg']:.3f} deg), "
                f"structure {r['sequence']} ({r['switch_count']} switches)")
         if not converged(r):
@@ -169,7 +173,8 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     for r in main:
         other = naive.get(round(r.get("tmax_over_T2", np.nan), 6))
         r["naive_minus_relay_guess_deg"] = (other["theta_K_deg_optimal"] - r["theta_K_deg_optimal"]
-                                            if other and "theta_K_deg_optimal" in other and "theta_K_deg_optimal" in r
+                                            if other and "theta_K_deg_optimal" in other
+                                            and "theta_K_deg_optimal" in r
                                             else float("nan"))
     table = _table(records, _COLUMNS)
     guesses = _table(main, ["tmax_N", "theta_K_deg_optimal", "naive_minus_relay_guess_deg", "status"])
@@ -226,13 +231,15 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
 def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     meshes = (50, 100) if ctx.quick else MESH
     tmax = ctx.scenario.Tmax_N
-    cases = [{"altitude_km": ALTITUDE_KM, "length_m": LENGTH_M, "tmax_N": tmax, "intervals": n, "guess": "relay"}
+    cases = [{"altitude_km": ALTITUDE_KM, "length_m": LENGTH_M, "tmax_N": tmax, "intervals": n,
+              "guess": "relay"}
              for n in meshes]
     records = ctx.map(optimal_record, cases, desc="mesh convergence")
     for r, c in zip(records, cases):
         r["intervals"] = c["intervals"]
     table = _table(records, ["intervals", "theta_K_deg_optimal", "gain_deg", "switch_count", "sequence",
-                             "initial_hold_s", "switch_times_s", "switch_lengths_m", "sign_agrees", "hamiltonian_spread",
+                             "initial_hold_s", "switch_times_s", "switch_lengths_m", "sign_agrees",
+                             "hamiltonian_spread",
                              "ipopt_status", "iterations", "wall_time_s", "build_time_s", "status"])
     fig, axes = figure(2, 1, width=7.0, height=2.6)
     for r in records:
@@ -247,16 +254,19 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     axes[1].set_xlabel("t, s")
     axes[0].legend(fontsize=7)
     ok = [r for r in records if converged(r)]
-    spread = (max(r["theta_K_deg_optimal"] for r in ok) - min(r["theta_K_deg_optimal"] for r in ok)) if ok else np.nan
+    theta = [r["theta_K_deg_optimal"] for r in ok]
+    spread = max(theta) - min(theta) if ok else np.nan
     same = len({r["sequence"] for r in ok}) == 1
-    summary = (f"Tmax = {tmax} N, N = {', '.join(str(n) for n in meshes)}: theta_K varies by {spread:.2e} deg "
+    summary = (f"Tmax = {tmax} N, N = {', '.join(str(n) for n in meshes)}: theta_K varies by "
+               f"{spread:.2e} deg "
                f"across the converged grids; the arc sequence is "
                f"{'the same on every grid' if same else 'not the same on every grid'} "
                f"({'; '.join(sorted({r['sequence'] for r in ok}))}). Switch times are read as "
                "impulse-conserving switches (ocp.structure). Solve times are cold, from the relay guess, "
                "with the NLP already built (build_time_s).")
     return StudyOutput(tables={"mesh_convergence": table}, figures={"mesh_convergence": fig},
-                       cases=[{k: v for k, v in r.items() if k != "curves"} for r in records], summary=summary)
+                       cases=[{k: v for k,
+                               v in r.items() if k != "curves"} for r in records], summary=summary)
 
 
 def _optimal_arguments(parser) -> None:
@@ -269,7 +279,8 @@ def _optimal_arguments(parser) -> None:
     parser.add_argument("--guess", choices=GUESSES, default="relay", help="initial guess (default relay)")
 
 
-@case_command("optimal", "free optimal tension program for one case, beside the relay law", _optimal_arguments)
+@case_command("optimal", "free optimal tension program for one case, beside the relay law",
+              _optimal_arguments)
 def case_optimal(args, scenario: Scenario) -> dict:
     DeorbitProblem.circular(scenario, args.altitude_km).check_length(args.length_m)  # bad input first
     tmax = scenario.Tmax_N if args.tmax_N is None else args.tmax_N

@@ -115,7 +115,8 @@ def relay_path(scenario: Scenario, points: list[dict], *, continuation: bool = T
         overrides = {k: v for k, v in point.items() if k not in ("altitude_km", "length_m")}
         scen = scenario.replace(**overrides) if overrides else scenario
         sol = solve_relay(DeorbitProblem.circular(scen, point["altitude_km"]), point["length_m"], guess=guess)
-        record = {**point, **{k: (float(v) if isinstance(v, np.floating) else v) for k, v in sol.summary().items()}}
+        record = {**point, **{k: (float(v) if isinstance(v, np.floating) else v) for k,
+                              v in sol.summary().items()}}
         return record, sol, sol.converged
 
     return solve_path(points, solve, continuation=continuation)

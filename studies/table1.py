@@ -54,7 +54,8 @@ def _table1_case(scenario: dict, case: dict) -> dict:
         own, _ = deorbit_record(DeorbitProblem.circular(own_scen, case["altitude_km"]), case["length_m"])
         row_cal.update(theta_K_deg=own["theta_K_deg"], entry_angle_deg=own["entry_angle_deg"],
                        entry_speed_km_s=own["entry_speed_km_s"])
-    reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design", design)) if not converged(r)]
+    reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design",
+                                                                         design)) if not converged(r)]
     return {"status": "converged" if converged(at_l) and converged(design) else "not_converged",
             "reason": "; ".join(reasons) or "converged", "at_L": at_l, "design": design,
             "calibration": row_cal}
@@ -137,7 +138,8 @@ def table1(ctx: StudyContext) -> StudyOutput:
         f"{int(TABLE1.altitude_km[CALIBRATION_ROW])} km row).",
         f"At the paper's lengths: max |d entry angle| = {compare.d_entry_angle_deg.abs().max():.3f} deg, "
         f"max |d entry speed| = {compare.d_entry_speed_m_s.abs().max():.1f} m/s, "
-        f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N, max |d r_n| = {compare.d_r_n_m.abs().max():.0f} m.",
+        f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N, max |d r_n| = "
+        f"{compare.d_r_n_m.abs().max():.0f} m.",
         f"Design mode ({target} deg): max |L_design - L_paper| = {designed.d_L_m.abs().max():.0f} m.",
         _row_calibration_verdict(per_row),
         f"At the paper's lengths the capsule reaches the interface in {int(compare.entry_reached.sum())} "
@@ -145,14 +147,16 @@ def table1(ctx: StudyContext) -> StudyOutput:
         f"Cases not converged: {n_bad}.",
     ])
     return StudyOutput(
-        tables={"table1_at_paper_length": compare, "table1_design": designed, "table1_row_calibration": per_row},
+        tables={"table1_at_paper_length": compare, "table1_design": designed,
+                "table1_row_calibration": per_row},
         figures={"table1": fig}, cases=records, summary=summary,
     )
 
 
 def _calibration_case(scenario: dict, case: dict) -> dict:
     scen = Scenario(**scenario)
-    start = scen.replace(capsule_mass_kg=case["start_mass_kg"], T1_N=case["start_T1_N"], r0_m=case["start_r0_m"])
+    start = scen.replace(capsule_mass_kg=case["start_mass_kg"], T1_N=case["start_T1_N"],
+                         r0_m=case["start_r0_m"])
     row = TABLE1.iloc[CALIBRATION_ROW]
     problem = DeorbitProblem.circular(start, float(row.altitude_km))
     theta_fit = float(np.radians(theta_max_fit_deg(row.length_m)))
@@ -176,7 +180,8 @@ def _calibration_case(scenario: dict, case: dict) -> dict:
 def calibration(ctx: StudyContext) -> StudyOutput:
     d = ctx.scenario
     starts = [(d.capsule_mass_kg, d.T1_N, d.r0_m), (10.0, 0.05, 4000.0), (25.0, 0.01, 2000.0)]
-    cases = [{"start_mass_kg": m, "start_T1_N": t, "start_r0_m": r} for m, t, r in starts[: 1 if ctx.quick else 3]]
+    cases = [{"start_mass_kg": m, "start_T1_N": t, "start_r0_m": r} for m, t,
+             r in starts[: 1 if ctx.quick else 3]]
     records = ctx.map(_calibration_case, cases, desc="calibration")
     row = TABLE1.iloc[CALIBRATION_ROW]
     table = pd.DataFrame(records)[["start_mass_kg", "start_T1_N", "start_r0_m", "capsule_mass_kg", "T1_N",
@@ -218,7 +223,8 @@ def _deorbit_arguments(parser) -> None:
               _deorbit_arguments)
 def case_deorbit(args, scenario: Scenario) -> dict:
     elliptic = args.perigee_km is not None or args.apogee_km is not None
-    if (args.altitude_km is None) == (not elliptic) or (elliptic and None in (args.perigee_km, args.apogee_km)):
+    if (args.altitude_km is None) == (not elliptic) or (elliptic and None in (args.perigee_km,
+                                                                              args.apogee_km)):
         raise ValueError("give either --altitude-km (circular orbit) or both --perigee-km and --apogee-km")
     if elliptic:
         problem = DeorbitProblem.elliptic(scenario, args.perigee_km, args.apogee_km,

@@ -47,7 +47,8 @@ def test_theta_max_against_paper_fit7(altitude_km):
         fit = theta_max_fit_deg(rec["length_m"])
         rel = abs(rec["theta_K_deg"] / fit - 1)
         assert rel < 0.01, (f"theta_max at {altitude_km} km, L = {rec['length_m']} m should be within 1 % "
-                            f"of fit (7) = {fit:.3f} deg, got {rec['theta_K_deg']:.3f} deg ({100 * rel:.2f} %)")
+                            f"of fit (7) = {fit:.3f} deg, got {rec['theta_K_deg']:.3f} deg "
+                            f"({100 * rel:.2f} %)")
 
 
 def test_theta_max_nearly_independent_of_altitude():
@@ -64,7 +65,8 @@ def test_theta_max_decreases_monotonically_with_length(row_400):
     slopes = np.diff(th) / 1000.0
     assert np.all(slopes < 0), f"theta_max must grow in magnitude with L, slopes {slopes}"
     # the slope stays within a factor 2 of the paper's -5.887e-4 deg/m over the range
-    assert np.all((slopes > 2 * PAPER_FIT7["a_deg_per_m"]) & (slopes < 0.5 * PAPER_FIT7["a_deg_per_m"])), slopes
+    a = PAPER_FIT7["a_deg_per_m"]
+    assert np.all((slopes > 2 * a) & (slopes < 0.5 * a)), slopes
 
 
 def test_theta_max_continuous_in_length():
@@ -213,6 +215,7 @@ def test_fine_grid_refines_the_default():
 
     alts, lens, _, _ = grids(False)
     fine_alts, fine_lens, _, _ = grids(False, True)
-    assert (fine_alts[0], fine_alts[-1], fine_lens[0], fine_lens[-1]) == (alts[0], alts[-1], lens[0], lens[-1])
+    assert (fine_alts[0], fine_alts[-1], fine_lens[0], fine_lens[-1]) == (alts[0], alts[-1], lens[0],
+                                                                          lens[-1])
     assert set(alts) <= set(fine_alts) and set(lens) <= set(fine_lens)
     assert len(fine_alts) == 2 * len(alts) - 1 and len(fine_lens) == 2 * len(lens) - 1

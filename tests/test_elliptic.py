@@ -1,4 +1,4 @@
-"""Elliptic base orbits and the elastic tether (models/elastic.py, studies/elliptic.py, studies/elastic.py)."""
+"""Elliptic base orbits and the elastic tether (models/elastic.py; studies/elliptic.py, elastic.py)."""
 
 import casadi as ca
 import numpy as np

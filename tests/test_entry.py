@@ -25,7 +25,8 @@ def _integrate(radius, speed, gamma):
     y = sol.y_events[0][0]
     r = np.hypot(y[0], y[1])
     v = np.hypot(y[2], y[3])
-    return np.arcsin((y[0] * y[2] + y[1] * y[3]) / (r * v)), v, sol.t_events[0][0], np.arctan2(y[1], y[0]) % (2 * np.pi)
+    angle = np.arcsin((y[0] * y[2] + y[1] * y[3]) / (r * v))
+    return angle, v, sol.t_events[0][0], np.arctan2(y[1], y[0]) % (2 * np.pi)
 
 
 @pytest.mark.parametrize("gamma_deg", [0.0, 0.3, -0.4])

@@ -101,7 +101,8 @@ def test_problem_refuses_bad_input(change, name):
     (lambda: av.revolutions_constant_mass(1e-4, R_GEO, R600), "r_target"),
     (lambda: av.propellant_fraction(3000, 0.0, R_GEO), "r1"),
     (lambda: lt.OrbitRaise(**BASE).r1("mean"), "r1 reading"),
-    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4), "steps_per_revolution"),
+    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4),
+     "steps_per_revolution"),
     (lambda: density(50e3), "altitude"),
 ])
 def test_functions_refuse_bad_input(call, name):
@@ -251,7 +252,8 @@ def test_reentry_stops_at_the_atmosphere_floor():
                                           ("semi_major_axis", "semi_major_axis")])
 def test_stopping_quantity_is_selectable(stop_on, attr):
     target = R600 + 2000e3
-    res = orbit_raising.raise_orbit(lt.OrbitRaise(1e-3, 3000.0, 600e3, 0.05, target_radius=target, stop_on=stop_on))
+    res = orbit_raising.raise_orbit(lt.OrbitRaise(1e-3, 3000.0, 600e3, 0.05, target_radius=target,
+                                                  stop_on=stop_on))
     assert res.converged and getattr(res, attr) == pytest.approx(target, rel=1e-10)
     assert res.event_residual < 1e-10
 

@@ -40,7 +40,8 @@ def test_scenario_table_lists_every_key():
     rows = re.findall(r"^\| (`[^|]+`) \|", _section("Running one study, one case, or another scenario"),
                       flags=re.M)
     named = {n for row in rows for n in re.findall(r"`([A-Za-z_0-9]+)`", row)}
-    assert named == set(Scenario.keys()), f"README scenario table {sorted(named)} vs {sorted(Scenario.keys())}"
+    assert named == set(Scenario.keys()), (f"README scenario table {sorted(named)} "
+                                           f"vs {sorted(Scenario.keys())}")
 
 
 def test_every_readme_command_parses_and_names_real_studies():
@@ -52,3 +53,20 @@ def test_every_readme_command_parses_and_names_real_studies():
         parsed = parser.parse_args(args)
         for name in getattr(parsed, "names", []):
             assert name in STUDIES, f"README runs unknown study {name!r}"
+
+
+def test_layout_section_names_every_module_and_only_real_ones():
+    """Every module of models/, ocp/, ocp/problems/ and studies/ is named in the Layout section, in its
+    folder's bullet, and every file named there exists."""
+    root = Path(__file__).resolve().parent.parent
+    layout = _section("Layout")
+    bullets = re.split(r"^- (?=`)", layout, flags=re.M)[1:]
+    named = {}
+    for bullet in bullets:
+        folder = re.match(r"`([a-z_/]+)/`", bullet).group(1)
+        named[folder] = set(re.findall(r"`([a-z_0-9]+\.py)`", bullet))
+    for folder in ("models", "ocp", "ocp/problems", "studies"):
+        files = {p.name for p in (root / folder).glob("*.py") if p.name != "__init__.py"}
+        assert named.get(folder, set()) == files, (
+            f"README Layout, {folder}/: missing {sorted(files - named.get(folder, set()))}, "
+            f"not in the tree {sorted(named.get(folder, set()) - files)}")

@@ -77,7 +77,8 @@ def test_design_mode_hits_target(problem_400):
 def test_longer_tether_steeper_entry():
     s = Scenario()
     problem = DeorbitProblem.circular(s, 400.0)
-    angles = [solve_relay(problem, length).entry.flight_path_angle_deg for length in (28000.0, 31200.0, 34000.0)]
+    angles = [solve_relay(problem, length).entry.flight_path_angle_deg for length in (28000.0, 31200.0,
+                                                                                      34000.0)]
     assert angles[0] > angles[1] > angles[2]
 
 

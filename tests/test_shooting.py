@@ -16,7 +16,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ocp.shooting import Guess, OptimalControlProblem, ProblemData, ShootingOptions, multiple_shooting
+from ocp.problem import Guess, OptimalControlProblem, ProblemData
+from ocp.shooting import ShootingOptions, multiple_shooting
 from ocp.structure import analyse
 
 
@@ -82,7 +83,8 @@ def test_singular_arc_found_with_its_costates():
     guess = Guess([0.0, 2.0], [[1.0, 0.0], [0.0, 0.5]], [[0.0]])
     sol = multiple_shooting(singular_problem(), ShootingOptions(intervals=n, substeps=4)).solve(data, guess)
     assert sol.success, sol.status
-    assert sol.objective == pytest.approx(1.0 / 3.0, abs=1e-6)  # RK4 with 4 substeps on a cubic: exact to 1e-8
+    assert sol.objective == pytest.approx(1.0 / 3.0,
+                                          abs=1e-6)  # RK4 with 4 substeps on a cubic: exact to 1e-8
     st = analyse(sol)
     assert st.sequence == ("lower", "interior"), st.describe()
     assert st.arcs[1].state_bounds == ()  # singular, not a state-constrained arc

@@ -104,7 +104,8 @@ def test_at_tmax_equal_T2_the_answer_is_the_relay_law_and_is_flagged():
     assert "T2" in opt.reason
     assert opt.is_relay_structure and opt.structure.sign_agrees
     assert np.degrees(opt.theta_K) == pytest.approx(np.degrees(rel.theta_K), abs=1e-3)
-    assert opt.switch_lengths_m()[0] == pytest.approx(rel.r_n_m, abs=20.0)  # h V_r / 2 ~ 300 m, impulse reading
+    assert opt.switch_lengths_m()[0] == pytest.approx(rel.r_n_m,
+                                                      abs=20.0)  # h V_r / 2 ~ 300 m, impulse reading
 
 
 def test_tmax_below_T2_is_diagnosed():
@@ -137,7 +138,8 @@ def test_case_command_json_and_exit_codes(capsys):
 
     assert main(["case", "optimal", "--tmax-N", "2.5", "--intervals", "50"]) == 0
     record = json.loads(capsys.readouterr().out)
-    for key in ("theta_K_deg_relay", "theta_K_deg_optimal", "entry_angle_deg_relay", "entry_angle_deg_optimal",
+    for key in ("theta_K_deg_relay", "theta_K_deg_optimal", "entry_angle_deg_relay",
+                "entry_angle_deg_optimal",
                 "switch_count", "arcs", "ipopt_status", "iterations", "status"):
         assert key in record
     assert main(["case", "optimal", "--tmax-N", "0.01"]) == 2  # below T1: bad input

@@ -36,7 +36,8 @@ def test_deployment_energy_balance(problem_400):
 
 
 def test_swing_delta_v_and_time_closed_form(relay_400, problem_400):
-    """Gravity-gradient pendulum: theta'(0) = sqrt(3) w sin|theta_K|, quarter period K(sin^2 theta_K)/(sqrt3 w)."""
+    """Gravity-gradient pendulum: theta'(0) = sqrt(3) w sin|theta_K|,
+    quarter period K(sin^2 theta_K)/(sqrt3 w)."""
     w = problem_400.mean_motion
     s = problem_400.scenario.capsule_fraction
     theta_k = abs(relay_400.theta_K)

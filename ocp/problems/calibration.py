@@ -74,7 +74,8 @@ def _calibration_solver(options: RelayOptions, with_theta: bool, model: TetherMo
     res = terminal_residuals(x2, x3, q[idx["L"]], q[idx["w_ref"]]) + [(x1[R] - r_n_target) / LENGTH_SCALE]
     if with_theta:
         res.append(x2[THETA] - theta_target)
-    residual = ca.Function(f"relay_calibration_{model.name}_{n}", [y, c], [ca.vertcat(*res)], ["y", "c"], ["res"])
+    residual = ca.Function(f"relay_calibration_{model.name}_{n}", [y, c], [ca.vertcat(*res)], ["y", "c"],
+                           ["res"])
     lower = np.zeros(n)
     lower[n - 4] = 1e-3  # r0 > 0
     return RootSolver(residual, lower, np.full(n, np.inf), options.tol, options.max_iter)
@@ -101,5 +102,6 @@ def calibrate(problem, length_m: float, r_n_m: float, T2_N: float, theta_K: floa
     physical = bool(t1_n >= 0 and r0_s > 0 and mass > 0)
     reason = "converged" if res.success and physical else (
         f"not converged ({res.method}: {res.status})" if not res.success
-        else f"unphysical: needs T1 = {0.1 * t1_n:.4f} N, r0 = {LENGTH_SCALE * r0_s:.0f} m, m_A = {mass:.3f} kg")
+        else f"unphysical: needs T1 = {0.1 * t1_n:.4f} N, r0 = {LENGTH_SCALE * r0_s:.0f} m, m_A = "
+             f"{mass:.3f} kg")
     return Calibration(float(mass), float(0.1 * t1_n), float(LENGTH_SCALE * r0_s), res, physical, reason)

@@ -219,7 +219,8 @@ def cold_guess(problem, length_m: float) -> np.ndarray:
 def _validate(problem, res: RootResult, traj, length) -> tuple[bool, str]:
     """Physical checks on top of the solver's word."""
     if not res.success:
-        return False, f"root solve did not converge ({res.method}: {res.status}, |res| = {res.residual_norm:.2e})"
+        return False, (f"root solve did not converge ({res.method}: {res.status}, "
+                       f"|res| = {res.residual_norm:.2e})")
     if np.any(res.z[:4] <= 0):
         return False, "a phase duration or T2 is not positive"
     if not problem.scenario.r0_m < length < problem.max_length():
@@ -260,7 +261,8 @@ def _solution(problem, options, design, res: RootResult, c) -> RelaySolution:
     )
 
 
-def solve_relay(problem, length_m: float, *, guess=None, options: RelayOptions = RelayOptions()) -> RelaySolution:
+def solve_relay(problem, length_m: float, *, guess=None,
+                options: RelayOptions = RelayOptions()) -> RelaySolution:
     """Relay BVP for a given tether length L (m): T2 and r_n, then swing, cut and entry.
 
     ``guess`` is a previous solution (or its ``z``) to warm-start from; by default
@@ -307,7 +309,9 @@ default E S at r0 = 3 km, phase 1 about 1900 s); 600 steps give the same theta_K
 
 def options_for(model: TetherModel) -> RelayOptions:
     """Relay method settings for a tether model: the elastic one needs fine steps."""
-    return RelayOptions(steps_per_phase=ELASTIC_STEPS_PER_PHASE) if model.name == "elastic" else RelayOptions()
+    if model.name == "elastic":
+        return RelayOptions(steps_per_phase=ELASTIC_STEPS_PER_PHASE)
+    return RelayOptions()
 
 
 def base_at_lock_and_cut(problem, solution: RelaySolution) -> dict:

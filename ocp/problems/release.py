@@ -90,7 +90,9 @@ def swing_reason(theta_swing: np.ndarray) -> str | None:
 
 def entry_reason(cut: Release) -> str | None:
     """What a converged case reports when the capsule never reaches the interface, or None."""
-    return None if cut.entry.reaches else "converged, but the released capsule's perigee is above the interface"
+    if cut.entry.reaches:
+        return None
+    return "converged, but the released capsule's perigee is above the interface"
 
 
 @lru_cache(maxsize=None)

@@ -36,16 +36,10 @@ import casadi as ca
 import numpy as np
 
 from models.tether import STATE_NAMES, THETA, V_THETA, R, TetherModel
+from ocp.problem import Guess, OptimalControlProblem, ProblemData
 from ocp.problems.relay import LENGTH_SCALE, RelaySolution, cold_guess, solve_relay
 from ocp.problems.release import Swing, swing_to_vertical
-from ocp.shooting import (
-    Guess,
-    OptimalControlProblem,
-    ProblemData,
-    ShootingOptions,
-    ShootingResult,
-    multiple_shooting,
-)
+from ocp.shooting import ShootingOptions, ShootingResult, multiple_shooting
 from ocp.structure import Structure, analyse
 
 GUESSES = ("relay", "naive")
@@ -92,7 +86,9 @@ class TetherOCPOptions:
 
 @lru_cache(maxsize=None)
 def tether_problem(model: TetherModel) -> OptimalControlProblem:
-    """Structure of the OCP: the model's deployment dynamics, objective theta(t_K); terminal values are bounds.
+    """Structure of the OCP: the model's deployment dynamics and the objective theta(t_K).
+
+    Terminal values are bounds of the data (:func:`tether_data`).
 
     Only the rigid tether's five states are transcribed (the elastic model's axial
     oscillation would need a far finer grid): another model is refused.
@@ -113,7 +109,8 @@ def check_tmax(problem, tmax_N: float) -> None:
                          "(with Tmax <= T1 the tension cannot be controlled)")
 
 
-def tether_data(problem, length_m: float, tmax_N: float, options: TetherOCPOptions = TetherOCPOptions()) -> ProblemData:
+def tether_data(problem, length_m: float, tmax_N: float,
+                options: TetherOCPOptions = TetherOCPOptions()) -> ProblemData:
     """The numbers of one case, with the scales (time 1/w, lengths 10 km, tension Tmax)."""
     problem.check_length(length_m)
     check_tmax(problem, tmax_N)
@@ -299,7 +296,8 @@ def diagnose(result: ShootingResult, tmax_N: float, relay_solution: RelaySolutio
             return (f"{head}; Tmax is at the relay law's T2 = {t2:.4g} N, where the relay control is "
                     "(to grid accuracy) the only feasible one and the feasible set has no interior")
         return f"{head}; try the other initial guess or more intervals"
-    return f"Ipopt did not converge ({status} after {result.iterations} iterations, constraint violation {viol:.1e})"
+    return (f"Ipopt did not converge ({status} after {result.iterations} iterations, "
+            f"constraint violation {viol:.1e})")
 
 
 def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
@@ -330,7 +328,8 @@ def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
     rel = relay_solution if relay_solution is not None else solve_relay(problem, length_m)
     if isinstance(guess, str):
         if guess == "relay" and not rel.converged:
-            raise ValueError(f"guess='relay' needs a converged relay solution ({rel.reason}); use guess='naive'")
+            raise ValueError(f"guess='relay' needs a converged relay solution ({rel.reason}); use "
+                             "guess='naive'")
         start = relay_guess(rel) if guess == "relay" else naive_guess(problem, length_m, tmax)
         kind = guess
     else:
