@@ -13,16 +13,9 @@ import pandas as pd
 
 from models.ishkov2009 import CLAIMED_ACCURACY, PRINTED_FITS, tension_fit_N, theta_max_fit_deg
 from ocp.fitting import LinearFit, least_squares
+from studies import sweep as grid
 from studies.plotting import figure, mark_failed_at_floor
 from studies.registry import StudyContext, StudyOutput, converged, study
-from studies.sweep import (
-    FAMILY_COLUMNS,
-    FIT12_ALTITUDE_KM,
-    case_records,
-    grids,
-    status_line,
-    sweep_and_families,
-)
 
 
 def _fit7(frame):
@@ -57,8 +50,8 @@ def _accuracy_row(fit_name, family, fit: LinearFit, y, printed_pred, n_failed):
 @study("fits", "The paper's analytic fits (7), (12), (13) refitted from this package's numbers",
        "Ishkov & Sheynikov 2009, section 1.5, eqs. (7), (12), (13)")
 def fits(ctx: StudyContext) -> StudyOutput:
-    alts, lens, fam_lens, families = grids(ctx.quick, ctx.fine)
-    sweep, family = sweep_and_families(ctx, alts, lens, alts, fam_lens, families)
+    alts, lens, fam_lens, families = grid.grids(ctx.quick, ctx.fine)
+    sweep, family = grid.sweep_and_families(ctx, alts, lens, alts, fam_lens, families)
 
     fit7, L7, th7 = _fit7(sweep)
     coef = _coef_rows("7", "sweep", fit7, PRINTED_FITS["7"])
@@ -67,7 +60,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     for key in families:
         sub = family[(family["family"] == key) & converged(family)]
         n_failed = int(((family["family"] == key) & ~converged(family)).sum())
-        at = sub[sub["altitude_km"] == FIT12_ALTITUDE_KM]
+        at = sub[sub["altitude_km"] == grid.FIT12_ALTITUDE_KM]
         k12, T12 = at["k"].to_numpy(), at["T2_N"].to_numpy()
         fit12 = least_squares(_design_k(k12), T12, ("c2_N", "c1_N", "c0_N"))
         k13, h13, T13 = sub["k"].to_numpy(), sub["altitude_km"].to_numpy(), sub["T2_N"].to_numpy()
@@ -95,7 +88,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
         axes[1].plot(k, _design_k(k) @ fit12.coefficients, color=line.get_color(), label=f"refit, {key}")
         axes[2].plot(k13, fit13.residuals, ".", label=f"vary {key}")
     axes[1].plot(k, tension_fit_N(k), "k", lw=2, alpha=0.5, label="printed (12)")
-    axes[1].set(xlabel="k", ylabel="T2, N", title=f"(12) at {FIT12_ALTITUDE_KM:.0f} km", ylim=(0.8, 3.0))
+    axes[1].set(xlabel="k", ylabel="T2, N", title=f"(12) at {grid.FIT12_ALTITUDE_KM:.0f} km", ylim=(0.8, 3.0))
     axes[2].axhspan(-0.06, 0.04, color="0.9", zorder=0, label="claimed +0.04/-0.06 N")
     axes[2].set(xlabel="k", ylabel="BVP - refit, N", title="(13) residuals, all altitudes")
     for ax in axes:
@@ -104,7 +97,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     c7 = fit7.as_dict()
     a7 = acc_table.iloc[0]
     lines = [
-        status_line(sweep, "Sweep"), status_line(family, "k families"), "",
+        grid.status_line(sweep, "Sweep"), grid.status_line(family, "k families"), "",
         f"(7): a = {c7['a_deg_per_m']:.4e} +/- {fit7.standard_errors[0]:.1e} deg/m (printed -5.887e-04), "
         f"b = {c7['b_deg']:.3f} +/- {fit7.standard_errors[1]:.3f} deg (printed -39.072); refit max deviation "
         f"{a7['refit_max_rel_dev_pct']:.2f} %, printed formula against these BVP results "
@@ -134,9 +127,9 @@ def fits(ctx: StudyContext) -> StudyOutput:
     ]
     return StudyOutput(
         tables={"fit_coefficients": coef_table, "fit_accuracy": acc_table,
-                "k_families": family[FAMILY_COLUMNS]},
+                "k_families": family[grid.FAMILY_COLUMNS]},
         figures={"fits": fig},
-        cases=case_records(sweep, ["altitude_km", "length_m"])
-        + case_records(family, ["family", "family_value", "altitude_km", "length_m"]),
+        cases=grid.case_records(sweep, ["altitude_km", "length_m"])
+        + grid.case_records(family, ["family", "family_value", "altitude_km", "length_m"]),
         summary="\n".join(lines),
     )
