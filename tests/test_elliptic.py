@@ -181,7 +181,7 @@ def _simulate(problem, relay, model):
     return ends
 
 
-def test_stiff_limit_is_the_inextensible_tether(relay_400, problem_400):
+def test_stiff_limit_is_the_rigid_tether(relay_400, problem_400):
     """Same relay program, E S x10 each time: the state at the lock and the cut converges to the rigid one."""
     rigid = _simulate(problem_400, relay_400, (tether.deployment_dynamics(), tether.locked_dynamics()))
     errors = []

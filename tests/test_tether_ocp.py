@@ -1,7 +1,7 @@
 """The free optimal tension program of the tether deployment (Ishkov & Sheynikov 2009, sec. 1.2).
 
 Reference values: the relay law at 400 km, L = 31200 m (Table 1 row: T2 = 1.5037 N,
-r_n = 26034 m; theta_K = -57.44 deg by fit (7)), reproduced by ocp.relay with the
+r_n = 26034 m; theta_K = -57.44 deg by fit (7)), reproduced by ocp.problems.relay with the
 calibrated scenario.  The optimum must never be worse than the relay law with the
 same bounds, and its control, re-simulated by an independent integrator, must
 reproduce the terminal state.
