@@ -109,3 +109,95 @@ def entry_conditions(radius, speed, gamma, mu, interface_radius) -> EntryConditi
     dt = np.mod(mean_anomaly(fe) - mean_anomaly(f0), 2 * np.pi) / mean_motion
     return EntryConditions(True, float(gamma_e), float(v_e), float(dt), float(downrange), float(r_p),
                            float(r_a))
+
+
+# --- how a printed entry angle may have been measured (issue 15; all readings off by default) ----
+WGS84_FLATTENING = 1.0 / 298.257223563
+"""WGS-84 flattening f = (a - b) / a."""
+
+EARTH_ROTATION_RAD_S = 7.292115e-5
+"""Earth's sidereal rotation rate, rad/s (WGS-84)."""
+
+
+def ellipsoid_radius(equatorial_radius, flattening, latitude):
+    """Geocentric radius of the ellipsoid (a, f) at geocentric latitude ``latitude`` (rad), m.
+
+    r = a b / sqrt((b cos phi)^2 + (a sin phi)^2), b = a (1 - f); f = 0 is the sphere.
+    """
+    a = equatorial_radius
+    b = a * (1.0 - flattening)
+    return a * b / np.sqrt((b * np.cos(latitude)) ** 2 + (a * np.sin(latitude)) ** 2)
+
+
+def geodetic_minus_geocentric(flattening, latitude):
+    """Geodetic minus geocentric latitude at geocentric latitude ``latitude`` (rad), rad.
+
+    tan(phi_d) = tan(phi_c) / (1 - f)^2 on the ellipsoid's surface; at most 0.192 deg (WGS-84, 45 deg).
+    """
+    return np.arctan(np.tan(latitude) / (1.0 - flattening) ** 2) - latitude
+
+
+@dataclass(frozen=True)
+class EntryReading:
+    """How an entry angle and speed are read off the capsule's inertial state at the interface.
+
+    The default (all zero) is the package's reading: inertial flight-path angle and speed,
+    geocentric horizontal, spherical interface ``interface_altitude`` above the equatorial radius.
+
+    earth_rotation : rad/s
+        Rate of the atmosphere's rotation; the angle and speed relative to it use
+        v_rel = v - omega x r.  On an orbit of inclination i, at geocentric latitude phi, the
+        atmosphere moves omega r cos(i) along track and omega r sqrt(cos^2 phi - cos^2 i) across.
+    inclination, latitude : rad
+        The orbit's inclination and the entry point's geocentric latitude (|phi| <= min(i, pi - i)).
+    flattening :
+        Earth's flattening: the interface lies ``interface_altitude`` above the ellipsoid at ``latitude``.
+    geodetic :
+        Angle measured from the ellipsoid's horizontal (tilted by phi_d - phi_c), heading toward the
+        equator (the branch that steepens the angle): sin g_d = sin g cos d - cos g |cos A| sin d,
+        with the heading's meridian share |cos A| = sqrt(1 - (cos i / cos phi)^2).
+    """
+
+    earth_rotation: float = 0.0
+    inclination: float = 0.0
+    latitude: float = 0.0
+    flattening: float = 0.0
+    geodetic: bool = False
+
+    def __post_init__(self) -> None:
+        if self.earth_rotation or self.geodetic:
+            if np.cos(self.latitude) ** 2 < np.cos(self.inclination) ** 2 - 1e-12:
+                raise ValueError(
+                    f"entry latitude {np.degrees(self.latitude):.3f} deg is not reached by an orbit of "
+                    f"inclination {np.degrees(self.inclination):.3f} deg")
+
+    @classmethod
+    def from_scenario(cls, scenario) -> "EntryReading":
+        """The reading a :class:`models.scenario.Scenario` selects (its entry-reading keys)."""
+        return cls(scenario.earth_rotation_rad_s, np.radians(scenario.orbit_inclination_deg),
+                   np.radians(scenario.entry_latitude_deg), scenario.earth_flattening,
+                   bool(scenario.entry_angle_geodetic))
+
+    def interface_radius(self, equatorial_radius: float, interface_altitude: float) -> float:
+        """Geocentric radius of the interface at the entry latitude, m."""
+        return float(ellipsoid_radius(equatorial_radius, self.flattening, self.latitude) + interface_altitude)
+
+    def _cross_share(self) -> float:
+        """sqrt(cos^2 phi - cos^2 i): the across-track share of the ground's rotation (and of the heading)."""
+        return float(np.sqrt(max(0.0, np.cos(self.latitude) ** 2 - np.cos(self.inclination) ** 2)))
+
+    def read(self, cond: EntryConditions, interface_radius: float) -> tuple[float, float]:
+        """(flight-path angle rad, speed m/s) of ``cond`` under this reading (NaN if it does not reach)."""
+        if not cond.reaches:
+            return float("nan"), float("nan")
+        v, g = cond.speed, cond.flight_path_angle
+        v_r, v_h = v * np.sin(g), v * np.cos(g)
+        ground = self.earth_rotation * interface_radius
+        along, across = v_h - ground * np.cos(self.inclination), ground * self._cross_share()
+        h_rel = np.hypot(along, across)
+        gamma, speed = np.arctan2(v_r, h_rel), np.hypot(v_r, h_rel)
+        if self.geodetic:
+            d = geodetic_minus_geocentric(self.flattening, self.latitude)
+            meridian = self._cross_share() / max(np.cos(self.latitude), 1e-12)
+            gamma = np.arcsin(np.sin(gamma) * np.cos(d) - np.cos(gamma) * meridian * abs(np.sin(d)))
+        return float(gamma), float(speed)

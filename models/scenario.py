@@ -86,6 +86,32 @@ class Scenario:
         -1.5, -90.0, 0.0, "The paper's target flight-path angle at the interface.",
         lo_open=True, hi_open=True,
     )
+    earth_rotation_rad_s: float = _key(
+        0.0, 0.0, 1e-3,
+        "Entry-angle reading (models.entry.EntryReading): 0 reads the inertial angle and speed; "
+        "7.292115e-5 reads them relative to the rotating atmosphere. The paper does not say; the "
+        "study `entry_hypotheses` tests both.", lo_open=False,
+    )
+    orbit_inclination_deg: float = _key(
+        0.0, 0.0, 180.0,
+        "Inclination of the base orbit, used only by the entry-angle readings; the paper gives none.",
+        lo_open=False,
+    )
+    entry_latitude_deg: float = _key(
+        0.0, -90.0, 90.0,
+        "Geocentric latitude of the entry point, used only by the entry-angle readings (ellipsoid, "
+        "geodetic angle, across-track wind); the paper gives none.", lo_open=False,
+    )
+    earth_flattening: float = _key(
+        0.0, 0.0, 0.01,
+        "0: spherical interface; 1/298.257223563 (WGS-84): the interface altitude is measured above "
+        "the ellipsoid at entry_latitude_deg (entry-angle readings only).", lo_open=False,
+    )
+    entry_angle_geodetic: float = _key(
+        0.0, 0.0, 1.0,
+        "1: entry angle read from the ellipsoid's (geodetic) horizontal, heading toward the equator; "
+        "0 (default): from the geocentric horizontal (entry-angle readings only).", lo_open=False,
+    )
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
