@@ -112,7 +112,7 @@ HYPOTHESES = {
     "angle_offset": (("offset_deg",), (0.0,), (-1.0,), (1.0,),
                      "yardstick: the inertial angle plus one unexplained constant (any fixed-offset reading)",
                      lambda t, sc, so, rs: _shift(_read(sc, so, entry.EntryReading()), t[0])),
-    "paper_chain": ((), (), (), (), "the paper's chain (7)-(11) at the BVP's theta_max, release radius R_op - L",
+    "paper_chain": ((), (), (), (), "the paper's chain (7)-(11) at the BVP's theta_max, R_op - L",
                     lambda t, sc, so, rs: _paper_chain(sc, so)),
 }
 """The tested readings: unknowns, start, bounds, description, prediction (angles deg, speeds m/s, ok)."""
@@ -191,7 +191,8 @@ def entry_hypotheses(ctx: StudyContext) -> StudyOutput:
         rows += [{"hypothesis": rec["hypothesis"], "altitude_km": int(alt), "entry_angle_deg": a,
                   "d_entry_angle_deg": da, "entry_speed_m_s": v, "d_entry_speed_m_s": dv,
                   "status": rec["status"]}
-                 for alt, a, da, v, dv in zip(TABLE1.altitude_km, rec["angles_deg"], d_a, rec["speeds_m_s"], d_v)]
+                 for alt, a, da, v, dv in zip(TABLE1.altitude_km, rec["angles_deg"], d_a,
+                                              rec["speeds_m_s"], d_v)]
         fits.append({k: rec[k] for k in ("hypothesis", "unknowns", "at_bound", "chi2", "iterations",
                                           "status", "what")}
                     | {"max_abs_d_angle_deg": np.abs(d_a).max(), "max_abs_d_speed_m_s": np.abs(d_v).max()})

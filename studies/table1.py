@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from models import entry
 from models.deorbit import DeorbitProblem
 from models.ishkov2009 import CALIBRATION_ROW, TABLE1, theta_max_fit_deg
 from models.scenario import Scenario
@@ -42,7 +43,8 @@ def _table1_case(scenario: dict, case: dict) -> dict:
     """One Table 1 row: paper's L, design mode, and the row's own (T1, r0) calibration."""
     scen = Scenario(**scenario)
     problem = DeorbitProblem.circular(scen, case["altitude_km"])
-    at_l, _ = deorbit_record(problem, case["length_m"])
+    at_l, sol = deorbit_record(problem, case["length_m"])
+    at_l.update(_read_entry(problem, sol))
     design, _ = deorbit_record(problem, None)
     cal = calibrate(problem, case["length_m"], case["r_n_m"], case["T2_N"])
     row_cal = {"T1_N": cal.T1_N, "r0_m": cal.r0_m, "status": "converged" if cal.success else "not_converged",
@@ -59,6 +61,17 @@ def _table1_case(scenario: dict, case: dict) -> dict:
     return {"status": "converged" if converged(at_l) and converged(design) else "not_converged",
             "reason": "; ".join(reasons) or "converged", "at_L": at_l, "design": design,
             "calibration": row_cal}
+
+
+def _read_entry(problem: DeorbitProblem, sol: RelaySolution) -> dict:
+    """Entry angle and speed under the scenario's reading (models.entry.EntryReading; inertial by default)."""
+    scen, c = problem.scenario, sol.cut
+    reading = entry.EntryReading.from_scenario(scen)
+    r_e = reading.interface_radius(scen.earth_radius, scen.interface_altitude_km * 1e3)
+    cond = entry.entry_conditions(c.radius_m, c.speed_m_s, c.flight_path_angle, scen.mu_earth_m3_s2,
+                                  r_e) if sol.converged else None
+    angle, speed = reading.read(cond, r_e) if cond else (np.nan, np.nan)
+    return {"entry_angle_read_deg": float(np.degrees(angle)), "entry_speed_read_km_s": speed / 1e3}
 
 
 def _part(records: list[dict], key: str) -> pd.DataFrame:
@@ -93,12 +106,17 @@ def table1(ctx: StudyContext) -> StudyOutput:
     compare = pd.DataFrame({
         "altitude_km": paper.altitude_km, "L_m": paper.length_m,
         "r_n_paper_m": paper.r_n_m, "r_n_m": at_l.r_n_m, "d_r_n_m": at_l.r_n_m - paper.r_n_m,
+        "d_r_n_pct": 100 * (at_l.r_n_m - paper.r_n_m) / paper.r_n_m,
         "T2_paper_N": paper.T2_N, "T2_N": at_l.T2_N, "d_T2_N": at_l.T2_N - paper.T2_N,
+        "d_T2_pct": 100 * (at_l.T2_N - paper.T2_N) / paper.T2_N,
         "theta_K_deg": at_l.theta_K_deg, "theta_max_fit7_deg": theta_max_fit_deg(paper.length_m),
         "entry_angle_paper_deg": paper.entry_angle_deg, "entry_angle_deg": at_l.entry_angle_deg,
         "d_entry_angle_deg": at_l.entry_angle_deg - paper.entry_angle_deg,
         "entry_speed_paper_km_s": paper.entry_speed_km_s, "entry_speed_km_s": at_l.entry_speed_km_s,
         "d_entry_speed_m_s": 1e3 * (at_l.entry_speed_km_s - paper.entry_speed_km_s),
+        "entry_angle_read_deg": at_l.entry_angle_read_deg,
+        "d_entry_angle_read_deg": at_l.entry_angle_read_deg - paper.entry_angle_deg,
+        "d_entry_speed_read_m_s": 1e3 * (at_l.entry_speed_read_km_s - paper.entry_speed_km_s),
         "entry_reached": at_l.entry_reached.fillna(False).astype(bool), "status": at_l.status,
     })
     target = ctx.scenario.entry_angle_target_deg
@@ -138,8 +156,12 @@ def table1(ctx: StudyContext) -> StudyOutput:
         f"{int(TABLE1.altitude_km[CALIBRATION_ROW])} km row).",
         f"At the paper's lengths: max |d entry angle| = {compare.d_entry_angle_deg.abs().max():.3f} deg, "
         f"max |d entry speed| = {compare.d_entry_speed_m_s.abs().max():.1f} m/s, "
-        f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N, max |d r_n| = "
-        f"{compare.d_r_n_m.abs().max():.0f} m.",
+        f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N ({compare.d_T2_pct.abs().max():.1f} %), "
+        f"max |d r_n| = {compare.d_r_n_m.abs().max():.0f} m ({compare.d_r_n_pct.abs().max():.1f} %).",
+        f"Under the scenario's entry reading (models.entry.EntryReading; inertial unless its keys are set): "
+        f"d entry angle {compare.d_entry_angle_read_deg.min():.3f} to "
+        f"{compare.d_entry_angle_read_deg.max():.3f} deg, max |d entry speed| "
+        f"{compare.d_entry_speed_read_m_s.abs().max():.1f} m/s (study entry_hypotheses tests the readings).",
         f"Design mode ({target} deg): max |L_design - L_paper| = {designed.d_L_m.abs().max():.0f} m.",
         _row_calibration_verdict(per_row),
         f"At the paper's lengths the capsule reaches the interface in {int(compare.entry_reached.sum())} "
@@ -171,7 +193,9 @@ def _calibration_case(scenario: dict, case: dict) -> dict:
             scen.replace(capsule_mass_kg=cal.capsule_mass_kg, T1_N=cal.T1_N, r0_m=cal.r0_m),
             float(row.altitude_km)), float(row.length_m))
         record.update(check_r_n_m=check.r_n_m, check_T2_N=check.T2_N,
-                      check_theta_K_deg=float(np.degrees(check.theta_K)))
+                      check_theta_K_deg=float(np.degrees(check.theta_K)),
+                      check_entry_angle_deg=check.entry.flight_path_angle_deg,
+                      check_entry_speed_km_s=check.entry.speed / 1e3)
     return record
 
 
@@ -185,20 +209,30 @@ def calibration(ctx: StudyContext) -> StudyOutput:
     records = ctx.map(_calibration_case, cases, desc="calibration")
     row = TABLE1.iloc[CALIBRATION_ROW]
     table = pd.DataFrame(records)[["start_mass_kg", "start_T1_N", "start_r0_m", "capsule_mass_kg", "T1_N",
-                                   "r0_m", "check_r_n_m", "check_T2_N", "check_theta_K_deg", "iterations",
+                                   "r0_m", "check_r_n_m", "check_T2_N", "check_theta_K_deg",
+                                   "check_entry_angle_deg", "check_entry_speed_km_s", "iterations",
                                    "residual_norm", "status"]]
     targets = pd.DataFrame({
-        "quantity": ["r_n_m", "T2_N", "theta_K_deg"],
-        "target": [row.r_n_m, row.T2_N, float(theta_max_fit_deg(row.length_m))],
-        "source": ["Table 1, 400 km row", "Table 1, 400 km row", "fit (7) at L = 31200 m"],
-        "default_scenario": [table.check_r_n_m[0], table.check_T2_N[0], table.check_theta_K_deg[0]],
+        "quantity": ["r_n_m", "T2_N", "theta_K_deg", "entry_angle_deg", "entry_speed_km_s"],
+        "target": [row.r_n_m, row.T2_N, float(theta_max_fit_deg(row.length_m)), row.entry_angle_deg,
+                   row.entry_speed_km_s],
+        "source": ["Table 1, 400 km row", "Table 1, 400 km row", "fit (7) at L = 31200 m",
+                   "Table 1, 400 km row (not a target: the miss left)", "Table 1, 400 km row (not a target)"],
+        "default_scenario": [table.check_r_n_m[0], table.check_T2_N[0], table.check_theta_K_deg[0],
+                             table.check_entry_angle_deg[0], table.check_entry_speed_km_s[0]],
     })
+    miss_deg = table.check_entry_angle_deg[0] - row.entry_angle_deg
+    miss_v = 1e3 * (table.check_entry_speed_km_s[0] - row.entry_speed_km_s)
     summary = (
         "Unknowns: capsule mass, T1, r0 (V_r0 = 0), with the relay phase durations; equations: "
         "the relay BVP's terminal conditions at L = 31200 m plus r_n = 26034 m, T2 = 1.5037 N and "
         "theta_K = fit (7). Solved from several starts; the same answer from each shows it is "
         "isolated. The dynamics see only T M2 with M2 = 1/m_A + 1/M_s, so mass and tensions are "
-        "fixed together by T2."
+        "fixed together by T2. "
+        f"Left after calibrating: the entry angle is {table.check_entry_angle_deg[0]:.4f} deg against the "
+        f"printed {row.entry_angle_deg} deg ({miss_deg:+.4f} deg, shallower), the speed "
+        f"{table.check_entry_speed_km_s[0]:.4f} km/s against {row.entry_speed_km_s} ({miss_v:+.1f} m/s); "
+        "the angle is not among the calibration's targets (study entry_hypotheses tests its readings)."
     )
     return StudyOutput(tables={"calibration": table, "calibration_targets": targets}, cases=records,
                        summary=summary)
