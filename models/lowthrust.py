@@ -6,9 +6,13 @@ weight) along the transversal, with specific impulse I, in one continuous burn. 
 paper's analytic estimates of this manoeuvre are in :mod:`models.avdeev2009`; this
 module is the numerical model they are checked against, and the case object.
 
-The paper calls r1 the "mean radius of the initial orbit" without defining it;
-:data:`R1_READINGS` offers r1 = perigee radius and r1 = initial semi-major axis,
-and every estimate says which it used.
+The paper calls r1 "the mean radius of the initial orbit" ("r1 середнього радіуса
+початкової орбіти"; its Fig. 1 caption: "h1 is the mean altitude of the initial orbit") and
+takes the focal parameter "approximately equal to the mean radius".  The default reading
+is r1 = a0, the initial semi-major axis: the mean of r over the eccentric anomaly, the
+radius of the circular orbit of equal energy and period (the energy is what the thrust
+changes, and the stop is a = r*).  The time-mean radius a0 (1 + e0^2 / 2) and the perigee
+radius are kept as readings (:data:`R1_READINGS`); every estimate says which it used.
 
 Numerical model (Gauss equations, modified equinoctial elements)
 -----------------------------------------------------------------
@@ -83,11 +87,29 @@ from models.avdeev2009 import (
 )
 from models.constants import G0, J2_EPS, MU_EARTH, R_EARTH, R_GEO
 
-R1_READINGS = ("perigee", "semi_major_axis")
-"""Readings of the paper's r1: the perigee radius, or the initial semi-major axis."""
+R1_READINGS = ("semi_major_axis", "time_mean_radius", "perigee")
+"""Readings of the paper's r1, the default first: the initial semi-major axis a0 (the mean radius),
+the time-mean radius a0 (1 + e0^2/2) (0.5 % more at e0 = 0.1), or the perigee radius a0 (1 - e0)."""
+
+
+def r1_of(reading: str, perigee_radius, eccentricity):
+    """The estimates' r1 under ``reading`` from the initial perigee radius (m) and eccentricity (arrays)."""
+    _choice("r1 reading", reading, R1_READINGS)
+    a = np.asarray(perigee_radius, dtype=float) / (1 - np.asarray(eccentricity, dtype=float))
+    return {"semi_major_axis": a, "time_mean_radius": a * (1 + np.asarray(eccentricity) ** 2 / 2),
+            "perigee": a * (1 - np.asarray(eccentricity))}[reading]
 
 STOP_QUANTITIES = ("semi_major_axis", "focal_parameter", "mean_radius")
 """Osculating quantity compared with the target radius: a, p, or the time-mean radius a(1 + e^2/2)."""
+
+
+def estimates(reading: str, perigee_radius, eccentricity, thrust_to_weight, isp_s,
+              target_radius) -> Estimates:
+    """The estimates (5), (6), (8), (9), (10) from the initial perigee radius and e (SI; arrays ok)."""
+    r1, rt, n = r1_of(reading, perigee_radius, eccentricity), target_radius, thrust_to_weight
+    return Estimates(reading, r1, duration(n, isp_s, r1, rt), delta_v(r1, rt),
+                     revolutions_constant_mass(n, r1, rt), revolutions(n, isp_s, r1, rt),
+                     propellant_fraction(isp_s, r1, rt))
 
 
 # --- the problem ---------------------------------------------------------------------
@@ -189,8 +211,7 @@ class OrbitRaise:
 
     def r1(self, reading: str) -> float:
         """The estimates' r1 under ``reading`` (one of :data:`R1_READINGS`), m."""
-        _choice("r1 reading", reading, R1_READINGS)
-        return self.perigee_radius if reading == "perigee" else self.semi_major_axis
+        return float(r1_of(reading, self.perigee_radius, self.eccentricity))
 
     @property
     def state0(self) -> np.ndarray:
@@ -217,11 +238,11 @@ class OrbitRaise:
 
     def estimates(self, reading: str) -> Estimates:
         """The paper's estimates (5), (6), (8), (9), (10) with r1 read as ``reading``."""
-        r1, rt, n, isp = self.r1(reading), self.target_radius, self.thrust_to_weight, self.isp_s
-        return Estimates(reading, r1, float(duration(n, isp, r1, rt)), float(delta_v(r1, rt)),
-                         float(revolutions_constant_mass(n, r1, rt)),
-                         float(revolutions(n, isp, r1, rt)),
-                         float(propellant_fraction(isp, r1, rt)))
+        e = estimates(reading, self.perigee_radius, self.eccentricity, self.thrust_to_weight, self.isp_s,
+                      self.target_radius)
+        return Estimates(reading, *(float(getattr(e, f)) for f in ("r1", "duration", "delta_v",
+                                                                  "revolutions_max", "revolutions",
+                                                                  "propellant_fraction")))
 
 
 # --- dynamics ------------------------------------------------------------------------

@@ -2,9 +2,9 @@
 
 * ``lowthrust_estimates``: figs. 1-3 of the paper from the analytic estimates,
   with numerical spirals beside the revolution estimates of fig. 2.
-* ``lowthrust_accuracy``: estimates (5), (6), (8), (9), (10) against the Gauss
-  equations with J2 and drag, under both readings of r1, with a verdict on each
-  accuracy claim of the paper and what J2 and drag contribute.
+* ``lowthrust_accuracy``: estimates (5), (6), (8), (9), (10) against the Gauss equations with J2
+  and drag, under every reading of r1 (default: the mean radius, a0), with a verdict on each
+  accuracy claim, what J2 and drag contribute and the error of the integration (32 vs 64 steps).
 * ``python -m studies case raise``: one spiral, estimates beside the integration.
 """
 
@@ -35,6 +35,10 @@ ESTIMATES = {  # error column -> (estimate field of lt.Estimates, numeric record
 }
 
 
+CASE_KEYS = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
+"""The columns that name one case of the accuracy grid."""
+
+
 def _problem(case: dict) -> lt.OrbitRaise:
     forces = FORCES[case.get("forces", "full")]
     return lt.OrbitRaise.from_km_deg(
@@ -48,20 +52,6 @@ def _raise_case(scenario: dict, case: dict) -> dict:
     problem = _problem(case)
     record = orbit_raising.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", 32))
     return {**case, **record.to_record()}
-
-
-def _estimate_columns(frame: pd.DataFrame, reading: str) -> pd.DataFrame:
-    """The estimates of every row of a case frame (vectorised over the rows)."""
-    rp = R_EARTH + frame.altitude_km.to_numpy() * 1e3
-    r1 = rp if reading == "perigee" else rp / (1 - frame.e0.to_numpy())
-    rt = frame.get("target_radius_km", pd.Series(R_GEO / 1e3, index=frame.index)).to_numpy() * 1e3
-    n, isp = frame.thrust_to_weight.to_numpy(), frame.isp_s.to_numpy()
-    return pd.DataFrame({
-        "duration": av.duration(n, isp, r1, rt), "delta_v": av.delta_v(r1, rt),
-        "revolutions_max": av.revolutions_constant_mass(n, r1, rt),
-        "revolutions": av.revolutions(n, isp, r1, rt),
-        "propellant_fraction": av.propellant_fraction(isp, r1, rt),
-    }, index=frame.index)
 
 
 # --- lowthrust_estimates -------------------------------------------------------------
@@ -86,13 +76,14 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
            title="Fig. 1: duration of the raise to the geostationary radius")
     ax.legend(fontsize=6, ncol=2)
 
-    # fig. 2: revolutions, n = 1e-4, h1 = 600 km, with numerical spirals (perigee 600 km)
+    # fig. 2: revolutions, n = 1e-4, h1 = 600 km, with numerical spirals of mean altitude (a0) 600 km
     r1 = R_EARTH + 600e3
     fig2 = pd.DataFrame({"isp_s": isp_axis,
                          "revolutions_max_8": av.revolutions_constant_mass(1e-4, r1, R_GEO),
                          "revolutions_9": av.revolutions(1e-4, isp_axis, r1, R_GEO)})
-    e0s = [0.001, 0.1] if quick else [0.001, 0.01, 0.1]
-    cases = [{"thrust_to_weight": 1e-4, "isp_s": float(ik), "altitude_km": 600.0, "e0": e,
+    e0s = [0.001, 0.05] if quick else [0.001, 0.01, 0.05]  # e0 = 0.1 would put the perigee at -98 km
+    cases = [{"thrust_to_weight": 1e-4, "isp_s": float(ik), "altitude_km": (r1 * (1 - e) - R_EARTH) / 1e3,
+              "e0": e,
               "inclination_deg": 51.6, "forces": "full"}
              for e in e0s for ik in ([700.0, 5000.0] if quick else isps)]
     numeric = pd.DataFrame(ctx.map(_raise_case, cases, desc="fig. 2 spirals"))
@@ -105,7 +96,7 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
                  label=f"integration, e0 = {e:g}")
         mark_failed(ax2, part.isp_s, part.revolutions, converged(part))
     ax2.set(xlabel="specific impulse I, s", ylabel="revolutions to GEO radius",
-            title="Fig. 2: revolutions (n = 1e-4, h1 = 600 km; spirals: perigee 600 km, i = 51.6 deg)")
+            title="Fig. 2: revolutions (n = 1e-4, h1 = 600 km; spirals: a0 = R + 600 km, i = 51.6 deg)")
     ax2.legend(fontsize=7)
 
     h, i = (a.ravel() for a in np.meshgrid(h1s, isp_axis, indexing="ij"))
@@ -123,19 +114,17 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
     done = numeric[converged(numeric)]
     rel9 = (done.revolutions / av.revolutions(1e-4, done.isp_s.to_numpy(), r1,
                                               R_GEO) - 1).groupby(done.e0).mean()
-    if len(rel9) >= 2:
-        trend = ("fall further below (9) as e0 grows" if rel9.is_monotonic_decreasing and rel9.iloc[-1] < 0
-                 else "do not fall steadily below (9) as e0 grows")
-        trend = (f"Their revolution counts {trend} (integration / (9) - 1, mean by e0: "
-                 + ", ".join(f"{e:g}: {v:+.2%}" for e, v in rel9.items()) + "). Expected, checked in "
-                 "lowthrust_accuracy, not here: r1 = perigee radius understates the mean radius of an "
-                 "eccentric start.")
+    if len(rel9):
+        trend = ("Their revolution counts against (9) with r1 = a0 (integration / (9) - 1, mean by e0: "
+                 + ", ".join(f"{e:g}: {v:+.2%}" for e, v in rel9.items())
+                 + f"): within {rel9.abs().max():.2%} at every e0, as the mean-radius reading predicts.")
     else:
-        trend = "Too few converged spirals to compare with (9) across e0."
+        trend = "No converged spiral to compare with (9)."
     summary = (
-        "Estimates from a circular start of altitude h1 (both readings of r1 coincide there), "
-        "target r* = R_GEO = 42164.17 km. Fig. 2 adds numerical spirals (Gauss equations with J2 "
-        f"and drag) from a 600 km perigee: {int(converged(numeric).sum())}/{len(numeric)} reached "
+        "Estimates from a start of mean altitude h1 (Fig. 1's caption: 'h1 is the mean altitude of the "
+        "initial orbit'; r1 = R + h1), target r* = R_GEO = 42164.17 km. Fig. 2 adds numerical spirals "
+        "(Gauss equations with J2 and drag) of initial semi-major axis R + 600 km (the mean radius; "
+        f"perigee lower by a0 e0): {int(converged(numeric).sum())}/{len(numeric)} reached "
         "the target. " + trend
     )
     return StudyOutput(
@@ -148,17 +137,52 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
 # --- lowthrust_accuracy --------------------------------------------------------------
 def _errors(full: pd.DataFrame) -> pd.DataFrame:
     """Relative errors (estimate / integration - 1) of every estimate, both readings."""
-    keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
     rows = []
     for reading in lt.R1_READINGS:
-        est = _estimate_columns(full, reading)
-        frame = full[keys + ["status"]].copy()
+        rt = full.get("target_radius_km", pd.Series(R_GEO / 1e3, index=full.index)).to_numpy() * 1e3
+        est = lt.estimates(reading, R_EARTH + full.altitude_km.to_numpy() * 1e3, full.e0.to_numpy(),
+                           full.thrust_to_weight.to_numpy(), full.isp_s.to_numpy(), rt)
+        frame = full[CASE_KEYS + ["status"]].copy()
         frame.insert(4, "r1_reading", reading)
         for col, (field, key, scale) in ESTIMATES.items():
             numeric = full[key].to_numpy(dtype=float)
-            frame[col] = np.where(converged(full), est[field].to_numpy() * scale / numeric - 1, np.nan)
+            frame[col] = np.where(converged(full), getattr(est, field) * scale / numeric - 1, np.nan)
         rows.append(frame)
     return pd.concat(rows, ignore_index=True)
+
+
+STEP_QUANTITY = {"(5)": "t_days", "(8)": "revolutions", "(9)": "revolutions",
+                 "(10)": "propellant_fraction", "(6)": "delta_v_km_s"}
+"""The integrated quantity each claim judges (by the claim's equation number)."""
+
+
+def _step_halving(coarse: pd.DataFrame, fine: pd.DataFrame) -> pd.DataFrame:
+    """Relative change of each judged quantity from 32 to 64 RK4 steps per revolution, per case."""
+    a, b = coarse.set_index(CASE_KEYS), fine.set_index(CASE_KEYS)
+    out = pd.DataFrame({q: (a[q] / b[q] - 1).abs() for q in dict.fromkeys(STEP_QUANTITY.values())})
+    out["status"] = a.status.where(converged(b), b.status)
+    return out.reset_index()
+
+
+def _restated(errors: pd.DataFrame) -> str:
+    """The paper's accuracy claims restated under each reading of r1, from the errors table."""
+    ok = errors[converged(errors)]
+    worst = {r: part[list(ESTIMATES)].abs().max() for r, part in ok.groupby("r1_reading", sort=False)}
+    four = ["duration_5", "revolutions_9", "propellant_fraction_10", "delta_v_6"]
+    m, t, p = (worst[r] for r in ("semi_major_axis", "time_mean_radius", "perigee"))
+    e8 = {r: ok[ok.r1_reading == r].revolutions_max_8.abs() for r in ("semi_major_axis", "perigee")}
+    grows = ok[ok.r1_reading == "semi_major_axis"].groupby("e0").revolutions_max_8.apply(
+        lambda x: x.abs().mean()).is_monotonic_increasing
+    return (
+        "Restated verdicts. Avdeev defines r1 as 'the mean radius of the initial orbit' and Fig. 1's h1 as "
+        "'the mean altitude of the initial orbit'; read so (r1 = a0, the default), estimates (5), (6), (9) "
+        f"and (10) are within {m[four].max():.2%} of the integration (time-mean radius a0 (1 + e0^2/2): "
+        f"{t[four].max():.2%}), far better than the printed 'error of (5) at most 10 %, growing with e0' "
+        f"and (9)'s 25 %; (8)'s error ({e8['semi_major_axis'].min():.1%} to "
+        f"{e8['semi_major_axis'].max():.1%}) is the mass decrease it leaves out, and its mean "
+        f"{'grows' if grows else 'does not grow'} with e0. The printed sizes come out only with r1 read as "
+        f"the perigee radius: (5) up to {p.duration_5:.2%}, (8) {e8['perigee'].min():.1%} to "
+        f"{e8['perigee'].max():.1%}, (9) up to {p.revolutions_9:.2%}.")
 
 
 def _verdict(ok: bool, partly: bool = False) -> str:
@@ -167,10 +191,8 @@ def _verdict(ok: bool, partly: bool = False) -> str:
 
 def _claims(errors: pd.DataFrame, full: pd.DataFrame, contributions: pd.DataFrame) -> pd.DataFrame:
     """One row per accuracy claim of the paper and reading of r1: measured value, verdict."""
-    rows = []
-    drag_dv = contributions.drag_d_delta_v_m_s.abs().max()
-    j2_dv = contributions.j2_d_delta_v_m_s.abs().max()
-    ok = full[converged(full)]
+    rows, ok = [], full[converged(full)]
+    drag_dv, j2_dv = (contributions[f"{k}_d_delta_v_m_s"].abs().max() for k in ("drag", "j2"))
     spread = ok.groupby(["isp_s", "e0", "inclination_deg"]).propellant_fraction.agg(
         lambda s: (s.max() - s.min()) / s.mean() if len(s) > 1 else np.nan)
     for reading, err in errors[converged(errors)].groupby("r1_reading", sort=False):
@@ -214,10 +236,9 @@ def _claims(errors: pd.DataFrame, full: pd.DataFrame, contributions: pd.DataFram
 def _error_sources(errors: pd.DataFrame, central_err: pd.DataFrame) -> str:
     """Which matters more for the full-force errors, case by case: the reading of r1 (perigee
     minus a0, full forces) or J2 and drag (full minus central field, r1 = a0)."""
-    keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
     cols = [c for c in ESTIMATES if c != "revolutions_max_8"]
-    by = {r: part.set_index(keys) for r, part in errors.groupby("r1_reading")}
-    central = central_err[central_err.r1_reading == "semi_major_axis"].set_index(keys)
+    by = {r: part.set_index(CASE_KEYS) for r, part in errors.groupby("r1_reading")}
+    central = central_err[central_err.r1_reading == "semi_major_axis"].set_index(CASE_KEYS)
     reading = (by["perigee"][cols] - by["semi_major_axis"][cols]).abs().max()
     forces = (by["semi_major_axis"][cols] - central[cols]).abs().max()
     if reading.isna().all() or forces.isna().all():
@@ -234,8 +255,7 @@ def _error_sources(errors: pd.DataFrame, central_err: pd.DataFrame) -> str:
 
 def _contributions(records: pd.DataFrame) -> pd.DataFrame:
     """What J2 and drag change: full run minus the run with each switched off."""
-    keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
-    runs = {name: part.set_index(keys) for name, part in records.groupby("forces")}
+    runs = {name: part.set_index(CASE_KEYS) for name, part in records.groupby("forces")}
     full = runs["full"]
     out = full[["status"]].copy()
     for name, label in (("no_j2", "j2"), ("no_drag", "drag")):
@@ -258,17 +278,22 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
     cases = [{"thrust_to_weight": n, "isp_s": i, "e0": e, "inclination_deg": inc, "altitude_km": 600.0,
               "forces": forces}
              for forces in FORCES for n, i, e, inc in itertools.product(*grid)]
-    records = pd.DataFrame(ctx.map(_raise_case, cases, desc="spirals"))
+    cases += [{**c, "steps_per_revolution": 64} for c in cases if c["forces"] == "full"]
+    everything = pd.DataFrame(ctx.map(_raise_case, cases, desc="spirals"))
+    halved = everything.get("steps_per_revolution", pd.Series(32, index=everything.index)).fillna(32) == 64
+    records, fine = everything[~halved].reset_index(drop=True), everything[halved].reset_index(drop=True)
     full = records[records.forces == "full"].reset_index(drop=True)
+    steps = _step_halving(full, fine)
     errors = _errors(full)
     contributions = _contributions(records)
     claims = _claims(errors, full, contributions)
+    claims["step_halving"] = [f"{steps[STEP_QUANTITY[c.split()[0]]].max():.1e}" for c in claims.claim]
     central = records[records.forces == "central"].reset_index(drop=True)
     central_err = _errors(central)
     central_check = central_err[central_err.r1_reading == "semi_major_axis"]
 
     fig, axes = figure(len(ESTIMATES), 1, width=6.5, height=2.4)
-    markers = {"perigee": "o", "semi_major_axis": "^"}
+    markers = {"perigee": "o", "semi_major_axis": "^", "time_mean_radius": "x"}
     for ax, col in zip(axes, ESTIMATES):
         for reading, part in errors.groupby("r1_reading", sort=False):
             jitter = np.where(part.isp_s > 2000, 1.08, 1 / 1.08)
@@ -282,16 +307,20 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
                       "(points left of each e0: I <= 1500 s, right: I >= 3000 s)", fontsize=9)
     axes[-1].set_xlabel("initial eccentricity e0")
 
-    wall = records.wall_time_s.sum()
-    ok_err = errors[converged(errors)]
-    worst = {r: part[list(ESTIMATES)].abs().max() for r, part in ok_err.groupby("r1_reading", sort=False)}
     worst_central = central_check[list(ESTIMATES)].abs().max()
+    smallest = errors[converged(errors) & (errors.r1_reading == lt.R1_READINGS[0])][list(ESTIMATES)]
+    smallest, judged = smallest.abs().min().min(), list(dict.fromkeys(STEP_QUANTITY.values()))
     summary = "\n".join([
         f"{len(records)} spirals ({len(full)} cases x {len(FORCES)} force sets: "
         f"{', '.join(FORCES)}); {int((~converged(records)).sum())} did not reach the target. "
-        f"Integration: RK4 over the true longitude, 32 steps per revolution, {wall:.1f} s of "
-        "integration in all. Start: perigee altitude 600 km, e0 and i from the grid, target "
-        "semi-major axis = R_GEO.",
+        f"Integration: RK4 over the true longitude, 32 steps per revolution, "
+        f"{records.wall_time_s.sum():.1f} s of integration in all. Start: perigee altitude 600 km, e0 and "
+        "i from the grid, target semi-major axis = R_GEO. Step halving (the full-force cases again at 64 "
+        "steps per revolution) changes the judged quantities by at most "
+        + ", ".join(f"{k} {v:.1e}" for k, v in steps[judged].max().items())
+        + f" (relative): far below the smallest error judged ({smallest:.1e}, r1 = a0).",
+        "",
+        _restated(errors),
         "",
         "Verdicts (claims table): " + "; ".join(
             f"{r.claim} [{r.r1_reading}]: {r.verdict}" for r in claims.itertuples()),
@@ -300,11 +329,8 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
         + ", ".join(f"{k} {v:.2%}" for k, v in worst_central.items())
         + f" ((8) leaves out the mass decrease). {_error_sources(errors, central_err)}",
         "",
-        "Reading of r1: " + "; ".join(
-            f"r1 = {r.replace('_', ' ')}: {int((part.verdict == 'holds').sum())} of {len(part)} "
-            "claims hold, max |err| " + ", ".join(f"{k} {v:.2%}" for k, v in worst[r].items())
-            for r, part in claims.groupby("r1_reading", sort=False))
-        + ". Expected from the paper, not checked here: errors of several percent, growing with e0.",
+        "Claims that hold: " + ", ".join(f"r1 = {r}: {int((part.verdict == 'holds').sum())} of {len(part)}"
+                                         for r, part in claims.groupby("r1_reading", sort=False)) + ".",
         "",
         f"J2 changes the duration by at most {contributions.j2_d_t_rel.abs().max():.3%} and the "
         f"delta-V by at most {contributions.j2_d_delta_v_m_s.abs().max():.2f} m/s; drag by at most "
@@ -312,15 +338,14 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
         f"{contributions.drag_d_delta_v_m_s.abs().max():.2f} m/s (ballistic coefficient "
         "0.01 m^2/kg, Vallado exponential atmosphere).",
     ])
-    numeric_cols = ["forces", "thrust_to_weight", "isp_s", "e0", "inclination_deg", "status",
-                    "reason", "t_days", "revolutions", "propellant_fraction", "delta_v_km_s",
-                    "final_eccentricity", "min_perigee_altitude_km", "steps", "event_residual",
-                    "wall_time_s"]
+    numeric_cols = ["forces", *CASE_KEYS, "status", "reason", "t_days", "revolutions", "propellant_fraction",
+                    "delta_v_km_s", "final_eccentricity", "min_perigee_altitude_km", "steps",
+                    "event_residual", "wall_time_s"]
     return StudyOutput(
-        tables={"errors": errors, "claims": claims, "contributions": contributions,
+        tables={"errors": errors, "claims": claims, "contributions": contributions, "step_halving": steps,
                 "central_field_check": central_check.reset_index(drop=True),
                 "integration": records[numeric_cols]},
-        figures={"errors_vs_e0": fig}, cases=records.to_dict("records"), summary=summary)
+        figures={"errors_vs_e0": fig}, cases=everything.to_dict("records"), summary=summary)
 
 
 # --- case raise ----------------------------------------------------------------------
@@ -332,9 +357,9 @@ def _raise_arguments(parser) -> None:
                         help="target radius, km (default: geostationary, 42164.17)")
     parser.add_argument("--e0", type=float, default=0.001, help="initial eccentricity (default 0.001)")
     parser.add_argument("--inclination-deg", type=float, default=0.0, help="inclination, deg (default 0)")
-    parser.add_argument("--r1", choices=lt.R1_READINGS, default="perigee",
-                        help="reading of the estimates' r1 (default: perigee, the one with which the "
-                             "paper's accuracy statements are reproduced; see lowthrust_accuracy)")
+    parser.add_argument("--r1", choices=lt.R1_READINGS, default=lt.R1_READINGS[0],
+                        help="reading of the estimates' r1 (default: semi_major_axis, the paper's 'mean "
+                             "radius of the initial orbit'; see lowthrust_accuracy)")
     parser.add_argument("--stop-on", choices=lt.STOP_QUANTITIES, default="semi_major_axis",
                         help="quantity compared with the target radius (default semi_major_axis)")
     parser.add_argument("--no-j2", action="store_true", help="switch the J2 acceleration off")

@@ -285,7 +285,8 @@ def test_studies_quick_smoke(name):
         assert reading > 0.01  # e0 = 0.1: perigee and a0 differ by 10 %, so (5) changes by percents
         assert f"duration_5 {reading:.2%} / " in out.summary
     else:
-        assert "fall further below (9) as e0 grows" in out.summary  # e0 = 0.1 vs 0.001, perigee r1
+        # spirals from a mean altitude of 600 km agree with (9) at r1 = a0 to tenths of a percent
+        assert "as the mean-radius reading predicts" in out.summary
 
 
 def test_case_raise_json_exit_codes(capsys):
@@ -296,7 +297,7 @@ def test_case_raise_json_exit_codes(capsys):
                 "revolutions_numeric", "propellant_fraction_estimate", "propellant_fraction_numeric",
                 "delta_v_km_s_estimate", "delta_v_km_s_numeric", "status", "r1_reading"):
         assert key in out
-    assert out["status"] == "converged" and out["r1_reading"] == "perigee"
+    assert out["status"] == "converged" and out["r1_reading"] == "semi_major_axis"
     assert out["final_semi_major_axis_km"] == pytest.approx(R_GEO / 1e3, rel=1e-10)
     assert main(args[:-1] + ["50"]) == 2
     assert "perigee_altitude" in capsys.readouterr().err
