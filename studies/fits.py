@@ -35,6 +35,16 @@ def _coef_rows(fit_name, family, fit: LinearFit, printed: dict):
             for n, c, e in zip(fit.names, fit.coefficients, fit.standard_errors)]
 
 
+def _side_by_side(coef_table: pd.DataFrame, families) -> pd.DataFrame:
+    """Fits (12) and (13) of every k family in adjacent columns: 'value +- standard error'."""
+    out = coef_table.drop_duplicates(["fit", "term"])[["fit", "term", "printed"]].reset_index(drop=True)
+    for key in families:
+        part = coef_table[coef_table.family == key].set_index(["fit", "term"])
+        out[f"fitted_{key}"] = [f"{part.fitted[(f, t)]:.4g} +- {part.std_error[(f, t)]:.2g}"
+                                if (f, t) in part.index else "" for f, t in zip(out.fit, out.term)]
+    return out[out.fit != "7"].reset_index(drop=True)
+
+
 def _accuracy_row(fit_name, family, fit: LinearFit, y, printed_pred, n_failed):
     dev_printed = y - printed_pred
     return {"fit": fit_name, "family": family, "n_points": len(y), "n_failed_excluded": n_failed,
@@ -72,7 +82,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
         fig_data[key] = (k12, T12, fit12, k13, fit13)
     coef_table, acc_table = pd.DataFrame(coef), pd.DataFrame(acc)
 
-    fig, axes = figure(ncols=3, width=15, height=4.5)
+    side = _side_by_side(coef_table, families)
+    fig, axes = figure(ncols=len(families) + 2, width=5 * (len(families) + 2), height=4.5)
     ok = sweep[converged(sweep)]
     for h, group in ok.groupby("altitude_km"):
         axes[0].plot(group["length_m"] / 1e3,
@@ -82,15 +93,20 @@ def fits(ctx: StudyContext) -> StudyOutput:
     axes[0].axhspan(-0.5, 0.5, color="0.9", zorder=0, label="claimed 0.5 %")
     mark_failed_at_floor(axes[0], sweep.loc[~converged(sweep), "length_m"] / 1e3)
     axes[0].set(xlabel="L, km", ylabel="fit - BVP, % of theta_max", title="(7): theta_max = a L + b")
-    k = np.linspace(0.74, 0.96, 60)
-    for key, (k12, T12, fit12, k13, fit13) in fig_data.items():
-        line = axes[1].plot(k12, T12, ".", label=f"BVP, vary {key}")[0]
-        axes[1].plot(k, _design_k(k) @ fit12.coefficients, color=line.get_color(), label=f"refit, {key}")
-        axes[2].plot(k13, fit13.residuals, ".", label=f"vary {key}")
-    axes[1].plot(k, tension_fit_N(k), "k", lw=2, alpha=0.5, label="printed (12)")
-    axes[1].set(xlabel="k", ylabel="T2, N", title=f"(12) at {grid.FIT12_ALTITUDE_KM:.0f} km", ylim=(0.8, 3.0))
-    axes[2].axhspan(-0.06, 0.04, color="0.9", zorder=0, label="claimed +0.04/-0.06 N")
-    axes[2].set(xlabel="k", ylabel="BVP - refit, N", title="(13) residuals, all altitudes")
+    k_paper = np.linspace(0.77, 0.94, 60)  # the paper's k range for a converging BVP
+    for j, (key, (k12, T12, fit12, k13, fit13)) in enumerate(fig_data.items()):
+        ax = axes[1 + j]
+        k = np.linspace(k12.min(), k12.max(), 60) if len(k12) else k12  # drawn only over its data
+        c = side[side.fit == "12"].set_index("term")[f"fitted_{key}"]
+        ax.plot(k12, T12, ".", color=f"C{j}", label=f"BVP, vary {key}")
+        ax.plot(k, _design_k(k) @ fit12.coefficients, color=f"C{j}",
+                label=f"refit: c2 = {c['c2_N']}")
+        ax.plot(k_paper, tension_fit_N(k_paper), "k", lw=2, alpha=0.5, label="printed (12), c2 = 72.451 (k 0.77-0.94)")
+        ax.set(xlabel="k", ylabel="T2, N",
+               title=f"(12) at {grid.FIT12_ALTITUDE_KM:.0f} km, k varied by {key}")
+        axes[-1].plot(k13, fit13.residuals, ".", color=f"C{j}", label=f"vary {key}")
+    axes[-1].axhspan(-0.06, 0.04, color="0.9", zorder=0, label="claimed +0.04/-0.06 N")
+    axes[-1].set(xlabel="k", ylabel="BVP - refit, N", title="(13) residuals, all altitudes")
     for ax in axes:
         ax.legend(fontsize=6)
 
@@ -119,6 +135,16 @@ def fits(ctx: StudyContext) -> StudyOutput:
             f"errors); (13) cR = {c13.loc['cR_N_per_km', 'fitted']:.2e} "
             f"+/- {c13.loc['cR_N_per_km', 'std_error']:.1e} N/km (printed -6.23e-04), max deviation "
             f"+{r13['refit_max_dev_plus']:.3f} / {r13['refit_max_dev_minus']:.3f} N (claimed +0.04/-0.06 N).")
+    c2 = coef_table[(coef_table.fit == "12") & (coef_table.term == "c2_N")].set_index("family")
+    if len(c2) >= 2:
+        (ka, a), (kb, b) = list(c2.iterrows())[:2]
+        apart = abs(a.fitted - b.fitted) / np.hypot(a.std_error, b.std_error)
+        lines.append(
+            f"The refit depends on how k is varied: c2 = {a.fitted:.1f} +/- {a.std_error:.1f} N "
+            f"(family {ka}) against {b.fitted:.1f} +/- {b.std_error:.1f} N (family {kb}), {apart:.1f} combined standard "
+            "errors apart (table fits_12_13_by_family, figure panels 2-3). Any conclusion on (12) and (13), "
+            "whether the printed coefficients are reproduced or not, depends on that choice, which the paper "
+            "does not state.")
     lines += [
         "Units of R_op in (13): orbit altitude in km.  Only then do (12) and (13) agree at 400 km: "
         "45.45 - 0.000623 * 400 = 45.201 against 45.217 in (12) (radius in km would give "
@@ -127,6 +153,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     ]
     return StudyOutput(
         tables={"fit_coefficients": coef_table, "fit_accuracy": acc_table,
+                "fits_12_13_by_family": side,
                 "k_families": family[grid.FAMILY_COLUMNS]},
         figures={"fits": fig},
         cases=grid.case_records(sweep, ["altitude_km", "length_m"])
