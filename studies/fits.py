@@ -101,7 +101,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
         ax.plot(k12, T12, ".", color=f"C{j}", label=f"BVP, vary {key}")
         ax.plot(k, _design_k(k) @ fit12.coefficients, color=f"C{j}",
                 label=f"refit: c2 = {c['c2_N']}")
-        ax.plot(k_paper, tension_fit_N(k_paper), "k", lw=2, alpha=0.5, label="printed (12), c2 = 72.451 (k 0.77-0.94)")
+        ax.plot(k_paper, tension_fit_N(k_paper), "k", lw=2, alpha=0.5,
+                label="printed (12), c2 = 72.451 (k 0.77-0.94)")
         ax.set(xlabel="k", ylabel="T2, N",
                title=f"(12) at {grid.FIT12_ALTITUDE_KM:.0f} km, k varied by {key}")
         axes[-1].plot(k13, fit13.residuals, ".", color=f"C{j}", label=f"vary {key}")
@@ -141,8 +142,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
         apart = abs(a.fitted - b.fitted) / np.hypot(a.std_error, b.std_error)
         lines.append(
             f"The refit depends on how k is varied: c2 = {a.fitted:.1f} +/- {a.std_error:.1f} N "
-            f"(family {ka}) against {b.fitted:.1f} +/- {b.std_error:.1f} N (family {kb}), {apart:.1f} combined standard "
-            "errors apart (table fits_12_13_by_family, figure panels 2-3). Any conclusion on (12) and (13), "
+            f"(family {ka}) against {b.fitted:.1f} +/- {b.std_error:.1f} N (family {kb}), {apart:.1f} "
+            "combined standard errors apart (table fits_12_13_by_family, figure panels 2-3). Any conclusion on (12) and (13), "
             "whether the printed coefficients are reproduced or not, depends on that choice, which the paper "
             "does not state.")
     lines += [
