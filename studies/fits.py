@@ -144,8 +144,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
             f"The refit depends on how k is varied: c2 = {a.fitted:.1f} +/- {a.std_error:.1f} N "
             f"(family {ka}) against {b.fitted:.1f} +/- {b.std_error:.1f} N (family {kb}), {apart:.1f} "
             "combined standard errors apart (table fits_12_13_by_family, figure panels 2-3). Any "
-            "conclusion on (12) and (13), whether the printed coefficients are reproduced or not, depends on that choice, which the paper "
-            "does not state.")
+            "conclusion on (12) and (13), whether the printed coefficients are reproduced or not, "
+            "depends on that choice, which the paper does not state.")
     lines += [
         "Units of R_op in (13): orbit altitude in km.  Only then do (12) and (13) agree at 400 km: "
         "45.45 - 0.000623 * 400 = 45.201 against 45.217 in (12) (radius in km would give "
