@@ -3,7 +3,9 @@
 ``elliptic_sma`` (fig. 8)
     Entry angle against the semi-major-axis altitude for e = 0.13, 0.23, 0.30, a
     30 km tether and the true anomaly at the start of deployment 150 and 330 deg,
-    beside the circular orbit of radius equal to the semi-minor axis (dashed).  An
+    beside the circular orbit of radius equal to the semi-minor axis (dashed, as the
+    caption says).  Both readings of the caption's e are run: as printed, and in percent
+    (0.0013, 0.0023, 0.0030; fig. 9's orbit, 400 x 382 km, has e = 0.00133 = 0.13 %).  An
     orbit whose perigee lies inside the interface (or the Earth) is refused by the
     model: its row is kept and says so.
 ``elliptic_anomaly`` (fig. 9)
@@ -31,10 +33,12 @@ from studies.plotting import figure, mark_failed
 from studies.registry import StudyContext, StudyOutput, converged, study
 
 SMA_ECCENTRICITIES = (0.13, 0.23, 0.30)
+SMA_READINGS = {"as printed": 1.0, "percent": 0.01}
+"""Readings of fig. 8's caption 'e = 0.13, 0.23 and 0.3': the factor applied to the printed e."""
 SMA_ANOMALIES_DEG = (150.0, 330.0)
 SMA_LENGTH_M = 30000.0
 SMA_ALTITUDES_KM = tuple(float(h) for h in range(250, 3501, 50))
-QUICK_SMA = {"eccentricities": (0.13,), "altitudes_km": (300.0, 1150.0, 1200.0, 1250.0)}
+QUICK_SMA = {"eccentricities": (0.13,), "altitudes_km": (300.0, 400.0, 1150.0, 1200.0)}
 
 ANOMALY_PERIGEE_KM, ANOMALY_APOGEE_KM = 382.0, 400.0
 ANOMALY_LENGTHS_M = (28000.0, 30000.0, 31200.0, 34000.0)
@@ -111,7 +115,7 @@ def _rows(record: dict, keys: dict) -> list[dict]:
     return [{**keys, **r} for r in rows]
 
 
-_SMA_COLUMNS = ["eccentricity", "nu0_deg", "sma_altitude_km", "status", "entry_reached",
+_SMA_COLUMNS = ["e_reading", "eccentricity", "nu0_deg", "sma_altitude_km", "status", "entry_reached",
                 "entry_angle_deg", "entry_speed_km_s", "theta_K_deg", "T2_N", "r_n_m",
                 "deployment_time_s", "half_period_s", "true_anomaly_at_cut_deg",
                 "base_altitude_at_cut_km", "base_flight_path_angle_at_cut_deg",
@@ -142,50 +146,77 @@ def elliptic_sma(ctx: StudyContext) -> StudyOutput:
     grid = QUICK_SMA if ctx.quick else {"eccentricities": SMA_ECCENTRICITIES,
                                         "altitudes_km": SMA_ALTITUDES_KM}
     heights = list(grid["altitudes_km"])
-    cases = [{"eccentricity": e, "nu0_deg": nu0, "altitudes_km": heights}
-             for e in grid["eccentricities"] for nu0 in (*SMA_ANOMALIES_DEG, None)]
+    cases = [{"e_reading": name, "eccentricity": round(e * scale, 6), "nu0_deg": nu0, "altitudes_km": heights}
+             for name, scale in SMA_READINGS.items() for e in grid["eccentricities"]
+             for nu0 in (*SMA_ANOMALIES_DEG, None)]
     records = ctx.map(_sma_case, cases, desc="elliptic_sma")
     rows = [row for c, rec in zip(cases, records)
-            for row in _rows(rec, {"eccentricity": c["eccentricity"], "nu0_deg": c["nu0_deg"]})]
+            for row in _rows(rec, {k: c[k] for k in ("e_reading", "eccentricity", "nu0_deg")})]
     table = _table(rows, _SMA_COLUMNS)
     table["orbit"] = np.where(table.nu0_deg.isna(), "circular, radius b", "elliptic")
-    fig, ax = figure(width=7, height=4.5)
-    for (e, nu0), part in table.groupby(["eccentricity", table.nu0_deg.fillna(-1)]):
-        style = "d--" if nu0 < 0 else ("o-" if nu0 == SMA_ANOMALIES_DEG[0] else "s-")
-        label = f"e = {e}, " + ("circular r = b" if nu0 < 0 else f"nu0 = {nu0:.0f} deg")
-        ax.plot(part.sma_altitude_km, _converged_only(part, "entry_angle_deg"), style, ms=3, label=label)
-    valid = table[table.status.ne("refused")]
-    mark_failed(ax, valid.sma_altitude_km, valid.entry_angle_deg, converged(valid))  # after the curves
-    ax.set(xlabel="semi-major-axis altitude, km", ylabel="entry angle, deg",
-           title=f"L = {SMA_LENGTH_M / 1e3:.0f} km (missing: orbit refused or no entry)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    entered = valid[valid.entry_reached.astype(bool)]
-    lines = [f"Rows: {len(table)}; orbit refused (perigee inside the interface or the Earth): "
-             f"{int(table.status.eq('refused').sum())}; solved: {len(valid)}, "
-             f"not converged: {int((~converged(valid)).sum())}; capsule reaches the "
-             f"interface: {len(entered)}."]
-    for (e, nu0), part in entered.groupby(["eccentricity", entered.nu0_deg.fillna(-1)]):
-        what = "circular r = b" if nu0 < 0 else f"nu0 = {nu0:.0f} deg"
-        lines.append(f"- e = {e}, {what}: entry at a-altitudes {part.sma_altitude_km.min():.0f}-"
-                     f"{part.sma_altitude_km.max():.0f} km, angle {part.entry_angle_deg.min():.2f} to "
-                     f"{part.entry_angle_deg.max():.2f} deg.")
-    s = ctx.scenario
-    eccs = sorted(table.eccentricity.unique())
-    interface_km = {e: perigee_limit_km(s, e, s.interface_radius) for e in eccs}
-    earth_km = {e: perigee_limit_km(s, e, s.earth_radius) for e in eccs}
-    lowest = {e: valid[(valid.eccentricity == e) & valid.nu0_deg.notna()].sma_altitude_km.min() for e in eccs}
-    lines.append(
-        f"The perigee a (1 - e) of an elliptic orbit is above the {s.interface_altitude_km:g} km "
-        "interface only "
-        "from a-altitudes of " + ", ".join(f"{interface_km[e]:.0f} km (e = {e:g})" for e in eccs)
-        + " and above the Earth from " + ", ".join(f"{earth_km[e]:.0f} km" for e in eccs)
-        + "; the lowest elliptic a-altitude solved on this grid: "
-        + ", ".join(f"{lowest[e]:.0f} km" if np.isfinite(lowest[e]) else "none" for e in eccs)
-        + ". The paper's curves at lower a-altitudes (expected from the paper, not checked here) would "
-        "need base orbits whose perigee is inside the interface.")
+    fig, axes = figure(ncols=len(SMA_READINGS), width=6.5 * len(SMA_READINGS), height=4.5)
+    lines = []
+    for ax, (reading, sub) in zip(axes, table.groupby("e_reading", sort=False)):
+        lines += _sma_panel(ax, reading, sub, ctx.scenario)
+    lines.append(_sma_verdict(table))
     return StudyOutput(tables={"elliptic_sma": table}, figures={"elliptic_sma": fig},
                        cases=rows, summary="\n".join(lines))
+
+
+def _sma_panel(ax, reading: str, table: pd.DataFrame, s: Scenario) -> list[str]:
+    """One reading's curves (elliptic solid, circular of radius b dashed) and its summary lines."""
+    for j, ((e, nu0), part) in enumerate(table.groupby(["eccentricity", table.nu0_deg.fillna(-1)])):
+        style = "d--" if nu0 < 0 else ("o-" if nu0 == SMA_ANOMALIES_DEG[0] else "s-")
+        label = f"e = {e:g}, " + ("circular r = b" if nu0 < 0 else f"nu0 = {nu0:.0f} deg")
+        ax.plot(part.sma_altitude_km, _converged_only(part, "entry_angle_deg"), style, ms=3, label=label,
+                color=f"C{j // 3}", alpha=0.8)
+    valid = table[table.status.ne("refused")]
+    mark_failed(ax, valid.sma_altitude_km, valid.entry_angle_deg, converged(valid))  # after the curves
+    entered = valid[valid.entry_reached.astype(bool)]
+    if len(entered):  # the a-altitudes where any curve reaches the interface
+        ax.set_xlim(entered.sma_altitude_km.min() - 50, entered.sma_altitude_km.max() + 50)
+    ax.set(xlabel="semi-major-axis altitude, km", ylabel="entry angle, deg",
+           title=f"e {reading}: L = {SMA_LENGTH_M / 1e3:.0f} km (missing: refused or no entry)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    lines = [f"e {reading} ({', '.join(f'{e:g}' for e in sorted(table.eccentricity.unique()))}): rows "
+             f"{len(table)}; orbit refused (perigee inside the interface or the Earth): "
+             f"{int(table.status.eq('refused').sum())}; solved: {len(valid)}, "
+             f"not converged: {int((~converged(valid)).sum())}; capsule reaches the interface: "
+             f"{len(entered)}."]
+    for (e, nu0), part in entered.groupby(["eccentricity", entered.nu0_deg.fillna(-1)]):
+        what = "circular r = b" if nu0 < 0 else f"nu0 = {nu0:.0f} deg"
+        lines.append(f"- e = {e:g}, {what}: entry at a-altitudes {part.sma_altitude_km.min():.0f}-"
+                     f"{part.sma_altitude_km.max():.0f} km, angle {part.entry_angle_deg.min():.2f} to "
+                     f"{part.entry_angle_deg.max():.2f} deg.")
+    eccs = sorted(table.eccentricity.unique())
+    interface_km = {e: perigee_limit_km(s, e, s.interface_radius) for e in eccs}
+    lines.append(f"  The perigee a (1 - e) is above the {s.interface_altitude_km:g} km interface only from "
+                 "a-altitudes of " + ", ".join(f"{interface_km[e]:.0f} km (e = {e:g})" for e in eccs) + ".")
+    return lines
+
+
+def _sma_verdict(table: pd.DataFrame) -> str:
+    """Which reading of the caption's e gives a figure like fig. 8: every curve entering over one range."""
+    stats = {}
+    for reading, sub in table.groupby("e_reading", sort=False):
+        ok = sub[converged(sub) & sub.entry_reached.astype(bool) & sub.nu0_deg.notna()]
+        curves = ok.groupby(["eccentricity", "nu0_deg"]).size()
+        circ = sub[converged(sub) & sub.entry_reached.astype(bool) & sub.nu0_deg.isna()]
+        overlap = sum(bool(set(ok[ok.eccentricity == e].sma_altitude_km) & set(c.sma_altitude_km))
+                      for e, c in circ.groupby("eccentricity"))
+        stats[reading] = (len(curves), sub[sub.nu0_deg.notna()].groupby(["eccentricity", "nu0_deg"]).ngroups,
+                          ok.entry_angle_deg.min(), ok.entry_angle_deg.max(), len(ok), overlap,
+                          sub.eccentricity.nunique())
+    text = "; ".join(f"e {r}: {n} of {m} elliptic curves reach the interface ({k} points, angles "
+                     f"{lo:.2f} to {hi:.2f} deg), for {ov} of {ne} e at a-altitudes shared with the dashed "
+                     "circular reference" for r, (n, m, lo, hi, k, ov, ne) in stats.items())
+    full = [r for r, (n, m, *_rest) in stats.items() if n == m]
+    like = (f"only the '{full[0]}' reading gives curves for every e and both nu0 on one axis, as fig. 8 "
+            "draws them" if len(full) == 1 else "no reading gives every curve" if not full
+            else "both readings give every curve")
+    return (f"Fig. 8's caption reads 'eccentricity 0.13, 0.23 and 0.3', and 'dashed: circular orbits of "
+            f"radius equal to the semi-minor axis' (drawn so). {text}: {like}.")
 
 
 # --- elliptic_anomaly (fig. 9) ----------------------------------------------------------
