@@ -1,7 +1,9 @@
 """Entry-angle dispersion: the nominal relay program flown open loop by a perturbed system.
 
 For each Table 1 case (Ishkov & Sheynikov 2009) the relay BVP gives the nominal
-program, and :mod:`ocp.problems.dispersion` flies it open loop on a system whose
+program, at the paper's length and at the design length (the L that gives the
+-1.5 deg target, :func:`ocp.problems.relay.design_length`; the same samples for
+both), and :mod:`ocp.problems.dispersion` flies it open loop on a system whose
 tensions, capsule mass, initial state, switch length and cut time are perturbed
 (the realisation is described there).  This study samples the perturbations with a
 seeded generator, evaluates the chain over all samples at once, and reports the
@@ -28,12 +30,14 @@ from ocp.problems.dispersion import (
     nominal_vector,
     sample,
 )
-from ocp.problems.relay import RelayOptions, solve_relay
+from ocp.problems.relay import RelayOptions, design_length, solve_relay
 from studies.plotting import FAILED_STYLE, figure
 from studies.registry import StudyContext, StudyOutput, converged, study
 
 CORRIDOR_DEG = (-1.8, -1.3)
 """Entry corridor of the issue, deg (steepest, shallowest)."""
+LENGTH_SETS = ("paper", "design")
+"""Nominal lengths: Table 1's, and the design lengths for the -1.5 deg target (same samples)."""
 SEED = 20091  # fixed: the study is reproducible bit for bit
 HIST_EDGES_DEG = np.linspace(-2.0, -1.0, 201)  # 0.005 deg bins; the 1-sigma spread is 0.01-0.05 deg
 CHUNK_SAMPLES = 500
@@ -57,7 +61,10 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
     disp = Dispersions(*case["sigmas"])
     problem = DeorbitProblem.circular(scen, case["altitude_km"])
     options = RelayOptions()
-    sol = solve_relay(problem, case["length_m"], options=options)
+    if case.get("lengths") == "design":
+        sol = design_length(problem, options=options)
+    else:
+        sol = solve_relay(problem, case["length_m"], options=options)
     if not sol.converged:
         raise RuntimeError(f"nominal relay solution not converged: {sol.reason}")
     c = nominal_vector(problem, sol)
@@ -70,7 +77,7 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
     wall = time.perf_counter() - start
     record = {
         "status": "converged", "reason": "converged", "altitude_km": case["altitude_km"],
-        "length_m": case["length_m"], "first": first, "count": len(gamma),
+        "length_m": sol.length_m, "first": first, "count": len(gamma),
         "nominal_entry_angle_deg": sol.entry.flight_path_angle_deg,
         "nominal_entry_speed_km_s": sol.entry.speed / 1e3,
         "entry_angle_deg": gamma.tolist(), "entry_speed_m_s": speed.tolist(),
@@ -138,7 +145,7 @@ _STAT_KEYS = ("samples", "reached", "no_entry", "nominal_entry_angle_deg", "entr
               "entry_speed_std_m_s", "samples_per_s")
 
 
-def _histogram_figure(cases, stats, n):
+def _histogram_figure(cases, stats, n, lengths="paper"):
     """Histograms of the converged cases; no-entry samples and failed cases marked and counted."""
     centres = 0.5 * (HIST_EDGES_DEG[1:] + HIST_EDGES_DEG[:-1])
     fig, ax = figure(width=7)
@@ -163,7 +170,8 @@ def _histogram_figure(cases, stats, n):
         if outside else ""
     ax.set(xlabel="entry angle at the interface, deg",
            ylabel=f"samples per {np.diff(HIST_EDGES_DEG)[0]:.3f} deg",
-           title=f"Entry-angle dispersion, {n} samples per case (corridor dashed){note}")
+           title=f"Entry-angle dispersion at the {lengths} lengths, {n} samples per case "
+                 f"(corridor dashed){note}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return fig
@@ -175,17 +183,18 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
     disp = Dispersions()
     n = 200 if ctx.quick else 2000
     cases = [{"altitude_km": float(r.altitude_km), "length_m": float(r.length_m), "samples": n,
-              "seed": SEED, "case_index": i, "sigmas": list(astuple(disp))}
-             for i, r in enumerate(TABLE1.itertuples())]
+              "seed": SEED, "case_index": i, "sigmas": list(astuple(disp)), "lengths": lengths}
+             for lengths in LENGTH_SETS for i, r in enumerate(TABLE1.itertuples())]
     chunked = [chunk_cases(c) for c in cases]
     records = ctx.map(_dispersion_case, [ch for group in chunked for ch in group], desc="dispersion")
     rows, sens, stats, manifest_cases, at = [], [], [], [], 0
-    for case, group, row in zip(cases, chunked, TABLE1.itertuples()):
+    for case, group, row in zip(cases, chunked, [*TABLE1.itertuples()] * len(LENGTH_SETS)):
         chunks, at = records[at:at + len(group)], at + len(group)
         manifest_cases += [{**{k: v for k, v in r.items() if k not in ("entry_angle_deg", "entry_speed_m_s")},
                             "altitude_km": case["altitude_km"], "first": ch["first"]}
                            for ch, r in zip(group, chunks)]
-        base = {"altitude_km": case["altitude_km"], "L_m": case["length_m"]}
+        base = {"lengths": case["lengths"], "altitude_km": case["altitude_km"],
+                "L_m": chunks[0].get("length_m", case["length_m"])}
         bad = [r for r in chunks if not converged(r)]
         if bad:
             rows.append({**base, "status": bad[0].get("status", "failed"), "reason": bad[0].get("reason",
@@ -198,7 +207,9 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
         sens.append({**base, **st["effects_deg"]})
     stats_table = pd.DataFrame(rows)
     sensitivity = pd.DataFrame(sens)
-    fig = _histogram_figure([{**c, **s} for c, s in zip(cases, stats)], stats, n)
+    figures = {f"dispersion_histogram{'' if ls == 'paper' else '_' + ls}": _histogram_figure(
+        [{**c, **s} for c, s in zip(cases, stats) if c["lengths"] == ls],
+        [s for c, s in zip(cases, stats) if c["lengths"] == ls], n, ls) for ls in LENGTH_SETS}
     failed = int((~converged(stats_table)).sum())
     no_entry = int(stats_table.get("no_entry", pd.Series(dtype=float)).fillna(0).sum())
     outside = int(stats_table.get("outside_histogram", pd.Series(dtype=float)).fillna(0).sum())
@@ -212,13 +223,16 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
         cols = list(SOURCES)
         dominant = sensitivity[cols].mean().idxmax()
         ok = stats_table[converged(stats_table)]
-        lines += [f"Corridor ({CORRIDOR_DEG[0]} to {CORRIDOR_DEG[1]} deg) fraction per case: " +
-                  ", ".join(f"{a:.0f} km {f:.3f}" for a, f in zip(ok.altitude_km,
-                                                                  ok.corridor_fraction)) + ".",
-                  f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
+        lines += [f"Corridor ({CORRIDOR_DEG[0]} to {CORRIDOR_DEG[1]} deg) fraction per case, "
+                  f"{ls} lengths: " + ", ".join(
+                      f"{a:.0f} km (L = {L:.0f} m, mean {m:.3f} deg, std {sd:.3f}) {f:.3f}"
+                      for a, L, m, sd, f in zip(g.altitude_km, g.L_m, g.entry_angle_mean_deg,
+                                                g.entry_angle_std_deg, g.corridor_fraction)) + "."
+                  for ls, g in ok.groupby("lengths", sort=False)]
+        lines += [f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
                   f"({sensitivity[dominant].mean():.3f} deg).",
                   "Realisation: switch on the length counter (r_n + error), lock at the nominal clock time, "
                   "cut at the nominal time + error; tension noise piecewise constant on "
                   f"{NOISE_SEGMENTS} segments per phase."]
     return StudyOutput(tables={"dispersion_stats": stats_table, "dispersion_sensitivity": sensitivity},
-                       figures={"dispersion_histogram": fig}, cases=manifest_cases, summary="\n".join(lines))
+                       figures=figures, cases=manifest_cases, summary="\n".join(lines))
