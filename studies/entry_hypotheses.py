@@ -219,7 +219,10 @@ def _verdict(table: pd.DataFrame) -> str:
     t = table.set_index("hypothesis")
     ok = t[(t.status == "converged") & ~t.at_bound.astype(bool)].sort_values("chi2")
     base = t.loc["inertial"]
-    lines = [f"Weights: {SIGMA_ANGLE_DEG} deg per angle, {SIGMA_SPEED_M_S} m/s per speed; chi2 over 10 "
+    lines = ["The paper names no frame, Earth model or interface: section 1.3 says only 'using some "
+             "approximations and the integrals of energy and areas, we write the relations for the entry "
+             "speed V_ex and the entry angle theta_ex', eqs. (7)-(8), which are inertial two-body integrals.",
+             f"Weights: {SIGMA_ANGLE_DEG} deg per angle, {SIGMA_SPEED_M_S} m/s per speed; chi2 over 10 "
              f"printed numbers (5 angles, 5 speeds)."]
     lines += [f"- {h}: {r.unknowns}; chi2 {r.chi2:.1f}; max |d angle| {r.max_abs_d_angle_deg:.3f} deg, "
               f"max |d speed| {r.max_abs_d_speed_m_s:.1f} m/s{' (at a bound)' if r.at_bound else ''}"
