@@ -143,7 +143,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
         lines.append(
             f"The refit depends on how k is varied: c2 = {a.fitted:.1f} +/- {a.std_error:.1f} N "
             f"(family {ka}) against {b.fitted:.1f} +/- {b.std_error:.1f} N (family {kb}), {apart:.1f} "
-            "combined standard errors apart (table fits_12_13_by_family, figure panels 2-3). Any "
+            "combined standard errors apart (table fit_12_13_by_family, figure panels 2-3). Any "
             "conclusion on (12) and (13), whether the printed coefficients are reproduced or not, "
             "depends on that choice, which the paper does not state.")
     lines += [
@@ -154,7 +154,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     ]
     return StudyOutput(
         tables={"fit_coefficients": coef_table, "fit_accuracy": acc_table,
-                "fits_12_13_by_family": side,
+                "fit_12_13_by_family": side,
                 "k_families": family[grid.FAMILY_COLUMNS]},
         figures={"fits": fig},
         cases=grid.case_records(sweep, ["altitude_km", "length_m"])
