@@ -1,0 +1,112 @@
+"""The case store (studies/engine.py): what may be reused and what must be recomputed.
+
+A stored record may stand in for a computation only if every input of that computation
+is the same: the study, every scenario key, every case input and the code.  Each test
+runs a case function that returns exactly what it saw, so a reused record that belongs
+to other inputs shows at once.
+"""
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import pytest
+
+from models.scenario import Scenario
+from studies import engine
+from studies.engine import CaseEngine, CaseStore
+
+CALLS = []
+
+
+def echo(scenario: dict, case: dict) -> dict:
+    """A case that records its inputs (runs in this process: jobs = 1)."""
+    CALLS.append((dict(scenario), dict(case)))
+    return {"status": "converged", "scenario": dict(scenario), "case": dict(case)}
+
+
+CASE = {"altitude_km": 400.0, "length_m": 31200.0, "tether": "rigid", "nu0_deg": 90}
+
+
+def _other_value(f: dataclasses.Field, value: float) -> float:
+    """A valid value of scenario key ``f`` different from ``value``."""
+    lo, hi = f.metadata["lo"], f.metadata["hi"]
+    for candidate in (value * 1.001, value + 1e-3, 0.5 * (value + hi), 0.5 * (value + lo)):
+        if candidate != value and lo < candidate < hi:
+            try:
+                Scenario().replace(**{f.name: candidate})
+                return candidate
+            except ValueError:
+                continue
+    raise AssertionError(f"no other valid value for {f.name}")
+
+
+@pytest.fixture
+def run(tmp_path):
+    store = CaseStore(tmp_path / "cases.sqlite")
+
+    def go(scenario, cases, study="echo"):
+        CALLS.clear()
+        with CaseEngine(store, jobs=1, quiet=True) as eng:
+            return eng.map(study, echo, scenario, cases), len(CALLS)
+    return go
+
+
+def test_unchanged_rerun_reuses_every_case(run):
+    first, n1 = run(Scenario(), [CASE, {**CASE, "length_m": 30000.0}])
+    again, n2 = run(Scenario(), [CASE, {**CASE, "length_m": 30000.0}])
+    assert (n1, n2) == (2, 0)
+    assert again == first
+
+
+@pytest.mark.parametrize("key", Scenario.keys())
+def test_any_scenario_key_recomputes(run, key):
+    base = Scenario()
+    f = next(f for f in dataclasses.fields(Scenario) if f.name == key)
+    other = base.replace(**{key: _other_value(f, getattr(base, key))})
+    run(base, [CASE])
+    (record,), n = run(other, [CASE])
+    assert n == 1, f"changing {key} reused the stored case"
+    assert record["scenario"] == other.to_dict()
+
+
+@pytest.mark.parametrize("key, value", [("altitude_km", 400.5), ("length_m", 31201.0),
+                                        ("tether", "elastic"), ("nu0_deg", 91), ("extra", 1.0)])
+def test_any_case_input_recomputes(run, key, value):
+    run(Scenario(), [CASE])
+    (record,), n = run(Scenario(), [{**CASE, key: value}])
+    assert n == 1 and record["case"][key] == value
+
+
+def test_two_scenarios_in_one_store_never_mix(run):
+    heavy, light = Scenario(), Scenario().replace(capsule_mass_kg=30.0)
+    (a,), _ = run(heavy, [CASE])
+    (b,), n = run(light, [CASE])
+    assert n == 1 and b["scenario"]["capsule_mass_kg"] == 30.0
+    (a2,), n_a = run(heavy, [CASE])
+    (b2,), n_b = run(light, [CASE])
+    assert (n_a, n_b) == (0, 0)
+    assert a2 == a and b2 == b and a2["scenario"]["capsule_mass_kg"] == Scenario().capsule_mass_kg
+
+
+def test_two_studies_in_one_store_never_mix(run):
+    run(Scenario(), [CASE], study="table1")
+    _, n = run(Scenario(), [CASE], study="circular")
+    assert n == 1
+
+
+@pytest.mark.parametrize("changed", ["models/tether.py", "ocp/problems/release.py", "studies/table1.py"])
+def test_changing_the_code_recomputes(run, tmp_path, monkeypatch, changed):
+    """The version hashes every source of models/, ocp/ (with ocp/problems/) and studies/."""
+    root = Path(engine.__file__).resolve().parent.parent
+    copy = tmp_path / "tree"
+    for folder in ("models", "ocp", "studies"):
+        shutil.copytree(root / folder, copy / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(engine, "__file__", str(copy / "studies" / "engine.py"))
+    assert engine.code_version() == engine.code_version()
+    run(Scenario(), [CASE])
+    _, n_same = run(Scenario(), [CASE])
+    with open(copy / changed, "a") as fh:
+        fh.write("\n# a change\n")
+    _, n_changed = run(Scenario(), [CASE])
+    assert (n_same, n_changed) == (0, 1)
