@@ -110,3 +110,12 @@ def test_changing_the_code_recomputes(run, tmp_path, monkeypatch, changed):
         fh.write("\n# a change\n")
     _, n_changed = run(Scenario(), [CASE])
     assert (n_same, n_changed) == (0, 1)
+
+
+def test_fresh_recomputes_and_overwrites(tmp_path):
+    store = CaseStore(tmp_path / "cases.sqlite")
+    CALLS.clear()
+    for fresh in (False, True, False):
+        with CaseEngine(store, jobs=1, quiet=True, fresh=fresh) as eng:
+            eng.map("echo", echo, Scenario(), [CASE])
+    assert len(CALLS) == 2

@@ -123,3 +123,20 @@ def test_swing_cut_is_mass_independent_and_entry_follows_base_mass():
     assert cuts[0][0][NU] > np.radians(60.0)
     for _, angle, predicted in cuts:
         assert angle == pytest.approx(predicted, abs=1e-7)
+
+
+@pytest.mark.parametrize("nu_deg", [0.0, 60.0, 180.0, 290.0])
+def test_elliptic_base_orbit_and_its_state(nu_deg):
+    """The 300 x 700 km orbit: perigee and apogee where asked; the base's radius and flight-path
+    angle at nu are the Kepler ones, tan(gamma) = e sin nu / (1 + e cos nu)."""
+    s = Scenario()
+    problem = DeorbitProblem.elliptic(s, 300.0, 700.0)
+    rp, ra = s.earth_radius + 300e3, s.earth_radius + 700e3
+    assert (problem.orbit.perigee_radius_m, problem.orbit.apogee_radius_m) == (rp, ra)
+    e, nu = (ra - rp) / (ra + rp), np.radians(nu_deg)
+    state = problem.base_state(nu)
+    p = 2 * rp * ra / (rp + ra)
+    assert state["radius_km"] == pytest.approx(p / (1 + e * np.cos(nu)) / 1e3, rel=1e-14)
+    assert state["flight_path_angle_deg"] == pytest.approx(
+        np.degrees(np.arctan(e * np.sin(nu) / (1 + e * np.cos(nu)))), abs=1e-12)
+    assert problem.mean_motion == pytest.approx(np.sqrt(s.mu_earth_m3_s2 / (0.5 * (rp + ra)) ** 3), rel=1e-14)

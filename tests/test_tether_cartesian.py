@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from models import elastic, orbits, tether
+from models.scenario import Scenario
 from models.tether import NU, THETA, V_R, V_THETA, R
 
 MU = 3.986004418e14
@@ -33,8 +34,8 @@ def gravity(pos):
     return -MU * pos / np.linalg.norm(pos, axis=-1, keepdims=True) ** 3
 
 
-def cartesian_rates(x, tension, e, p_orbit):
-    """(dV_theta/dt, dV_r/dt) of the two-mass model at the tether state x (see module doc)."""
+def cartesian_rates(x, tension, e, p_orbit, m_base=M_BASE, m_cap=M_CAP):
+    """(dV_theta/dt, dV_r/dt, omega) of the two-mass model at the tether state x (see module doc)."""
     theta, v_theta, r, v_r, nu = x
     k = 1 + e * np.cos(nu)
     w = np.sqrt(MU / p_orbit**3) * k**2
@@ -43,8 +44,9 @@ def cartesian_rates(x, tension, e, p_orbit):
     phi = nu + np.pi + theta
     e_rho, e_phi = np.array([np.cos(phi), np.sin(phi)]), np.array([-np.sin(phi), np.cos(phi)])
     rho = r * e_rho
-    m = M_BASE + M_CAP
-    acc = gravity(big_r + rho * M_BASE / m) - gravity(big_r - rho * M_CAP / m) - M2 * tension * e_rho
+    m = m_base + m_cap
+    acc = (gravity(big_r + rho * m_base / m) - gravity(big_r - rho * m_cap / m)
+           - (1 / m_base + 1 / m_cap) * tension * e_rho)
     phidot = w + v_theta
     a_r = r * phidot**2 + acc @ e_rho
     a_theta = (acc @ e_phi - 2 * v_r * phidot) / r - wdot
@@ -198,3 +200,19 @@ def test_stiff_elastic_tether_is_the_rigid_one():
     assert xe[V_THETA] == pytest.approx(xr[V_THETA], abs=1e-9)
     assert xe[elastic.RS] == pytest.approx(xr[R], abs=1e-3)
     assert xe[elastic.VS] == pytest.approx(xr[V_R], abs=1e-5)
+
+
+@pytest.mark.parametrize("base_kg", [6500.0, 300.0])
+def test_scenario_parameters_are_the_two_body_ones(base_kg):
+    """p = (mu, e, p_orbit, M2) of a scenario: with a light base the reduced mass matters (5 %)."""
+    s = Scenario().replace(base_mass_kg=base_kg)
+    orbit = orbits.KeplerOrbit(s.earth_radius + 300e3, s.earth_radius + 1200e3, s.mu_earth_m3_s2)
+    p = tether.rigid_parameters(s, orbit)
+    assert tuple(p[:3]) == (s.mu_earth_m3_s2, orbit.eccentricity, orbit.focal_parameter)
+    x, tension = (0.3, 2e-4, 2000.0, 1.5, 2.0), 1.0
+    xdot = np.asarray(tether.deployment_dynamics()(x, tension, p)).ravel()
+    a_theta, a_r, w = cartesian_rates(x, tension, p[1], p[2], base_kg, s.capsule_mass_kg)
+    tol = 3 * w**2 * 3 * x[R] / orbit.perigee_radius_m  # the linearisation, as above
+    assert abs(xdot[V_THETA] - a_theta) < tol
+    # the base's share of the tension term, T / M_s, is 25 to 600 times this tolerance
+    assert abs(xdot[V_R] - a_r) < tol * x[R] < 0.04 * tension / base_kg
