@@ -144,10 +144,11 @@ MUTATIONS = [
     # ocp/fitting.py
     m("ocp/fitting.py", "s2 = float(residuals @ residuals) / (n - p)",
       "s2 = float(residuals @ residuals) / n",
-      "standard errors without the degrees of freedom", "circular"),
+      "standard errors without the degrees of freedom", "fit_errors"),
     # ocp/problems/calibration.py
     m("ocp/problems/calibration.py", "physical = bool(t1_n >= 0 and r0_s > 0 and mass > 0)",
-      "physical = bool(r0_s > 0 and mass > 0)", "negative friction tension called physical", "relay"),
+      "physical = bool(r0_s > 0 and mass > 0)", "negative friction tension called physical",
+      "converged_flags"),
     # ocp/problems/dispersion.py
     m("ocp/problems/dispersion.py", "fraction = base_mass / (base_mass + mass)", "fraction = 1.0",
       "dispersion chain without the centre-of-mass offset", "engine"),
@@ -161,7 +162,7 @@ MUTATIONS = [
       "release_geometry"),
     m("ocp/problems/release.py", "theta = np.asarray(theta_swing)[:-1]",
       "theta = np.asarray(theta_swing)[:1]",
-      "swing check sees only the first node", "relay", "elliptic"),
+      "swing check sees only the first node", "release_geometry"),
     # ocp/problems/tether_ocp.py
     m("ocp/problems/tether_ocp.py", "converged = result.success and release.converged",
       "converged = result.success", "free optimum ignores the swing", "converged_flags"),

@@ -123,3 +123,13 @@ def test_elastic_effect_needs_rigid_elastic_and_step_check(monkeypatch, flags):
     rec = elastic_study._elastic_case(Scenario().to_dict(), {"altitude_km": 400.0, "length_m": L})
     assert (rec["status"] == "converged") == all(flags)
     assert rec["step_check_converged"] == flags[2]
+
+
+def test_calibration_needs_a_physical_answer():
+    """A slower second stage (T2 = 0.8 N) at the 400 km row's r_n needs T1 = -0.025 N: a friction
+    brake that pushes the capsule out is no tether.  The root solve converges; the calibration does not."""
+    from ocp.problems.calibration import calibrate
+
+    cal = calibrate(DeorbitProblem.circular(Scenario(), 400.0), L, 26034.0, 0.8)
+    assert cal.solve.success and cal.T1_N < 0
+    assert not cal.physical and not cal.success and "unphysical" in cal.reason

@@ -140,3 +140,20 @@ def test_elliptic_base_orbit_and_its_state(nu_deg):
     assert state["flight_path_angle_deg"] == pytest.approx(
         np.degrees(np.arctan(e * np.sin(nu) / (1 + e * np.cos(nu)))), abs=1e-12)
     assert problem.mean_motion == pytest.approx(np.sqrt(s.mu_earth_m3_s2 / (0.5 * (rp + ra)) ** 3), rel=1e-14)
+
+
+def test_cut_at_a_later_return_to_the_vertical_is_refused():
+    """Guess the swing time at three quarter periods of the gravity-gradient pendulum,
+    K(sin^2 theta_K) / (sqrt 3 w) each: the root is the third crossing of the vertical, which is
+    not the cut the paper makes; the swing reports it, and only the first crossing converges."""
+    from scipy.special import ellipk
+
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    theta_k = np.radians(-50.0)
+    x_lock = np.array([theta_k, 0.0, 30000.0, 0.0, 0.0])
+    quarter = ellipk(np.sin(theta_k) ** 2) / (np.sqrt(3) * problem.mean_motion)
+    first = swing_to_vertical(problem, x_lock, quarter)
+    assert first.converged and first.swing_time_s == pytest.approx(quarter, rel=1e-6)
+    third = swing_to_vertical(problem, x_lock, 3 * quarter)
+    assert third.solve.success and third.swing_time_s == pytest.approx(3 * quarter, rel=1e-3)
+    assert not third.converged and "first return" in third.reason
