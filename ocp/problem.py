@@ -113,6 +113,7 @@ class ProblemData:
     ``final_lower/upper`` additionally at node N.  ``tf_lower == tf_upper`` fixes the
     final time.  Scales must be positive and make the scaled quantities near 1.
     ``terminal_*`` and ``path_*`` bound and scale the problem's ``psi`` and ``c``.
+    ``time_unit`` names the unit of time for reports ("s"; empty for a dimensionless problem).
     """
 
     problem: OptimalControlProblem
@@ -137,6 +138,7 @@ class ProblemData:
     objective_scale: float = 1.0
     terminal_scale: np.ndarray = None
     path_scale: np.ndarray = None
+    time_unit: str = ""
 
     def __post_init__(self) -> None:
         pr = self.problem

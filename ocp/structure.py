@@ -62,6 +62,21 @@ class Arc:
 
 
 @dataclass(frozen=True)
+class Chattering:
+    """Bang arcs alternating with geometrically shrinking lengths (Fuller's phenomenon).
+
+    ``ratio`` is the length ratio of the two longest (best resolved) consecutive
+    arcs of the run, ``accumulation`` the time where the geometric series of the
+    resolved arcs' lengths sums to, in the problem's time unit.
+    """
+
+    start: float
+    resolved_arcs: int
+    ratio: float
+    accumulation: float
+
+
+@dataclass(frozen=True)
 class Structure:
     """Structure of one control component of a :class:`~ocp.shooting.ShootingResult`.
 
@@ -83,6 +98,8 @@ class Structure:
     hamiltonian: np.ndarray
     hamiltonian_scale: float
     t: np.ndarray
+    time_unit: str = ""
+    chattering: Chattering | None = None
 
     @property
     def switch_times(self) -> np.ndarray:
@@ -113,8 +130,14 @@ class Structure:
         return float(np.ptp(self.hamiltonian) / self.hamiltonian_scale) if self.hamiltonian_scale > 0 else 0.0
 
     def describe(self, state_names=None) -> str:
-        """One line, e.g. 'lower 0-1881 s | upper 1881-2266 s'."""
-        return " | ".join(f"{a.label(state_names)} {a.start_s:.0f}-{a.end_s:.0f} s" for a in self.arcs)
+        """One line, e.g. 'lower 0-1881 s | upper 1881-2266 s' (no unit for a dimensionless time)."""
+        unit = f" {self.time_unit}" if self.time_unit else ""
+        text = " | ".join(f"{a.label(state_names)} {a.start_s:.6g}-{a.end_s:.6g}{unit}" for a in self.arcs)
+        if self.chattering is not None:
+            c = self.chattering
+            text += (f" (chattering from {c.start:.6g}{unit}: {c.resolved_arcs} arcs, ratio {c.ratio:.4g}, "
+                     f"accumulating at {c.accumulation:.6g}{unit})")
+        return text
 
 
 @lru_cache(maxsize=None)
@@ -140,7 +163,7 @@ def _merge(kinds, bound_sets):
 
 
 def analyse(result: ShootingResult, control: int = 0, *, control_tol: float = 5e-3,
-            state_tol: float = 1e-4, sigma_tol: float = 1e-2,
+            state_tol: float = 1e-2, sigma_tol: float = 1e-2,
             max_transition_intervals: int = 3) -> Structure:
     """Arcs, switches, switching function and Hamiltonian of one control component.
 
@@ -153,7 +176,9 @@ def analyse(result: ShootingResult, control: int = 0, *, control_tol: float = 5e
     control_tol : float
         An interval is at a bound when within ``control_tol * (u_max - u_min)`` of it.
     state_tol : float
-        A state bound is active at a node when within ``state_tol * state_scale``.
+        A state bound is active at a node when within ``state_tol`` times that
+        state's excursion (max - min) on the solution: relative to each state's own
+        scale, so a mass sitting 8e-4 above its bound out of a 0.4 excursion counts.
     sigma_tol : float
         Sign agreement tolerance, relative to the largest ``|sigma|``.
     max_transition_intervals : int
@@ -178,8 +203,8 @@ def analyse(result: ShootingResult, control: int = 0, *, control_tol: float = 5e
     band = control_tol * (hi - lo)
     kinds = np.where(uc <= lo + band, "lower", np.where(uc >= hi - band, "upper", "interior"))
 
-    # active state bounds at both ends of an interval
-    tol = state_tol * d.state_scale
+    # active state bounds at both ends of an interval, within state_tol of each state's excursion
+    tol = state_tol * np.maximum(np.ptp(x, axis=0), 1e-9 * d.state_scale)
     lower_b, upper_b = np.array(d.state_lower), np.array(d.state_upper)
     at_bound = (np.abs(x - lower_b) <= tol) | (np.abs(x - upper_b) <= tol)
     both = at_bound[:-1] & at_bound[1:]
@@ -211,7 +236,28 @@ def analyse(result: ShootingResult, control: int = 0, *, control_tol: float = 5e
     arcs = _arcs(t, uc, kinds, bound_sets, lo, hi, max_transition_intervals)
     return Structure(arcs=tuple(arcs), interval_kind=tuple(kinds), switching_function=sigma,
                      sigma_scale=sigma_scale, sign_check=tuple(checks), hamiltonian=ham.ravel(),
-                     hamiltonian_scale=float(np.max(size)), t=t.copy())
+                     hamiltonian_scale=float(np.max(size)), t=t.copy(), time_unit=d.time_unit,
+                     chattering=_chattering(arcs, t[-1] - t[0]))
+
+
+def _chattering(arcs, duration, min_arcs: int = 3, max_ratio: float = 0.8) -> Chattering | None:
+    """The first run of >= min_arcs alternating bang arcs, each shorter than max_ratio times the
+    one before, that ends the solution or runs into an interior arc (the smeared accumulation).
+
+    The first arc of the solution is left out (it starts from the given initial state, not
+    from a switch), and so is the last arc of the run (the grid truncates it)."""
+    bang = [a.kind in ("lower", "upper") for a in arcs]
+    lengths = np.array([a.end_s - a.start_s for a in arcs])
+    for i in range(1, len(arcs)):
+        j = i
+        while j + 1 < len(arcs) and bang[j + 1] and bang[j] and lengths[j + 1] < max_ratio * lengths[j]:
+            j += 1
+        if j - i + 1 >= min_arcs and (j + 1 == len(arcs) or not bang[j + 1]):
+            resolved = lengths[i:j]  # the run without its grid-truncated last arc
+            ratio = float(resolved[1] / resolved[0])
+            accumulation = arcs[i].start_s + float(np.sum(resolved)) + resolved[-1] * ratio / (1 - ratio)
+            return Chattering(float(arcs[i].start_s), j - i + 1, ratio, accumulation)
+    return None
 
 
 def _arcs(t, uc, kinds, bound_sets, lo, hi, max_transition):
@@ -254,7 +300,7 @@ def _arcs(t, uc, kinds, bound_sets, lo, hi, max_transition):
                      (left[0], c0 + pulse, t1, left[3])]
     arcs = []
     for kind, start, end, bounds in segments:
-        if end - start <= 0:
+        if end - start <= 1e-9 * (t[-1] - t[0]):  # no zero-length arcs
             continue
         if arcs and arcs[-1].kind == kind and arcs[-1].state_bounds == tuple(bounds):
             arcs[-1] = Arc(kind, arcs[-1].start_s, float(end), arcs[-1].state_bounds)

@@ -125,7 +125,7 @@ def tether_data(problem, length_m: float, tmax_N: float,
         state_lower=[-np.pi, -inf, 0.1 * s.r0_m, 0.0 if options.reel_in_limit else -inf, -inf],
         state_upper=[np.pi, inf, problem.max_length(), inf, inf],
         final_lower=[-inf, 0.0, length_m, 0.0, -inf], final_upper=[inf, 0.0, length_m, 0.0, inf],
-        state_scale=[1.0, w, ls, ls * w, 1.0], control_scale=tmax_N, time_scale=1 / w,
+        state_scale=[1.0, w, ls, ls * w, 1.0], control_scale=tmax_N, time_scale=1 / w, time_unit="s",
     )
 
 
