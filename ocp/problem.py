@@ -36,12 +36,17 @@ class OptimalControlProblem:
     path : casadi.Function, optional
         ``c(x, u, p) -> vector`` imposed at every node (with the control of the
         interval that starts there, the last node with the last control).
+    n_static : int
+        Static parameters: decision variables, constant in time, that take the place
+        of the last ``n_static`` entries of both ``p`` (dynamics, path) and ``q``
+        (objective, terminal), e.g. the bound of a min-max problem.
     """
 
     dynamics: ca.Function
     objective: ca.Function
     terminal: ca.Function | None = None
     path: ca.Function | None = None
+    n_static: int = 0
 
     def __post_init__(self) -> None:
         f = self.dynamics
@@ -58,6 +63,9 @@ class OptimalControlProblem:
                 raise ValueError(f"{name} must be a function of (x_f[{self.nx}], t_f, q)")
             if g.size1_in(2) != self.nq:
                 raise ValueError(f"{name}: q has {g.size1_in(2)} entries, objective has {self.nq}")
+        if not (isinstance(self.n_static, int) and 0 <= self.n_static <= min(self.np_, self.nq)):
+            raise ValueError(f"n_static must be an integer in [0, min(len p, len q) = "
+                             f"{min(self.np_, self.nq)}], got {self.n_static}")
         if self.objective.size1_out(0) != 1:
             raise ValueError("objective must return a scalar")
         path = self.path
@@ -109,9 +117,12 @@ def _vec(value, n, name, default=None):
 class ProblemData:
     """Numbers of one case (SI); all arrays, checked on construction.
 
-    ``initial_state`` fixes x(0).  ``state_lower/upper`` hold at nodes 1..N,
-    ``final_lower/upper`` additionally at node N.  ``tf_lower == tf_upper`` fixes the
-    final time.  Scales must be positive and make the scaled quantities near 1.
+    ``initial_state`` fixes x(0), unless ``initial_lower/upper`` free some components
+    (then it is their guess).  ``static_lower/upper/scale`` bound and scale the
+    problem's static parameters, whose guess is the tail of ``params``.
+    ``state_lower/upper`` hold at nodes 1..N, ``final_lower/upper`` additionally at
+    node N.  ``tf_lower == tf_upper`` fixes the final time.  Scales must be positive
+    and make the scaled quantities near 1.
     ``terminal_*`` and ``path_*`` bound and scale the problem's ``psi`` and ``c``.
     ``time_unit`` names the unit of time for reports ("s"; empty for a dimensionless problem).
     """
@@ -139,6 +150,11 @@ class ProblemData:
     terminal_scale: np.ndarray = None
     path_scale: np.ndarray = None
     time_unit: str = ""
+    initial_lower: np.ndarray = None
+    initial_upper: np.ndarray = None
+    static_lower: np.ndarray = None
+    static_upper: np.ndarray = None
+    static_scale: np.ndarray = None
 
     def __post_init__(self) -> None:
         pr = self.problem
@@ -149,7 +165,12 @@ class ProblemData:
         set_("initial_state", _vec(self.initial_state, nx, "initial_state"))
         if not np.all(np.isfinite(self.initial_state)):
             raise ValueError("initial_state must be finite")
+        set_("initial_lower", _vec(self.initial_lower, nx, "initial_lower", self.initial_state))
+        set_("initial_upper", _vec(self.initial_upper, nx, "initial_upper", self.initial_state))
+        if np.any((self.initial_state < self.initial_lower) | (self.initial_state > self.initial_upper)):
+            raise ValueError("initial_state must lie within initial_lower/upper")
         for lo, hi, n, default in (("control_lower", "control_upper", nu, None),
+                                   ("static_lower", "static_upper", pr.n_static, np.inf),
                                    ("state_lower", "state_upper", nx, np.inf),
                                    ("final_lower", "final_upper", nx, np.inf),
                                    ("terminal_lower", "terminal_upper", pr.n_terminal, 0.0),
@@ -165,7 +186,7 @@ class ProblemData:
             raise ValueError(f"final-time bounds must satisfy 0 < tf_lower <= tf_upper < inf, "
                              f"got [{self.tf_lower}, {self.tf_upper}]")
         for name, n in (("state_scale", nx), ("control_scale", nu), ("terminal_scale", pr.n_terminal),
-                        ("path_scale", pr.n_path)):
+                        ("path_scale", pr.n_path), ("static_scale", pr.n_static)):
             arr = _vec(getattr(self, name), n, name, 1.0)
             if np.any(~(arr > 0)) or not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} must be positive and finite, got {arr}")
@@ -178,7 +199,20 @@ class ProblemData:
         """The NLP parameter vector: p, q, scales (layout of :class:`MultipleShooting`)."""
         return np.concatenate([self.params, self.q, self.state_scale, self.control_scale,
                                [self.time_scale, self.objective_scale], self.terminal_scale,
-                               self.path_scale])
+                               self.path_scale, self.static_scale])
+
+    @property
+    def static_guess(self) -> np.ndarray:
+        """Initial guess of the static parameters: the tail of ``params``."""
+        ns = self.problem.n_static
+        return self.params[self.params.size - ns:]
+
+    def with_static(self, static) -> tuple[np.ndarray, np.ndarray]:
+        """(p, q) with their tails replaced by the static parameters' values."""
+        ns = self.problem.n_static
+        if ns == 0:
+            return self.params, self.q
+        return (np.concatenate([self.params[:-ns], static]), np.concatenate([self.q[:-ns], static]))
 
 
 @dataclass(frozen=True)

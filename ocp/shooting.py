@@ -12,7 +12,9 @@ integrator's image of node k (continuity constraints).  The solver sees scaled
 variables ``x / x_scale``, ``u / u_scale``, ``t_f / t_scale``, a scaled objective
 ``phi / objective_scale`` and continuity residuals divided by ``x_scale``, so all
 are near 1 when the scales are chosen from the problem's physics.  Decision
-vector layout: ``[x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N, t_f]``.
+vector layout: ``[x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N, t_f, s]`` with the
+static parameters ``s`` (scaled by ``static_scale``) last; ``x_0`` is bounded by
+``initial_lower/upper`` (equal bounds: a fixed start).
 
 Costates.  With the Lagrangian ``phi + sum_k lambda_{k+1}^T (F(x_k, u_k, h) - x_{k+1})
 + ...`` (CasADi's and Ipopt's convention, ``f + lam_g^T g``, with
@@ -114,7 +116,8 @@ class ShootingResult:
     ``Solve_Succeeded``; ``acceptable_only`` flags ``Solved_To_Acceptable_Level``
     and ``restoration_failed`` a failed restoration phase, both with
     ``success=False``.  ``constraint_violation`` is the largest violation of the
-    scaled constraints and bounds at the answer.
+    scaled constraints and bounds at the answer.  ``static`` holds the optimal static
+    parameters (empty for a problem without).
     """
 
     t: np.ndarray
@@ -136,6 +139,7 @@ class ShootingResult:
     w: np.ndarray = field(repr=False)
     lam_x: np.ndarray = field(repr=False)
     lam_g: np.ndarray = field(repr=False)
+    static: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def problem(self) -> OptimalControlProblem:
@@ -182,20 +186,24 @@ class MultipleShooting:
         start = time.perf_counter()
         self.problem, self.options = problem, options
         pr, n = problem, options.intervals
-        nx, nu, n_p, nq = pr.nx, pr.nu, pr.np_, pr.nq
+        nx, nu, n_p, nq, ns = pr.nx, pr.nu, pr.np_, pr.nq, pr.n_static
         self._sizes = (nx, nu, n)
-        self.n_w = n * (nx + nu) + nx + 1
-        n_par = n_p + nq + nx + nu + 2 + pr.n_terminal + pr.n_path
+        self.n_w = n * (nx + nu) + nx + 1 + ns
+        n_par = n_p + nq + nx + nu + 2 + pr.n_terminal + pr.n_path + ns
         w, par = ca.MX.sym("w", self.n_w), ca.MX.sym("P", n_par)
-        offs = np.cumsum([0, n_p, nq, nx, nu, 1, 1, pr.n_terminal, pr.n_path])
+        offs = np.cumsum([0, n_p, nq, nx, nu, 1, 1, pr.n_terminal, pr.n_path, ns])
         p, q, xs, us = (par[offs[i]:offs[i + 1]] for i in range(4))
         ts, os_ = par[offs[4]], par[offs[5]]
         ps, cs = par[offs[6]:offs[7]], par[offs[7]:offs[8]]
+        if ns:  # the static parameters take the place of the tails of p and q
+            s_phys = w[self.n_w - ns:] * par[offs[8]:offs[9]]
+            p = ca.vertcat(p[:n_p - ns], s_phys) if n_p > ns else s_phys
+            q = ca.vertcat(q[:nq - ns], s_phys) if nq > ns else s_phys
         xu = ca.reshape(w[:n * (nx + nu)], nx + nu, n)
         x_nodes = ca.horzcat(xu[:nx, :], w[n * (nx + nu):n * (nx + nu) + nx])  # scaled, (nx, n+1)
         x_phys = x_nodes * ca.repmat(xs, 1, n + 1)
         u_phys = xu[nx:, :] * ca.repmat(us, 1, n)
-        tf = w[-1] * ts
+        tf = w[self.n_w - ns - 1] * ts
         step = _interval_map(pr.dynamics, options).map(n)
         x_next = step(x_phys[:, :n], u_phys, ca.repmat(p, 1, n), ca.repmat(tf / n, 1, n))
         g = [ca.vec((x_next - x_phys[:, 1:]) / ca.repmat(xs, 1, n))]
@@ -223,31 +231,32 @@ class MultipleShooting:
         return self._solvers[warm]
 
     # --- packing ---------------------------------------------------------------------
-    def _pack(self, x_nodes, u, tf) -> np.ndarray:
+    def _pack(self, x_nodes, u, tf, static) -> np.ndarray:
         nx, nu, n = self._sizes
         xu = np.vstack([x_nodes[:n].T, u.T])
-        return np.concatenate([xu.T.ravel(), x_nodes[n], [tf]])
+        return np.concatenate([xu.T.ravel(), x_nodes[n], [tf], static])
 
-    def _unpack(self, w) -> tuple[np.ndarray, np.ndarray, float]:
+    def _unpack(self, w) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         nx, nu, n = self._sizes
         xu = w[:n * (nx + nu)].reshape(n, nx + nu)
-        x_nodes = np.vstack([xu[:, :nx], w[n * (nx + nu):n * (nx + nu) + nx]])
-        return x_nodes, xu[:, nx:], float(w[-1])
+        end = n * (nx + nu) + nx
+        x_nodes = np.vstack([xu[:, :nx], w[n * (nx + nu):end]])
+        return x_nodes, xu[:, nx:], float(w[end]), w[end + 1:]
 
     def _bounds(self, d: ProblemData):
         nx, nu, n = self._sizes
         xs, us = d.state_scale, d.control_scale
         lo_nodes = np.tile(d.state_lower, (n + 1, 1))
         hi_nodes = np.tile(d.state_upper, (n + 1, 1))
-        lo_nodes[0] = hi_nodes[0] = d.initial_state
+        lo_nodes[0], hi_nodes[0] = d.initial_lower, d.initial_upper
         lo_nodes[n] = np.maximum(lo_nodes[n], d.final_lower)
         hi_nodes[n] = np.minimum(hi_nodes[n], d.final_upper)
         if np.any(lo_nodes[n] > hi_nodes[n]):
             i = int(np.flatnonzero(lo_nodes[n] > hi_nodes[n])[0])
             raise ValueError(f"final_lower/upper[{i}] contradict state_lower/upper[{i}]")
         ulo, uhi = np.tile(d.control_lower, (n, 1)), np.tile(d.control_upper, (n, 1))
-        lbx = self._pack(lo_nodes / xs, ulo / us, d.tf_lower / d.time_scale)
-        ubx = self._pack(hi_nodes / xs, uhi / us, d.tf_upper / d.time_scale)
+        lbx = self._pack(lo_nodes / xs, ulo / us, d.tf_lower / d.time_scale, d.static_lower / d.static_scale)
+        ubx = self._pack(hi_nodes / xs, uhi / us, d.tf_upper / d.time_scale, d.static_upper / d.static_scale)
         pr = self.problem
         lbg = np.concatenate([np.zeros(n * nx), d.terminal_lower / d.terminal_scale,
                               np.tile(d.path_lower / d.path_scale, n + 1)])
@@ -279,7 +288,9 @@ class MultipleShooting:
             if not isinstance(g, Guess):
                 raise ValueError(f"guess must be a Guess or a ShootingResult, got {type(guess).__name__}")
             x_g, u_g = g.on_grid(n)
-            w0 = self._pack(x_g / data.state_scale, u_g / data.control_scale, g.tf / data.time_scale)
+            x_g[0] = np.clip(x_g[0], data.initial_lower, data.initial_upper)
+            w0 = self._pack(x_g / data.state_scale, u_g / data.control_scale, g.tf / data.time_scale,
+                            data.static_guess / data.static_scale)
             args["x0"] = np.clip(w0, lbx, ubx)
         solver = self._solver(warm)
         start = time.perf_counter()
@@ -293,26 +304,28 @@ class MultipleShooting:
         w = np.asarray(sol["x"]).ravel()
         lam_g = np.asarray(sol["lam_g"]).ravel()
         g = np.asarray(sol["g"]).ravel()
-        xs_nodes, us_, tfs = self._unpack(w)
+        xs_nodes, us_, tfs, ss = self._unpack(w)
         x = xs_nodes * d.state_scale
         u = us_ * d.control_scale
         tf = tfs * d.time_scale
+        static = ss * d.static_scale
+        params, q = d.with_static(static)
         lam = lam_g[:n * nx].reshape(n, nx) * d.objective_scale / d.state_scale
-        jac0 = np.asarray(self._adjoint0(x[0], u[0], d.params, tf / n))
+        jac0 = np.asarray(self._adjoint0(x[0], u[0], params, tf / n))
         costates = np.vstack([jac0.T @ lam[0], lam])
         viol = max(float(np.max(np.maximum(0, lbg - g), initial=0)), float(np.max(np.maximum(0, g - ubg),
                                                                                   initial=0)),
                    float(np.max(np.maximum(0, lbx - w), initial=0)), float(np.max(np.maximum(0, w - ubx),
                                                                                   initial=0)))
         status = str(stats.get("return_status", "unknown"))
-        obj = float(self.problem.objective(x[n], tf, d.q))
+        obj = float(self.problem.objective(x[n], tf, q))
         return ShootingResult(
             t=np.linspace(0.0, tf, n + 1), x=x, u=u, costates=costates, tf=tf, objective=obj,
             status=status, success=bool(stats.get("success", False)) and status == "Solve_Succeeded",
             acceptable_only=status == _FAILED_ACCEPTABLE, restoration_failed=status in _RESTORATION,
             iterations=int(stats.get("iter_count", -1)), wall_time_s=wall, constraint_violation=viol,
             warm=warm, data=d, options=self.options, w=w, lam_x=np.asarray(sol["lam_x"]).ravel(),
-            lam_g=lam_g,
+            lam_g=lam_g, static=static,
         )
 
 

@@ -147,3 +147,53 @@ def test_bad_data_are_refused():
         ProblemData(double_integrator(), [], [1.0], -1.0, 1.0, 0.1, 10.0)
     with pytest.raises(ValueError, match="state_scale"):
         ProblemData(double_integrator(), [], [1.0, 0.0], -1.0, 1.0, 0.1, 10.0, state_scale=[1.0, 0.0])
+
+
+@lru_cache(maxsize=None)
+def min_max_problem() -> OptimalControlProblem:
+    """Double integrator with a static parameter s (the tail of p and q) and |u| <= s as a path
+    constraint; minimise s."""
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 1)
+    f = ca.Function("di_static", [x, u, p], [ca.vertcat(x[1], u)])
+    xf, tf, q = ca.SX.sym("xf", 2), ca.SX.sym("tf"), ca.SX.sym("q", 1)
+    c = ca.Function("within_s", [x, u, p], [ca.vertcat(u - p[0], u + p[0])])
+    return OptimalControlProblem(f, ca.Function("s", [xf, tf, q], [q[0]]), path=c, n_static=1)
+
+
+def test_min_max_with_a_static_parameter():
+    """Rest to rest over x = 1 in t_f = 2 with the least peak |u|: u = s on [0, 1), -s on [1, 2],
+    so x(2) = s = 1 (Bryson & Ho 1975, the min-max problem as a Mayer problem in s)."""
+    data = ProblemData(min_max_problem(), [3.0], [0.0, 0.0], -10.0, 10.0, 2.0, 2.0, q=[0.0],
+                       final_lower=[1, 0], final_upper=[1, 0], path_lower=[-np.inf, 0],
+                       path_upper=[0, np.inf], static_lower=[0.0], static_upper=[10.0])
+    sol = multiple_shooting(min_max_problem(), ShootingOptions(intervals=40)).solve(
+        data, Guess([0.0, 2.0], [[0.0, 0.0], [1.0, 0.0]], [[0.0]]))
+    assert sol.success, sol.status
+    # RK4 is exact here and the switch at t = 1 falls on a node: Ipopt's tolerance
+    assert sol.static == pytest.approx([1.0], abs=1e-6)
+    assert sol.objective == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_allclose(sol.u[:20, 0], 1.0, atol=1e-5)
+
+
+@lru_cache(maxsize=None)
+def quadratic_problem() -> OptimalControlProblem:
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 0)
+    f = ca.Function("lq", [x, u, p], [ca.vertcat(u, x[0] ** 2 + u ** 2)])
+    xf, tf, q = ca.SX.sym("xf", 2), ca.SX.sym("tf"), ca.SX.sym("q", 0)
+    return OptimalControlProblem(f, ca.Function("J", [xf, tf, q], [xf[1]]))
+
+
+def test_free_initial_state():
+    """x' = u, min int_0^1 (x^2 + u^2) dt with x(1) = 1 and x(0) free: x'' = x with the
+    transversality condition lambda(0) = 0, i.e. x'(0) = 0, so x = cosh t / cosh 1 and
+    J = x(1) x'(1) = tanh 1."""
+    data = ProblemData(quadratic_problem(), [], [0.0, 0.0], -10.0, 10.0, 1.0, 1.0,
+                       initial_lower=[-5.0, 0.0], initial_upper=[5.0, 0.0],
+                       final_lower=[1.0, -np.inf], final_upper=[1.0, np.inf])
+    sol = multiple_shooting(quadratic_problem(), ShootingOptions(intervals=100, substeps=2)).solve(
+        data, Guess([0.0, 1.0], [[0.0, 0.0], [1.0, 1.0]], [[1.0]]))
+    assert sol.success, sol.status
+    # piecewise-constant u on h = 0.01: errors O(h) in x(0), O(h^2) in J
+    assert sol.x[0, 0] == pytest.approx(1 / np.cosh(1.0), abs=5e-3)
+    assert sol.objective == pytest.approx(np.tanh(1.0), abs=1e-4)
+    assert abs(sol.costates[0, 0]) < 1e-2  # transversality: lambda_x(0) = 0
