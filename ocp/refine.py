@@ -1,0 +1,256 @@
+"""Switch-time refinement: the arc sequence of a direct solution as a multi-phase problem.
+
+A direct solution (:mod:`ocp.shooting`) knows its switches only to one grid
+interval.  Given the arc sequence (:mod:`ocp.structure`), this module poses the
+problem whose unknowns are the arc *durations* (and, optionally, the value of a
+constant-control arc):
+
+* a bang arc (``lower``/``upper``) has the control at that bound;
+* a ``constant`` arc has a given control value (an unknown with ``free_value``);
+* a ``boundary`` arc of a state bound ``x_i = b`` uses the control that holds it,
+  ``u_b(x) = -f_i(x, 0, p) / (df_i/du)`` (a first-order constraint: ``f_i`` affine in
+  u with a nonzero coefficient), and its entry is the interior-point condition
+  ``x_i(t_entry) = b``.
+
+Each arc is integrated with ``steps_k`` RK4 steps, ``steps_k`` proportional to its
+share of the guessed duration, so the objective converges with RK4's order 4 in
+the step count instead of the grid's order 1.  Ipopt (CasADi AD gradients)
+solves the small NLP (a quasi-Newton Hessian: a few unknowns, and the exact one
+through thousands of RK4 steps costs more than it saves): minimise
+``phi(x_f, t_f, q)`` subject to the terminal conditions of the
+:class:`~ocp.problem.ProblemData` (equal ``final_lower/upper`` as equalities), the
+entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.
+Singular arcs and chattering are not posed: :func:`phases_from_structure` says why.
+Only one control component is handled.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ocp.integrators import rk4
+from ocp.problem import OptimalControlProblem, ProblemData
+
+KINDS = ("lower", "upper", "constant", "boundary")
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One arc: ``kind``, ``duration`` (the guess, or the answer), the control ``value``
+    (constant arcs) or the held bound ``value`` of state ``state`` (boundary arcs)."""
+
+    kind: str
+    duration: float
+    value: float = float("nan")
+    state: int = -1
+    fixed: bool = False
+    free_value: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", str(self.kind))
+        if self.kind not in KINDS:
+            raise ValueError(f"phase kind must be one of {KINDS}, got {self.kind!r}")
+        if not (np.isfinite(self.duration) and self.duration >= 0):
+            raise ValueError(f"phase duration must be finite and >= 0, got {self.duration}")
+        if self.kind in ("constant", "boundary") and not np.isfinite(self.value):
+            raise ValueError(f"a {self.kind} phase needs a finite value")
+        if self.kind == "boundary" and self.state < 0:
+            raise ValueError("a boundary phase needs the index of the state it holds")
+        if self.free_value and self.kind != "constant":
+            raise ValueError("only a constant phase can have a free value")
+
+    @property
+    def signature(self) -> tuple:
+        return (self.kind, self.state, self.fixed, self.free_value)
+
+
+@dataclass(frozen=True)
+class Refined:
+    """Outcome of one refinement (SI).  ``t`` and ``x`` hold every RK4 node of every
+    phase (phase k's nodes are ``t[offsets[k]:offsets[k+1]+1]``); ``lam_g`` are Ipopt's
+    multipliers of ``[terminal equalities, entry conditions, duration sum]``."""
+
+    phases: tuple
+    objective: float
+    success: bool
+    status: str
+    iterations: int
+    wall_time_s: float
+    constraint_violation: float
+    t: np.ndarray
+    x: np.ndarray
+    offsets: tuple
+    steps: int
+    data: ProblemData
+    lam_g: np.ndarray
+
+    @property
+    def switch_times(self) -> np.ndarray:
+        """Junctions between consecutive phases."""
+        return np.cumsum([p.duration for p in self.phases])[:-1]
+
+    @property
+    def tf(self) -> float:
+        return float(sum(p.duration for p in self.phases))
+
+
+def phases_from_structure(structure, result) -> tuple[tuple | None, str]:
+    """(phases, "") from the :class:`~ocp.structure.Structure` of a shooting result, or (None, why not)."""
+    data = result.data
+    if structure.chattering is not None:
+        c = structure.chattering
+        return None, (f"chattering from t = {c.start:.6g} (arc ratio {c.ratio:.3g}): infinitely many "
+                      "switches cannot be posed as a finite arc sequence")
+    phases = []
+    for arc in structure.arcs:
+        duration = arc.end_s - arc.start_s
+        if arc.kind in ("lower", "upper"):
+            phases.append(Phase(arc.kind, duration))
+            continue
+        if len(arc.state_bounds) != 1:
+            what = "a singular arc" if not arc.state_bounds else "an arc on several state bounds"
+            return None, (f"{what} at {arc.start_s:.6g}-{arc.end_s:.6g}: its control is not derived "
+                          "here (no singular-control derivation)")
+        i = arc.state_bounds[0]
+        x_i = result.x[int(np.argmin(np.abs(result.t - arc.start_s))), i]
+        bound = min((data.state_lower[i], data.state_upper[i]), key=lambda b: abs(b - x_i))
+        phases.append(Phase("boundary", duration, value=float(bound), state=int(i)))
+    return tuple(phases), ""
+
+
+@lru_cache(maxsize=None)
+def phase_dynamics(f: ca.Function, kind: str, state: int = -1) -> ca.Function:
+    """f_k(x, u, p) -> xdot on one phase; on a boundary phase u is replaced by u_b(x)."""
+    if kind != "boundary":
+        return f
+    x, u, p = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate("xup"))
+    fi = f(x, u, p)[state]
+    slope = ca.jacobian(fi, u)
+    if slope.is_zero() or ca.depends_on(slope, u):
+        raise ValueError(f"state {state}: its rate is not affine in u with a nonzero coefficient "
+                         "(not a first-order state constraint)")
+    ub = -ca.substitute(fi, u, 0) / slope
+    return ca.Function(f"{f.name()}_hold_{state}", [x, u, p], [ca.substitute(f(x, u, p), u, ub)])
+
+
+@lru_cache(maxsize=None)
+def boundary_control(f: ca.Function, state: int) -> ca.Function:
+    """u_b(x, p): the control that holds state ``state`` (see :func:`phase_dynamics`)."""
+    x, u, p = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate("xup"))
+    fi = f(x, u, p)[state]
+    return ca.Function("u_hold", [x, p], [-ca.substitute(fi, u, 0) / ca.jacobian(fi, u)])
+
+
+def control_value(phase: Phase, data: ProblemData) -> float:
+    """The control parameter of a phase (the bound, or the constant; unused when holding)."""
+    return {"lower": data.control_lower[0], "upper": data.control_upper[0]}.get(phase.kind, phase.value)
+
+
+def step_counts(phases, steps: int) -> tuple:
+    """RK4 steps per phase, proportional to its share of the total duration (at least 2)."""
+    total = sum(p.duration for p in phases) or 1.0
+    return tuple(max(2, int(round(steps * p.duration / total))) for p in phases)
+
+
+@lru_cache(maxsize=32)
+def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal: tuple, tol: float):
+    """(solver, trajectory function) for one phase sequence, built once."""
+    f, nx, n_ph = problem.dynamics, problem.nx, len(signature)
+    z = ca.MX.sym("z", n_ph + sum(s[3] for s in signature))
+    c = ca.MX.sym("c", nx + problem.np_ + problem.nq + 4 * n_ph + 2 + nx)
+    x0, p = c[:nx], c[nx:nx + problem.np_]
+    q = c[nx + problem.np_:nx + problem.np_ + problem.nq]
+    base = nx + problem.np_ + problem.nq
+    values, fixed_d = c[base:base + n_ph], c[base + n_ph:base + 2 * n_ph]
+    bounds, dscale = c[base + 2 * n_ph:base + 3 * n_ph], c[base + 3 * n_ph:base + 4 * n_ph]
+    uscale, oscale, xscale = c[base + 4 * n_ph], c[base + 4 * n_ph + 1], c[base + 4 * n_ph + 2:]
+    x, xs, g, durations, k_free = x0, [], [], [], n_ph
+    for k, (kind, state, fixed, free_value) in enumerate(signature):
+        d = fixed_d[k] if fixed else z[k] * dscale[k]
+        u = z[k_free] * uscale if free_value else values[k]
+        k_free += int(free_value)
+        if kind == "boundary" and not (k > 0 and signature[k - 1][:2] == (kind, state)):
+            g.append((x[state] - bounds[k]) / xscale[state])  # entry condition
+        step = rk4(phase_dynamics(f, kind, state), 1)
+        args = step.sx_in()
+        one = ca.Function("one", args, [step(*args)[0]])
+        traj = one.mapaccum(counts[k])(x, u, p, d / counts[k])
+        xs.append(traj)
+        x = traj[:, -1]
+        durations.append(d)
+    tf = ca.sum1(ca.vertcat(*durations))
+    terminal = [x[i] / xscale[i] for i in equal]
+    g = terminal + g + [tf / ca.sum1(dscale)]
+    nlp = {"x": z, "p": c, "f": problem.objective(x, tf, q) / oscale, "g": ca.vertcat(*g)}
+    opts = {"ipopt.tol": tol, "ipopt.constr_viol_tol": tol, "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.max_iter": 200, "ipopt.hessian_approximation": "limited-memory", "print_time": False,
+            "error_on_fail": False}
+    trajectory = ca.Function("refined_trajectory", [z, c], [ca.horzcat(*xs), ca.vertcat(*durations)])
+    return ca.nlpsol("refine", "ipopt", nlp, opts), trajectory
+
+
+def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) -> Refined:
+    """Arc durations (and free constant values) that optimise the problem for this sequence.
+
+    ``steps`` is the total number of RK4 steps, shared out by :func:`step_counts` on the
+    guessed durations; ``tol`` Ipopt's tolerance.  Never raises on non-convergence.
+    """
+    problem = data.problem
+    if problem.nu != 1 or problem.n_static or problem.terminal is not None:
+        raise ValueError("refine handles one control, no static parameters and no terminal function")
+    if not (isinstance(steps, (int, np.integer)) and steps >= 2 * len(phases)):
+        raise ValueError(f"steps must be an integer >= 2 per phase, got {steps}")
+    phases = tuple(phases)
+    if not phases:
+        raise ValueError("phases must not be empty")
+    equal = tuple(int(i) for i in np.flatnonzero(data.final_lower == data.final_upper)
+                  if not (phases[-1].kind == "boundary" and phases[-1].state == i))
+    counts = step_counts(phases, steps)
+    solver, trajectory = _nlp(problem, tuple(p.signature for p in phases), counts, equal, tol)
+    n_ph = len(phases)
+    dscale = np.full(n_ph, max(sum(p.duration for p in phases), 1e-12) / n_ph)
+    uscale = float(np.max(np.abs([data.control_lower[0], data.control_upper[0]])))
+    c = np.concatenate([data.initial_state, data.params, data.q, [control_value(p, data) for p in phases],
+                        [p.duration for p in phases], [p.value if p.kind == "boundary" else 0.0
+                                                       for p in phases], dscale, [uscale],
+                        [data.objective_scale], data.state_scale])
+    free_values = [p.value / uscale for p in phases if p.free_value]
+    z0 = np.concatenate([[p.duration for p in phases] / dscale, free_values])
+    lbz = np.concatenate([np.zeros(n_ph), np.full(len(free_values), data.control_lower[0] / uscale)])
+    ubz = np.concatenate([np.full(n_ph, np.inf), np.full(len(free_values), data.control_upper[0] / uscale)])
+    n_entry = solver.size1_out("g") - len(equal) - 1
+    xs_eq = data.state_scale[list(equal)]
+    lbg = np.concatenate([data.final_lower[list(equal)] / xs_eq, np.zeros(n_entry), [data.tf_lower / n_ph
+                                                                                    / dscale[0]]])
+    ubg = np.concatenate([data.final_upper[list(equal)] / xs_eq, np.zeros(n_entry), [data.tf_upper / n_ph
+                                                                                    / dscale[0]]])
+    start = time.perf_counter()
+    sol = solver(x0=z0, p=c, lbx=lbz, ubx=ubz, lbg=lbg, ubg=ubg)
+    wall = time.perf_counter() - start
+    stats = solver.stats()
+    z = np.asarray(sol["x"]).ravel()
+    g = np.asarray(sol["g"]).ravel()
+    xs, durations = (np.asarray(v) for v in trajectory(z, c))
+    durations = durations.ravel()
+    solved, k_free = [], n_ph
+    for k, ph in enumerate(phases):
+        value = ph.value
+        if ph.free_value:
+            value, k_free = float(z[k_free] * uscale), k_free + 1
+        solved.append(replace(ph, duration=float(durations[k]), value=value))
+    t = [np.zeros(1)]
+    for k, n in enumerate(counts):
+        t.append(t[-1][-1] + durations[k] * np.arange(1, n + 1) / n)
+    viol = float(max(np.max(lbg - g, initial=0), np.max(g - ubg, initial=0)))
+    status = str(stats.get("return_status", "unknown"))
+    return Refined(phases=tuple(solved), objective=float(sol["f"]) * data.objective_scale,
+                   success=bool(stats.get("success", False)) and status == "Solve_Succeeded",
+                   status=status, iterations=int(stats.get("iter_count", -1)), wall_time_s=wall,
+                   constraint_violation=viol, t=np.concatenate(t),
+                   x=np.vstack([data.initial_state, xs.T]), offsets=tuple(np.cumsum((0,) + counts)),
+                   steps=steps, data=data, lam_g=np.asarray(sol["lam_g"]).ravel())
