@@ -29,16 +29,19 @@ and a deployment time of at most ``max_duration_orbits`` orbital periods.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from models.tether import STATE_NAMES, THETA, V_THETA, R, TetherModel
+from ocp.certificate import Certificate, inconclusive
 from ocp.problem import Guess, OptimalControlProblem, ProblemData
 from ocp.problems.relay import LENGTH_SCALE, RelaySolution, cold_guess, solve_relay
 from ocp.problems.release import Swing, swing_to_vertical
+from ocp.problems.tether_proof import MinMax, is_degenerate, min_max_tension, prove
+from ocp.refine import Refined
 from ocp.shooting import ShootingOptions, ShootingResult, multiple_shooting
 from ocp.structure import Structure, analyse
 
@@ -64,6 +67,9 @@ class TetherOCPOptions:
         Upper bound of the deployment time, orbital periods, in (0, 5].
     ipopt : dict or tuple of pairs
         Passed through to :class:`~ocp.shooting.ShootingOptions`.
+    prove : bool
+        Solve the min-max bound first and refine and certify the optimum
+        (:mod:`ocp.problems.tether_proof`).
     """
 
     intervals: int = 200
@@ -72,6 +78,7 @@ class TetherOCPOptions:
     reel_in_limit: bool = True
     max_duration_orbits: float = 1.0
     ipopt: tuple = field(default=())
+    prove: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.max_duration_orbits <= 5:
@@ -172,10 +179,31 @@ class OptimalDeployment:
     relay: RelaySolution | None
     converged: bool
     reason: str
+    refined: Refined | None = None
+    certificate: Certificate | None = None
+    min_max: MinMax | None = None
+    ocp_status: str = "not_converged"
 
     @property
     def theta_K(self) -> float:
         return float(self.shooting.x[-1, THETA])
+
+    @property
+    def theta_K_optimal(self) -> float:
+        """theta_K of the answer, rad: the relay law's when degenerate, the refined one when
+        certified, else the grid's."""
+        if self.ocp_status == "degenerate-unique":
+            return float(self.relay.theta_K)
+        if self.certificate is not None and self.certificate.verdict == "certified":
+            return float(self.refined.objective)
+        return self.theta_K
+
+    @property
+    def refined_switch_times_s(self) -> np.ndarray:
+        """Refined switch times (after the initial hold), s; empty without a refinement."""
+        if self.refined is None or not self.refined.success:
+            return np.zeros(0)
+        return self.initial_hold_s + self.refined.switch_times
 
     @property
     def deployment_time_s(self) -> float:
@@ -244,7 +272,8 @@ class OptimalDeployment:
         e = rel.cut.entry
         out = {
             "length_m": self.length_m, "tmax_N": self.tmax_N, "reel_in_limit": self.reel_in_limit,
-            "guess": self.guess, "theta_K_deg_optimal": float(np.degrees(self.theta_K)),
+            "guess": self.guess, "theta_K_deg_optimal": float(np.degrees(self.theta_K_optimal)),
+            "theta_K_deg_grid": float(np.degrees(self.theta_K)),
             "entry_angle_deg_optimal": e.flight_path_angle_deg if e.reaches else float("nan"),
             "entry_speed_km_s_optimal": e.speed / 1e3 if e.reaches else float("nan"),
             "entry_reached_optimal": e.reaches,
@@ -253,7 +282,8 @@ class OptimalDeployment:
             "switch_count": len(self.core_arcs) - 1,
             "sequence": "-".join(a.label(STATE_NAMES) for a in self.core_arcs),
             "relay_structure": self.is_relay_structure, "initial_hold_s": self.initial_hold_s,
-            "arcs": self.arcs(), "switch_times_s": self.switch_times_s.tolist(),
+            "arcs": self.arcs(), "switch_times_s": self.refined_switch_times_s.tolist(),
+            "switch_times_s_grid": self.switch_times_s.tolist(),
             "switch_lengths_m": self.switch_lengths_m().tolist(),
             "sign_agrees": st.sign_agrees, "hamiltonian_spread": st.hamiltonian_spread,
             "duration_limit_active": self.duration_limit_active,
@@ -261,6 +291,9 @@ class OptimalDeployment:
             "constraint_violation": sh.constraint_violation, "acceptable_only": sh.acceptable_only,
             "restoration_failed": sh.restoration_failed, "intervals": sh.options.intervals,
             "status": "converged" if self.converged else "not_converged", "reason": self.reason,
+            "ocp_status": self.ocp_status,
+            "min_max_tmax_N": self.min_max.tmax_N if self.min_max is not None else float("nan"),
+            **(self.certificate or inconclusive("not attempted")).summary(),
         }
         if self.relay is not None:
             r = self.relay
@@ -334,8 +367,20 @@ def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
         kind = guess
     else:
         start, kind = guess, "warm" if isinstance(guess, ShootingResult) else "given"
+    mm = None
+    if options.prove:
+        mm = min_max_tension(data, relay_guess(rel) if rel.converged else start, intervals=100)
     result = multiple_shooting(tether_problem(problem.model), options.shooting()).solve(data, start)
     structure = analyse(result)
+    if mm is not None and is_degenerate(tmax, mm) and rel.converged:
+        release = Swing(rel.swing_time_s, rel.cut, rel.solve, True, "relay law")
+        reason = (f"degenerate: Tmax = {tmax:.6g} N is at the min-max bound {mm.tmax_N:.6g} N, so the relay "
+                  "law is the only feasible control and therefore the optimum")
+        return OptimalDeployment(length_m=float(length_m), tmax_N=tmax, reel_in_limit=options.reel_in_limit,
+                                 guess=kind, shooting=result, structure=structure, release=release, relay=rel,
+                                 converged=True, reason=reason, min_max=mm, ocp_status="degenerate-unique",
+                                 certificate=inconclusive("degenerate: a unique feasible control needs no "
+                                                          "multiplier test"))
     release = swing_to_vertical(problem, result.x[-1], cold_guess(problem, length_m)[3] / problem.mean_motion)
     reason = diagnose(result, tmax, rel)
     converged = result.success and release.converged
@@ -343,6 +388,11 @@ def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
         reason = f"{reason}; but {release.reason}"
     elif converged and not release.cut.entry.reaches:
         reason = f"{reason}; {release.reason}"
-    return OptimalDeployment(length_m=float(length_m), tmax_N=tmax, reel_in_limit=options.reel_in_limit,
-                             guess=kind, shooting=result, structure=structure, release=release,
-                             relay=rel, converged=converged, reason=reason)
+    opt = OptimalDeployment(length_m=float(length_m), tmax_N=tmax, reel_in_limit=options.reel_in_limit,
+                            guess=kind, shooting=result, structure=structure, release=release,
+                            relay=rel, converged=converged, reason=reason, min_max=mm,
+                            ocp_status="optimal" if converged else "not_converged")
+    if not (options.prove and converged):
+        return opt
+    refined, certificate = prove(opt)
+    return replace(opt, refined=refined, certificate=certificate)
