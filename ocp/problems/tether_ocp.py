@@ -40,7 +40,7 @@ from ocp.certificate import Certificate, inconclusive
 from ocp.problem import Guess, OptimalControlProblem, ProblemData
 from ocp.problems.relay import LENGTH_SCALE, RelaySolution, cold_guess, solve_relay
 from ocp.problems.release import Swing, swing_to_vertical
-from ocp.problems.tether_proof import MinMax, is_degenerate, min_max_tension, prove
+from ocp.problems.tether_proof import MinMax, is_degenerate, prove, relay_bound
 from ocp.refine import Refined
 from ocp.shooting import ShootingOptions, ShootingResult, multiple_shooting
 from ocp.structure import Structure, analyse
@@ -367,15 +367,13 @@ def solve_optimal(problem, length_m: float, *, tmax_N: float | None = None,
         kind = guess
     else:
         start, kind = guess, "warm" if isinstance(guess, ShootingResult) else "given"
-    mm = None
-    if options.prove:
-        mm = min_max_tension(data, relay_guess(rel) if rel.converged else start, intervals=100)
+    mm = relay_bound(data, rel) if options.prove and rel.converged else None
     result = multiple_shooting(tether_problem(problem.model), options.shooting()).solve(data, start)
     structure = analyse(result)
     if mm is not None and is_degenerate(tmax, mm) and rel.converged:
         release = Swing(rel.swing_time_s, rel.cut, rel.solve, True, "relay law")
-        reason = (f"degenerate: Tmax = {tmax:.6g} N is at the min-max bound {mm.tmax_N:.6g} N, so the relay "
-                  "law is the only feasible control and therefore the optimum")
+        reason = (f"degenerate: Tmax = {tmax:.6g} N is at the relay family's min-max bound "
+                  f"{mm.tmax_N:.6g} N: the relay law is the only feasible control near it: locally optimal")
         return OptimalDeployment(length_m=float(length_m), tmax_N=tmax, reel_in_limit=options.reel_in_limit,
                                  guess=kind, shooting=result, structure=structure, release=release, relay=rel,
                                  converged=True, reason=reason, min_max=mm, ocp_status="degenerate-unique",

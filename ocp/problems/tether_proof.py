@@ -4,11 +4,16 @@
   bang arcs at T1 or Tmax, the final hold on V_r = 0 by the locked tension) and
   certifies the result with the minimum principle (:mod:`ocp.certificate`).
 * :func:`min_max_tension` solves the min-max problem: the smallest Tmax for which
-  r(t_K) = L, V_r(t_K) = V_theta(t_K) = 0 can be reached, first directly (multiple
+  r(t_K) = L, V_r(t_K) = V_theta(t_K) = 0 can be reached, directly (multiple
   shooting with Tmax a static parameter s and the path constraint T <= s, nothing
-  assumed of the answer's shape), then refined on the direct answer's arc sequence
-  (T1, then T = s).  At Tmax at or below that bound the feasible set has no
-  interior: the relay law is the only feasible control, hence the optimum.
+  assumed of the answer's shape).  Within one orbit it finds stop-and-go
+  deployments (V_r = 0 holds between pay-outs) whose peak, about 1.19 N at the
+  default case, lies *below* the relay law's T2 = 1.504 N: T2 is not the global bound.
+* :func:`relay_bound` is the bound of the relay law's own family (T1, then T = s,
+  refined): T2 to the integrator's accuracy.  At Tmax at or below it the relay law
+  is an isolated feasible control: no control near it reaches the terminal
+  conditions (the direct solver from the relay guess finds the problem infeasible),
+  so it is returned as the locally unique, hence locally optimal, control.
 """
 
 from __future__ import annotations
@@ -67,38 +72,65 @@ def min_max_problem(dynamics: ca.Function) -> OptimalControlProblem:
 
 @dataclass(frozen=True)
 class MinMax:
-    """The smallest reachable Tmax, N: ``direct_N`` (grid), ``tmax_N`` (refined; nan if not)."""
+    """A min-max bound on the peak tension, N: ``tmax_N`` (refined; nan if not), and
+    ``direct_N``, the grid value of the direct search (nan when it was not run)."""
 
-    direct_N: float
     tmax_N: float
-    direct: ShootingResult
+    direct_N: float
+    direct: ShootingResult | None
     refined: Refined | None
     converged: bool
     reason: str
 
 
+SEARCH_FACTOR = 5.0
+"""The direct min-max search bounds the peak tension by this many times the case's Tmax."""
+
+
+def _widened(data):
+    hi = SEARCH_FACTOR * float(data.control_upper[0])
+    return dataclasses.replace(data, control_upper=[hi], control_scale=[hi])
+
+
+def _refined_bound(data, phases, direct=None, direct_N=float("nan")) -> MinMax:
+    ref = refine(_widened(data), phases, steps=REFINE_STEPS)
+    value = ref.phases[-1].value if ref.success else float("nan")
+    return MinMax(value, direct_N, direct, ref, ref.success,
+                  "converged" if ref.success else f"min-max refinement did not converge ({ref.status})")
+
+
+def relay_bound(data, relay) -> MinMax:
+    """The min-max bound of the relay law's family (T1, then T = s; refined, no grid): the
+    smallest Tmax near the relay law for which the terminal conditions can be reached."""
+    return _refined_bound(data, relay_phases(relay))
+
+
 def min_max_tension(data, guess, intervals: int = 200) -> MinMax:
-    """The min-max problem for the free-OCP ``data`` (its Tmax is only the search's upper bound)."""
+    """The min-max problem solved directly over every control with the case's duration
+    bound (nothing assumed of its shape), refined when its answer is T1 then T = s."""
     pr = min_max_problem(data.problem.dynamics)
-    lo, hi = float(data.control_lower[0]), float(data.control_upper[0])
-    d = dataclasses.replace(data, problem=pr, params=np.append(data.params, hi), q=[0.0],
+    wide = _widened(data)
+    lo, hi = float(data.control_lower[0]), float(wide.control_upper[0])
+    d = dataclasses.replace(wide, problem=pr, params=np.append(data.params, hi), q=[0.0],
                             path_lower=[-np.inf], path_upper=[0.0], path_scale=[hi], static_lower=[lo],
                             static_upper=[hi], static_scale=[hi], objective_scale=hi)
     direct = multiple_shooting(pr, ShootingOptions(intervals=intervals)).solve(d, guess)
     s = float(direct.static[0])
     if not direct.success:
-        return MinMax(s, float("nan"), direct, None, False,
+        return MinMax(float("nan"), s, direct, None, False,
                       f"direct min-max did not converge ({direct.status})")
-    # its arcs: T1 up to the first interval well above T1, then T = s
-    k = int(np.argmax(direct.u[:, 0] > 0.5 * (lo + s)))
-    t_switch = direct.t[k]
-    phases = (Phase("lower", t_switch), Phase("constant", direct.tf - t_switch, value=s, free_value=True))
-    ref = refine(data, phases, steps=REFINE_STEPS)
-    value = ref.phases[1].value if ref.success else float("nan")
-    return MinMax(s, value, direct, ref, ref.success,
-                  "converged" if ref.success else f"min-max refinement did not converge ({ref.status})")
+    high = direct.u[:, 0] > 0.5 * (lo + s)
+    rises = int(np.sum(np.diff(high.astype(int)) == 1)) + int(high[0])
+    if rises != 1:
+        return MinMax(float("nan"), s, direct, None, True,
+                      f"the min-max control is not T1 then T = s but {rises} separate high-tension arcs "
+                      "(stop-and-go): the grid value is the bound")
+    k = int(np.argmax(high))
+    phases = (Phase("lower", direct.t[k]),
+              Phase("constant", direct.tf - direct.t[k], value=s, free_value=True))
+    return _refined_bound(data, phases, direct, s)
 
 
 def is_degenerate(tmax_N: float, min_max: MinMax) -> bool:
-    """Tmax at or below the min-max bound (relative tolerance :data:`DEGENERATE_RTOL`)."""
+    """Tmax at or below the bound (relative tolerance :data:`DEGENERATE_RTOL`)."""
     return bool(min_max.converged and tmax_N <= min_max.tmax_N * (1 + DEGENERATE_RTOL))
