@@ -1,0 +1,146 @@
+"""Switch-time refinement and the minimum-principle certificate: textbook problems and the tether.
+
+Textbook: the minimum-time double integrator (switch at t = 1, t_f = 2) and the same with the
+state bound v >= -1/2 (coast on the bound from t = 0.5 to 2, t_f = 2.5), both with closed forms.
+Tether: the default case (400 km, L = 31200 m, Tmax = 2.5 N) and candidates that are not optimal.
+"""
+
+import dataclasses
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from models.deorbit import DeorbitProblem
+from models.scenario import Scenario
+from ocp.certificate import certify
+from ocp.problem import Guess, ProblemData
+from ocp.problems.relay import solve_relay
+from ocp.problems.tether_ocp import TetherOCPOptions, relay_guess, solve_optimal, tether_data
+from ocp.problems.tether_proof import min_max_tension, relay_phases
+from ocp.refine import Phase, phases_from_structure, refine
+from ocp.shooting import ShootingOptions, multiple_shooting
+from ocp.structure import analyse
+from tests.test_shooting import DI_GUESS, di_data, double_integrator, singular_problem
+from tests.test_structure import fuller_solution
+
+L = 31200.0
+
+
+def _di(bounded: bool):
+    data = dataclasses.replace(di_data(), state_lower=[-np.inf, -0.5]) if bounded else di_data()
+    sol = multiple_shooting(double_integrator(), ShootingOptions(intervals=41)).solve(data, DI_GUESS)
+    phases, why = phases_from_structure(analyse(sol), sol)
+    assert phases is not None, why
+    return data, phases
+
+
+@pytest.mark.parametrize("bounded, switches, tf", [(False, [1.0], 2.0), (True, [0.5, 2.0], 2.5)])
+def test_refined_switches_of_the_double_integrator_are_exact_and_certified(bounded, switches, tf):
+    """N = 41 puts the switches inside intervals; the refinement recovers them to Ipopt's
+    tolerance (RK4 is exact on this polynomial system)."""
+    data, phases = _di(bounded)
+    ref = refine(data, phases, steps=200)
+    assert ref.success, ref.status
+    np.testing.assert_allclose(ref.switch_times, switches, atol=1e-9)
+    assert ref.tf == pytest.approx(tf, abs=1e-9)
+    cert = certify(ref)
+    assert cert.verdict == "certified", cert.where
+    assert cert.margin > 0
+    if bounded:  # the coast is a boundary arc with its multiplier checked
+        assert any(c[0].startswith("state-constraint") and c[3] > 0 for c in cert.checks)
+
+
+def test_a_wrong_double_integrator_sequence_is_violated():
+    """upper then lower is feasible only the wrong way round: its refinement cannot meet x(t_f) = 0
+    from x(0) = 1 with positive durations, so the verdict is never certified."""
+    data, _ = _di(False)
+    ref = refine(data, (Phase("upper", 1.0), Phase("lower", 1.0)), steps=200)
+    assert certify(ref).verdict != "certified"
+
+
+def test_chattering_and_singular_arcs_are_inconclusive_not_exceptions():
+    fuller = fuller_solution()
+    phases, why = phases_from_structure(analyse(fuller), fuller)
+    assert phases is None and "chattering" in why
+    cert = certify(None, why)
+    assert cert.verdict == "inconclusive" and "chattering" in cert.reason
+    data = ProblemData(singular_problem(), [], [1.0, 0.0], -1.0, 1.0, 2.0, 2.0)
+    sol = multiple_shooting(singular_problem(), ShootingOptions(intervals=40, substeps=4)).solve(
+        data, Guess([0.0, 2.0], [[1.0, 0.0], [0.0, 0.5]], [[0.0]]))
+    phases, why = phases_from_structure(analyse(sol), sol)
+    assert phases is None and "singular" in why
+
+
+@lru_cache(maxsize=None)
+def tether():
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    rel = solve_relay(problem, L)
+    opt = solve_optimal(problem, L, relay_solution=rel, options=TetherOCPOptions(intervals=200))
+    return problem, rel, opt
+
+
+def test_tether_refinement_converges_with_rk4s_order():
+    """Differences of theta_K between step counts 500, 1000, 2000 shrink by 2^4 (order 4, not the
+    grid's order 1); switch times agree to 1e-6 relative; the grid's error at N = 200 is 6-7e-4 deg
+    (what an independent Radau collocation measured)."""
+    _, _, opt = tether()
+    assert opt.certificate.verdict == "certified", opt.certificate.where
+    phases = opt.refined.phases
+    runs = [refine(opt.shooting.data, phases, steps=n) for n in (500, 1000, 2000)]
+    assert all(r.success for r in runs)
+    theta = np.degrees([r.objective for r in runs])
+    ratio = abs(theta[0] - theta[1]) / abs(theta[1] - theta[2])
+    assert 10 < ratio < 25, ratio
+    np.testing.assert_allclose(runs[1].switch_times, runs[2].switch_times, rtol=1e-6)
+    grid_error = abs(np.degrees(opt.theta_K) - theta[2])
+    assert 5e-4 < grid_error < 8e-4
+    pulse = runs[2].phases[1]
+    assert pulse.kind == "upper" and 9 < pulse.duration < 14 and 261 < runs[2].switch_times[0] < 392
+
+
+def test_tether_candidates_that_are_not_optimal_are_violated_at_the_right_place():
+    _, rel, opt = tether()
+    d, ph = opt.shooting.data, opt.refined.phases
+    # 1. the pulse removed: the sign fails on the first T1 arc, in a window containing the pulse
+    no_pulse = (Phase("lower", ph[0].duration + ph[1].duration + ph[2].duration),) + ph[3:]
+    cert = certify(refine(d, no_pulse, steps=1000))
+    name, phase, _, value, start, end = min(cert.checks, key=lambda c: c[3])
+    assert cert.verdict == "violated" and (name, phase) == ("sign on lower arc", 0) and value < -1e-3
+    pulse_start = opt.refined.switch_times[0]
+    assert start < pulse_start < end
+    # 2. a spurious Tmax pulse at 250-290 s (held there): its own arc has the wrong sign
+    spurious = (Phase("lower", 250.0, fixed=True), Phase("upper", 40.0, fixed=True),
+                Phase("lower", ph[2].duration)) + ph[3:]
+    cert = certify(refine(d, spurious, steps=1000))
+    assert cert.verdict == "violated"
+    arc = [c for c in cert.checks if c[:2] == ("sign on upper arc", 1)][0]
+    assert arc[3] < -0.1 and 250 <= arc[2] <= 290
+    # 3. the relay law at Tmax = 2.5 N > T2: its T2 arc is not singular (sigma != 0 on it)
+    ref = refine(d, relay_phases(rel), steps=1000)
+    assert ref.success and ref.phases[1].value == pytest.approx(rel.T2_N, rel=1e-6)
+    cert = certify(ref)
+    singular = [c for c in cert.checks if c[0] == "sigma = 0 on singular arc"][0]
+    assert cert.verdict == "violated" and singular[3] < -0.1
+    # the true optimum's sign margin is positive everywhere, the pulse arc included
+    assert opt.certificate.margin > 0
+
+
+def test_degenerate_bound_and_the_case_at_T2():
+    problem, rel, opt = tether()
+    assert opt.min_max.tmax_N == pytest.approx(rel.T2_N, rel=1e-6)
+    at_t2 = solve_optimal(problem, L, tmax_N=rel.T2_N, relay_solution=rel,
+                          options=TetherOCPOptions(intervals=100))
+    assert at_t2.converged and at_t2.ocp_status == "degenerate-unique"
+    assert at_t2.theta_K_optimal == rel.theta_K
+    s = at_t2.summary()
+    assert s["status"] == "converged" and s["certificate"] == "inconclusive"
+
+
+def test_direct_min_max_finds_stop_and_go_below_T2():
+    """Within one orbit the smallest peak tension is not T2: holding V_r = 0 between pay-outs
+    reaches the terminal conditions with a peak about 1.19 N (a finding, see tether_proof)."""
+    problem, rel, _ = tether()
+    mm = min_max_tension(tether_data(problem, L, 2.5), relay_guess(rel), intervals=100)
+    assert mm.direct.success and mm.direct_N < 0.9 * rel.T2_N
+    assert "stop-and-go" in mm.reason
