@@ -97,12 +97,16 @@ def test_pontryagin_check_of_the_optimum():
     assert [a.kind for a in opt.core_arcs][:4] == ["lower", "upper", "lower", "upper"]
 
 
-def test_at_tmax_equal_T2_the_answer_is_the_relay_law_and_is_flagged():
+def test_at_tmax_equal_T2_the_answer_is_the_relay_law_degenerate_unique():
+    """At Tmax = T2 the direct solver finds no interior (Ipopt: infeasible); the relay family's
+    min-max bound equals T2, so the relay law is returned as the locally unique control."""
     _, rel = setting()
     opt = optimum(rel.T2_N)
-    assert not opt.converged and not opt.shooting.success
-    assert "T2" in opt.reason
+    assert not opt.shooting.success
+    assert opt.converged and opt.ocp_status == "degenerate-unique" and "min-max bound" in opt.reason
+    assert opt.theta_K_optimal == rel.theta_K
     assert opt.is_relay_structure and opt.structure.sign_agrees
+    # the grid's answer is the relay law to grid accuracy
     assert np.degrees(opt.theta_K) == pytest.approx(np.degrees(rel.theta_K), abs=1e-3)
     assert opt.switch_lengths_m()[0] == pytest.approx(rel.r_n_m,
                                                       abs=20.0)  # h V_r / 2 ~ 300 m, impulse reading
@@ -139,9 +143,12 @@ def test_case_command_json_and_exit_codes(capsys):
     assert main(["case", "optimal", "--tmax-N", "2.5", "--intervals", "50"]) == 0
     record = json.loads(capsys.readouterr().out)
     for key in ("theta_K_deg_relay", "theta_K_deg_optimal", "entry_angle_deg_relay",
-                "entry_angle_deg_optimal",
+                "entry_angle_deg_optimal", "theta_K_deg_grid", "switch_times_s", "certificate",
+                "certificate_margin", "ocp_status", "min_max_tmax_N",
                 "switch_count", "arcs", "ipopt_status", "iterations", "status"):
         assert key in record
+    assert record["ocp_status"] == "optimal" and record["certificate"] == "certified"
+    assert len(record["switch_times_s"]) == len(record["switch_times_s_grid"]) == 4
     assert main(["case", "optimal", "--tmax-N", "0.01"]) == 2  # below T1: bad input
     capsys.readouterr()
     assert main(["case", "optimal", "--tmax-N", "1.0", "--intervals", "50"]) == 1  # infeasible

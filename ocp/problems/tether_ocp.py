@@ -303,7 +303,7 @@ class OptimalDeployment:
                 "entry_speed_km_s_relay": r.entry.speed / 1e3 if r.entry.reaches else float("nan"),
                 "deployment_time_s_relay": r.deployment_time_s, "T2_N_relay": r.T2_N,
                 "r_n_m_relay": r.r_n_m, "relay_status": "converged" if r.converged else "not_converged",
-                "gain_deg": float(np.degrees(r.theta_K - self.theta_K)),
+                "gain_deg": float(np.degrees(r.theta_K - self.theta_K_optimal)),
             })
         return out
 

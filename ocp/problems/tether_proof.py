@@ -132,5 +132,6 @@ def min_max_tension(data, guess, intervals: int = 200) -> MinMax:
 
 
 def is_degenerate(tmax_N: float, min_max: MinMax) -> bool:
-    """Tmax at or below the bound (relative tolerance :data:`DEGENERATE_RTOL`)."""
-    return bool(min_max.converged and tmax_N <= min_max.tmax_N * (1 + DEGENERATE_RTOL))
+    """Tmax at the bound (relative tolerance :data:`DEGENERATE_RTOL`); below it no control near
+    the relay law is feasible."""
+    return bool(min_max.converged and abs(tmax_N - min_max.tmax_N) <= DEGENERATE_RTOL * min_max.tmax_N)
