@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.integrators import rk4
-from ocp.refine import Refined, boundary_control, control_value, phase_dynamics
+from ocp.refine import Refined, control_value, phase_dynamics
 
 VERDICTS = ("certified", "violated", "inconclusive")
 
@@ -134,14 +134,10 @@ def certify(ref: Refined | None, reason: str = "", tol: float = 1e-6) -> Certifi
     columns0[fixed, np.arange(1, 1 + fixed.size)] = 1.0
     basis = _costate_basis(ref, columns0, entries)
     # samples: every node of every phase with its control, f and df/du
-    rows = []
+    rows, u_all = [], ref.controls()
     for k, ph in enumerate(ref.phases):
         a, b = ref.offsets[k], ref.offsets[k + 1]
-        x = ref.x[a:b + 1]
-        if ph.kind == "boundary":
-            u = np.asarray(boundary_control(f, ph.state).map(b - a + 1)(x.T, d.params)).ravel()
-        else:
-            u = np.full(b - a + 1, control_value(ph, d))
+        x, u = ref.x[a:b + 1], u_all[a + k:b + k + 1]
         fx, fu = (np.asarray(v).T for v in _parts(f).map(b - a + 1)(x.T, u, d.params))
         rows.append((k, ref.t[a:b + 1], x, u, fx, fu, basis[k]))
     lam_all = np.concatenate([r[6] for r in rows])

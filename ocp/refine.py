@@ -98,6 +98,23 @@ class Refined:
     def tf(self) -> float:
         return float(sum(p.duration for p in self.phases))
 
+    def controls(self) -> np.ndarray:
+        """The control at every node (phase k's own value on its nodes, junctions twice)."""
+        d, f = self.data, self.data.problem.dynamics
+        out = []
+        for k, ph in enumerate(self.phases):
+            x = self.x[self.offsets[k]:self.offsets[k + 1] + 1]
+            if ph.kind == "boundary":
+                out.append(np.asarray(boundary_control(f, ph.state).map(len(x))(x.T, d.params)).ravel())
+            else:
+                out.append(np.full(len(x), control_value(ph, d)))
+        return np.concatenate(out)
+
+    def node_times(self) -> np.ndarray:
+        """Times matching :meth:`controls` (junction times twice)."""
+        a, b = self.offsets[:-1], self.offsets[1:]
+        return np.concatenate([self.t[i:j + 1] for i, j in zip(a, b)])
+
 
 def phases_from_structure(structure, result) -> tuple[tuple | None, str]:
     """(phases, "") from the :class:`~ocp.structure.Structure` of a shooting result, or (None, why not)."""

@@ -19,6 +19,7 @@ from models.scenario import Scenario
 from models.tether import THETA, R
 from ocp.problems.relay import solve_relay
 from ocp.problems.tether_ocp import GUESSES, TetherOCPOptions, solve_optimal, tether_problem
+from ocp.refine import refine
 from ocp.shooting import multiple_shooting
 from studies.plotting import figure, mark_failed
 from studies.registry import StudyContext, StudyOutput, case_command, converged, study
@@ -27,6 +28,10 @@ ALTITUDE_KM = 400.0
 LENGTH_M = 31200.0
 TMAX_OVER_T2 = (1.0, 1.01, 1.1, 1.33, 2.5 / 1.5037)
 MESH = (50, 100, 200, 400)
+REFINE_STEPS = (250, 500, 1000, 2000, 8000)
+"""RK4 step counts of the refined solution's convergence (the last is the reference)."""
+_CURVES = ("curves", "proof_curves")
+"""Record keys that feed the figures only (not written to case files)."""
 
 
 @lru_cache(maxsize=8)
@@ -62,6 +67,19 @@ def optimal_record(scenario: dict, case: dict) -> dict:
     record["curves"] = {"t": sh.t.tolist(), "T": sh.u[:, 0].tolist(), "r": sh.x[:, R].tolist(),
                         "theta": sh.x[:, THETA].tolist(),
                         "sigma": (st.switching_function / st.sigma_scale).tolist()}
+    record["entry_gain_deg"] = record.get("entry_angle_deg_optimal", np.nan) - record.get(
+        "entry_angle_deg_relay", np.nan)
+    ref, cert = opt.refined, opt.certificate
+    if ref is not None and ref.success and cert is not None and cert.t.size:
+        lam = cert.costates / np.maximum(np.max(np.abs(cert.costates), axis=0), 1e-300)
+        record["proof_curves"] = {
+            "t": (opt.initial_hold_s + cert.t).tolist(), "T": ref.controls().tolist(),
+            "sigma_local": (cert.sigma * (tmax - problem.scenario.T1_N) / cert.hamiltonian_scale).tolist(),
+            "H_local": (cert.hamiltonian / cert.hamiltonian_scale).tolist(), "costates": lam.T.tolist()}
+        steps = case.get("refine_steps", ())
+        runs = [refine(sh.data, ref.phases, steps=n) for n in steps]
+        record["refine_convergence"] = {"steps": list(steps), "theta_K_deg": [
+            float(np.degrees(r.objective)) if r.success else float("nan") for r in runs]}
     return record
 
 
@@ -74,7 +92,8 @@ def _relay_curves(scenario: dict, altitude_km: float, length_m: float) -> dict:
 
 
 _COLUMNS = ["tmax_N", "tmax_over_T2", "guess", "theta_K_deg_relay", "theta_K_deg_optimal", "gain_deg",
-            "entry_angle_deg_relay", "entry_angle_deg_optimal", "entry_speed_km_s_relay",
+            "theta_K_deg_grid", "ocp_status", "certificate", "certificate_margin", "switch_times_s",
+            "entry_angle_deg_relay", "entry_angle_deg_optimal", "entry_gain_deg", "entry_speed_km_s_relay",
             "entry_speed_km_s_optimal", "deployment_time_s_relay", "deployment_time_s_optimal",
             "T2_N_relay", "max_tension_N_optimal", "switch_count", "sequence", "initial_hold_s",
             "switch_lengths_m",
@@ -108,8 +127,13 @@ def _plain_verdict(records: list[dict]) -> str:
             continue
         tag = (f"Tmax = {r['tmax_N']:.4f} N ({r['tmax_over_T2']:.3f} T2): theta_K "
                f"{r['theta_K_deg_optimal']:.3f} deg "
-               f"vs relay {r['theta_K_deg_relay']:.3f} deg (gain {r['gain_deg']:.3f} deg), "
-               f"structure {r['sequence']} ({r['switch_count']} switches)")
+               f"vs relay {r['theta_K_deg_relay']:.3f} deg (gain {r['gain_deg']:.3f} deg, "
+               f"entry angle {r['entry_gain_deg']:+.4f} deg), "
+               f"structure {r['sequence']} ({r['switch_count']} switches), {r['ocp_status']}, "
+               f"certificate {r['certificate']}"
+               + (f" (margin {r['certificate_margin']:.2e}, refined switches "
+                  f"{_fmt_list(r['switch_times_s'], 3)} s)" if r["certificate"] == "certified"
+                  else f" ({r['certificate_reason']})"))
         if not converged(r):
             tag += f"; NOT converged: {r['reason']}"
         tag += "; bang-bang with one switch" if r["relay_structure"] else "; not bang-bang with one switch"
@@ -131,8 +155,9 @@ def _reading(records: list[dict], theta_tol_deg: float = 1e-2) -> str:
     for r in at_t2:
         same = abs(r["theta_K_deg_optimal"] - r["theta_K_deg_relay"]) <= theta_tol_deg
         out.append(
-            f"At Tmax = T2 Ipopt {'converged' if converged(r) else 'did not converge'} "
-            f"({r['ipopt_status']}, constraint violation {r['constraint_violation']:.1e}); the point it "
+            f"At Tmax = T2 Ipopt {'converged' if r['ipopt_status'] == 'Solve_Succeeded' else 'failed'} "
+            f"({r['ipopt_status']}, constraint violation {r['constraint_violation']:.1e}; OCP status "
+            f"{r['ocp_status']}: {r['reason']}); the grid point it "
             f"returns is {'' if r['relay_structure'] else 'not '}bang-bang with one switch, its switching "
             f"function {'has' if r['sign_agrees'] else 'does not have'} the sign the minimum principle asks, "
             f"and theta_K is {'' if same else 'not '}the relay law's to {theta_tol_deg:g} deg "
@@ -220,10 +245,54 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
                "orbit the start is an equilibrium under the holding tension and the problem is "
                "time-invariant, so a hold there changes nothing and the optimum is not unique in it. "
                "naive_minus_relay_guess_deg compares the two starts.")
+    proven = [r for r in main if "proof_curves" in r]
+    figures = {"relay_vs_optimal_curves": fig, "gain_vs_tmax": gain_fig}
+    if proven:
+        figures.update(_proof_figures(proven, main))
     return StudyOutput(tables={"relay_vs_optimal": table, "guess_agreement": guesses, "arcs": arcs},
-                       figures={"relay_vs_optimal_curves": fig, "gain_vs_tmax": gain_fig},
-                       cases=[{k: v for k, v in r.items() if k != "curves"} for r in records],
+                       figures=figures,
+                       cases=[{k: v for k, v in r.items() if k not in _CURVES} for r in records],
                        summary=summary)
+
+
+def _proof_figures(proven: list[dict], main: list[dict]) -> dict:
+    """A zoom on the short Tmax pulse (grid and refined tensions, the local switching function) and
+    the costates and H(t) of the refined solutions."""
+    zoom, axes = figure(2, 1, width=7.0, height=2.4)
+    switches = proven[-1]["switch_times_s"]
+    lo, hi = switches[0] - 80, switches[1] + 80
+    for r in proven:
+        p, label = r["proof_curves"], f"Tmax = {r['tmax_N']:.3f} N"
+        t = np.asarray(p["t"])
+        keep = (t >= lo) & (t <= hi)
+        line = axes[0].plot(t[keep], np.asarray(p["T"])[keep], "-", lw=2, label=f"refined, {label}")[0]
+        c = r["curves"]
+        axes[0].step(c["t"][:-1], c["T"], ":", where="post", color=line.get_color(),
+                     label=f"grid N = {r['intervals']}, {label}")
+        axes[1].plot(t[keep], np.asarray(p["sigma_local"])[keep], color=line.get_color(), label=label)
+    axes[1].axhline(0, color="grey", lw=0.8)
+    axes[1].set_yscale("symlog", linthresh=1e-6)  # the pulse's window is ~1e-5 deep
+    for ax in axes:
+        ax.set_xlim(lo, hi)
+    axes[0].set_ylabel("T, N")
+    axes[1].set_ylabel("sigma (Tmax - T1) / |H|local")
+    axes[1].set_xlabel("t, s")
+    axes[0].legend(fontsize=6, loc="center right")
+    axes[1].set_title("T = T1 where > 0, Tmax where < 0 (refined costates)", fontsize=8)
+    co, axes = figure(2, 1, width=7.0, height=2.6)
+    r = proven[-1]
+    p = r["proof_curves"]
+    for name, lam in zip(("theta", "V_theta", "r", "V_r"), p["costates"]):
+        axes[0].plot(p["t"], lam, label=f"lambda_{name} / max")
+    axes[1].semilogy(p["t"], np.maximum(np.abs(p["H_local"]), 1e-18), "k-")
+    axes[0].set_ylabel("costate / max|costate|")
+    axes[0].set_ylim(-1.15, 1.6)  # room for the legend above the curves
+    axes[0].legend(fontsize=7, ncol=4, loc="upper center")
+    axes[0].set_title(f"refined optimum, Tmax = {r['tmax_N']:.3f} N, certificate {r['certificate']}",
+                      fontsize=8)
+    axes[1].set_ylabel("|H| / sum |lambda_i f_i|")
+    axes[1].set_xlabel("t, s")
+    return {"pulse_zoom": zoom, "costates_hamiltonian": co}
 
 
 @study("mesh_convergence", "Objective, switch times and solve time of the free optimum vs the grid",
@@ -232,12 +301,13 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     meshes = (50, 100) if ctx.quick else MESH
     tmax = ctx.scenario.Tmax_N
     cases = [{"altitude_km": ALTITUDE_KM, "length_m": LENGTH_M, "tmax_N": tmax, "intervals": n,
-              "guess": "relay"}
+              "guess": "relay", "refine_steps": REFINE_STEPS if n == max(meshes) else ()}
              for n in meshes]
     records = ctx.map(optimal_record, cases, desc="mesh convergence")
     for r, c in zip(records, cases):
         r["intervals"] = c["intervals"]
-    table = _table(records, ["intervals", "theta_K_deg_optimal", "gain_deg", "switch_count", "sequence",
+    table = _table(records, ["intervals", "theta_K_deg_grid", "theta_K_deg_optimal", "certificate",
+                             "gain_deg", "switch_count", "sequence",
                              "initial_hold_s", "switch_times_s", "switch_lengths_m", "sign_agrees",
                              "hamiltonian_spread",
                              "ipopt_status", "iterations", "wall_time_s", "build_time_s", "status"])
@@ -254,7 +324,8 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     axes[1].set_xlabel("t, s")
     axes[0].legend(fontsize=7)
     ok = [r for r in records if converged(r)]
-    theta = [r["theta_K_deg_optimal"] for r in ok]
+    error_fig, orders = _error_figure(ok)
+    theta = [r["theta_K_deg_grid"] for r in ok]
     spread = max(theta) - min(theta) if ok else np.nan
     same = len({r["sequence"] for r in ok}) == 1
     summary = (f"Tmax = {tmax} N, N = {', '.join(str(n) for n in meshes)}: theta_K varies by "
@@ -263,10 +334,37 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
                f"{'the same on every grid' if same else 'not the same on every grid'} "
                f"({'; '.join(sorted({r['sequence'] for r in ok}))}). Switch times are read as "
                "impulse-conserving switches (ocp.structure). Solve times are cold, from the relay guess, "
-               "with the NLP already built (build_time_s).")
-    return StudyOutput(tables={"mesh_convergence": table}, figures={"mesh_convergence": fig},
-                       cases=[{k: v for k,
-                               v in r.items() if k != "curves"} for r in records], summary=summary)
+               "with the NLP already built (build_time_s). " + orders)
+    figures = {"mesh_convergence": fig}
+    if error_fig is not None:
+        figures["theta_K_error"] = error_fig
+    return StudyOutput(tables={"mesh_convergence": table}, figures=figures,
+                       cases=[{k: v for k, v in r.items() if k not in _CURVES} for r in records],
+                       summary=summary)
+
+
+def _error_figure(ok: list[dict]):
+    """log-log |theta_K - theta_K(refined, finest)| against N (grid) and RK4 steps (refined),
+    with the measured orders; (None, why) without a refined reference."""
+    conv = [r["refine_convergence"] for r in ok if r.get("refine_convergence", {}).get("steps")]
+    if not conv:
+        return None, "No refined reference (no converged case was refined)."
+    steps, theta = np.asarray(conv[-1]["steps"]), np.asarray(conv[-1]["theta_K_deg"])
+    ref = theta[-1]
+    n = np.array([r["intervals"] for r in ok])
+    grid_err = np.abs(np.array([r["theta_K_deg_grid"] for r in ok]) - ref)
+    ref_err = np.abs(theta[:-1] - ref)
+    order = lambda x, e: -np.polyfit(np.log(x), np.log(e), 1)[0] if len(x) > 1 else np.nan  # noqa: E731
+    p_grid, p_ref = order(n, grid_err), order(steps[:-1], ref_err)
+    fig, ax = figure(1, 1)
+    ax.loglog(n, grid_err, "o-", label=f"direct grid, N intervals (order {p_grid:.2f})")
+    ax.loglog(steps[:-1], ref_err, "s-", label=f"refined, RK4 steps (order {p_ref:.2f})")
+    ax.set_xlabel("N (grid intervals) or RK4 steps (refined)")
+    ax.set_ylabel(f"|theta_K - theta_K(refined, {steps[-1]} steps)|, deg")
+    ax.legend(fontsize=7)
+    return fig, (f"Against the refined theta_K ({ref:.9f} deg, {steps[-1]} RK4 steps) the grid's error "
+                 f"falls with order {p_grid:.2f} in N, the refined one with order {p_ref:.2f} in the step "
+                 "count (RK4: 4).")
 
 
 def _optimal_arguments(parser) -> None:
@@ -287,5 +385,6 @@ def case_optimal(args, scenario: Scenario) -> dict:
     record = optimal_record(scenario.to_dict(), {
         "altitude_km": args.altitude_km, "length_m": args.length_m, "tmax_N": tmax,
         "intervals": args.intervals, "guess": args.guess, "reel_in_limit": not args.no_reel_in_limit})
-    record.pop("curves", None)
+    for key in _CURVES:
+        record.pop(key, None)
     return record
