@@ -230,7 +230,8 @@ def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) 
     counts = step_counts(phases, steps)
     solver, trajectory = _nlp(problem, tuple(p.signature for p in phases), counts, equal, tol)
     n_ph = len(phases)
-    dscale = np.full(n_ph, max(sum(p.duration for p in phases), 1e-12) / n_ph)
+    total = max(sum(p.duration for p in phases), 1e-12)
+    dscale = np.maximum([p.duration for p in phases], 1e-3 * total)  # each duration near 1
     uscale = float(np.max(np.abs([data.control_lower[0], data.control_upper[0]])))
     c = np.concatenate([data.initial_state, data.params, data.q, [control_value(p, data) for p in phases],
                         [p.duration for p in phases], [p.value if p.kind == "boundary" else 0.0
@@ -242,10 +243,10 @@ def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) 
     ubz = np.concatenate([np.full(n_ph, np.inf), np.full(len(free_values), data.control_upper[0] / uscale)])
     n_entry = solver.size1_out("g") - len(equal) - 1
     xs_eq = data.state_scale[list(equal)]
-    lbg = np.concatenate([data.final_lower[list(equal)] / xs_eq, np.zeros(n_entry), [data.tf_lower / n_ph
-                                                                                    / dscale[0]]])
-    ubg = np.concatenate([data.final_upper[list(equal)] / xs_eq, np.zeros(n_entry), [data.tf_upper / n_ph
-                                                                                    / dscale[0]]])
+    lbg = np.concatenate([data.final_lower[list(equal)] / xs_eq, np.zeros(n_entry),
+                          [data.tf_lower / np.sum(dscale)]])
+    ubg = np.concatenate([data.final_upper[list(equal)] / xs_eq, np.zeros(n_entry),
+                          [data.tf_upper / np.sum(dscale)]])
     start = time.perf_counter()
     sol = solver(x0=z0, p=c, lbx=lbz, ubx=ubz, lbg=lbg, ubg=ubg)
     wall = time.perf_counter() - start

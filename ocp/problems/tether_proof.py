@@ -30,8 +30,9 @@ from ocp.problem import OptimalControlProblem
 from ocp.refine import Phase, Refined, phases_from_structure, refine
 from ocp.shooting import ShootingOptions, ShootingResult, multiple_shooting
 
-REFINE_STEPS = 2000
-"""RK4 steps over the whole deployment in the refinement (h ~ 1.2 s, w h ~ 1e-3: theta_K to 1e-10 deg)."""
+REFINE_STEPS = 500
+"""RK4 steps over the whole deployment in the refinement (h ~ 4.7 s: theta_K to ~1e-8 deg, switch
+times to ~1e-8 relative, measured against 4000 steps)."""
 DEGENERATE_RTOL = 1e-6
 """Tmax within this relative distance of the min-max bound counts as at the bound."""
 
