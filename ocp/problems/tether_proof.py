@@ -1,0 +1,138 @@
+"""Proof of the tether optimum's structure: exact switch times, a certificate, the min-max bound.
+
+* :func:`prove` refines the switch times of a direct optimum (:mod:`ocp.refine`:
+  bang arcs at T1 or Tmax, the final hold on V_r = 0 by the locked tension) and
+  certifies the result with the minimum principle (:mod:`ocp.certificate`).
+* :func:`min_max_tension` solves the min-max problem: the smallest Tmax for which
+  r(t_K) = L, V_r(t_K) = V_theta(t_K) = 0 can be reached, directly (multiple
+  shooting with Tmax a static parameter s and the path constraint T <= s, nothing
+  assumed of the answer's shape).  Within one orbit it finds stop-and-go
+  deployments (V_r = 0 holds between pay-outs) whose peak, about 1.19 N at the
+  default case, lies *below* the relay law's T2 = 1.504 N: T2 is not the global bound.
+* :func:`relay_bound` is the bound of the relay law's own family (T1, then T = s,
+  refined): T2 to the integrator's accuracy.  At Tmax at or below it the relay law
+  is an isolated feasible control: no control near it reaches the terminal
+  conditions (the direct solver from the relay guess finds the problem infeasible),
+  so it is returned as the locally unique, hence locally optimal, control.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ocp.certificate import Certificate, certify, inconclusive
+from ocp.problem import OptimalControlProblem
+from ocp.refine import Phase, Refined, phases_from_structure, refine
+from ocp.shooting import ShootingOptions, ShootingResult, multiple_shooting
+
+REFINE_STEPS = 500
+"""RK4 steps over the whole deployment in the refinement (h ~ 4.7 s: theta_K to ~1e-8 deg, switch
+times to ~1e-8 relative, measured against 4000 steps)."""
+DEGENERATE_RTOL = 1e-6
+"""Tmax within this relative distance of the min-max bound counts as at the bound."""
+
+
+def relay_phases(relay, free_value: bool = True) -> tuple:
+    """The relay law as a candidate: T1, then the constant T2 (an unknown with ``free_value``)."""
+    return (Phase("lower", relay.phase1_time_s),
+            Phase("constant", relay.phase2_time_s, value=relay.T2_N, free_value=free_value))
+
+
+def prove(opt, steps: int = REFINE_STEPS) -> tuple[Refined | None, Certificate]:
+    """(refined solution, certificate) of an :class:`~ocp.problems.tether_ocp.OptimalDeployment`.
+
+    The initial hold (an equilibrium: any hold is optimal) is left out; refined times
+    then start at its end.  Never raises: a structure that cannot be posed gives
+    ``(None, inconclusive)``.
+    """
+    if not opt.shooting.success:
+        return None, inconclusive(f"the direct solve did not converge ({opt.shooting.status})")
+    core = dataclasses.replace(opt.structure, arcs=opt.core_arcs)
+    phases, why = phases_from_structure(core, opt.shooting)
+    if phases is None:
+        return None, inconclusive(why)
+    ref = refine(opt.shooting.data, phases, steps=steps)
+    return ref, certify(ref)
+
+
+@lru_cache(maxsize=None)
+def min_max_problem(dynamics: ca.Function) -> OptimalControlProblem:
+    """min s subject to T <= s: the deployment with p extended by s (static), objective s."""
+    nx, n_p = dynamics.size1_in(0), dynamics.size1_in(2)
+    x, u, p = ca.SX.sym("x", nx), ca.SX.sym("u"), ca.SX.sym("p", n_p + 1)
+    f = ca.Function("deployment_min_max", [x, u, p], [dynamics(x, u, p[:n_p])])
+    xf, tf, q = ca.SX.sym("xf", nx), ca.SX.sym("tf"), ca.SX.sym("q", 1)
+    return OptimalControlProblem(f, ca.Function("peak_tension", [xf, tf, q], [q[0]]),
+                                 path=ca.Function("below_peak", [x, u, p], [u - p[n_p]]), n_static=1)
+
+
+@dataclass(frozen=True)
+class MinMax:
+    """A min-max bound on the peak tension, N: ``tmax_N`` (refined; nan if not), and
+    ``direct_N``, the grid value of the direct search (nan when it was not run)."""
+
+    tmax_N: float
+    direct_N: float
+    direct: ShootingResult | None
+    refined: Refined | None
+    converged: bool
+    reason: str
+
+
+SEARCH_FACTOR = 5.0
+"""The direct min-max search bounds the peak tension by this many times the case's Tmax."""
+
+
+def _widened(data):
+    hi = SEARCH_FACTOR * float(data.control_upper[0])
+    return dataclasses.replace(data, control_upper=[hi], control_scale=[hi])
+
+
+def _refined_bound(data, phases, direct=None, direct_N=float("nan")) -> MinMax:
+    ref = refine(_widened(data), phases, steps=REFINE_STEPS)
+    value = ref.phases[-1].value if ref.success else float("nan")
+    return MinMax(value, direct_N, direct, ref, ref.success,
+                  "converged" if ref.success else f"min-max refinement did not converge ({ref.status})")
+
+
+def relay_bound(data, relay) -> MinMax:
+    """The min-max bound of the relay law's family (T1, then T = s; refined, no grid): the
+    smallest Tmax near the relay law for which the terminal conditions can be reached."""
+    return _refined_bound(data, relay_phases(relay))
+
+
+def min_max_tension(data, guess, intervals: int = 200) -> MinMax:
+    """The min-max problem solved directly over every control with the case's duration
+    bound (nothing assumed of its shape), refined when its answer is T1 then T = s."""
+    pr = min_max_problem(data.problem.dynamics)
+    wide = _widened(data)
+    lo, hi = float(data.control_lower[0]), float(wide.control_upper[0])
+    d = dataclasses.replace(wide, problem=pr, params=np.append(data.params, hi), q=[0.0],
+                            path_lower=[-np.inf], path_upper=[0.0], path_scale=[hi], static_lower=[lo],
+                            static_upper=[hi], static_scale=[hi], objective_scale=hi)
+    direct = multiple_shooting(pr, ShootingOptions(intervals=intervals)).solve(d, guess)
+    s = float(direct.static[0])
+    if not direct.success:
+        return MinMax(float("nan"), s, direct, None, False,
+                      f"direct min-max did not converge ({direct.status})")
+    high = direct.u[:, 0] > 0.5 * (lo + s)
+    rises = int(np.sum(np.diff(high.astype(int)) == 1)) + int(high[0])
+    if rises != 1:
+        return MinMax(float("nan"), s, direct, None, True,
+                      f"the min-max control is not T1 then T = s but {rises} separate high-tension arcs "
+                      "(stop-and-go): the grid value is the bound")
+    k = int(np.argmax(high))
+    phases = (Phase("lower", direct.t[k]),
+              Phase("constant", direct.tf - direct.t[k], value=s, free_value=True))
+    return _refined_bound(data, phases, direct, s)
+
+
+def is_degenerate(tmax_N: float, min_max: MinMax) -> bool:
+    """Tmax at the bound (relative tolerance :data:`DEGENERATE_RTOL`); below it no control near
+    the relay law is feasible."""
+    return bool(min_max.converged and abs(tmax_N - min_max.tmax_N) <= DEGENERATE_RTOL * min_max.tmax_N)
