@@ -19,6 +19,7 @@ STUDY_MODULES = (
     "studies.elastic",
     "studies.lowthrust",
     "studies.dispersion",
+    "studies.closed_loop",
 )
 """The study modules, one per study family; none imports another (shared code lives in
 :mod:`studies.sweep` and the runner's modules)."""

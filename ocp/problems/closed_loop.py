@@ -1,0 +1,243 @@
+"""Closed-loop deployment: a controller flying the perturbed tether through sensors and a brake.
+
+The true system is the rigid tether (:mod:`models.tether`) on the case's base orbit
+with the perturbations of :mod:`ocp.problems.dispersion` (same vector, same seeded
+samples): capsule mass, r0, V_r0, tension bias and piecewise-constant noise (4
+segments per phase), the length counter's error and the cut-time error.  One run:
+
+* **grid**: each nominal relay phase (T1 for t1, T2 for t2) is split into K equal
+  control steps, K a multiple of 4 chosen so that no step exceeds the control period
+  (:func:`nominal`); one RK4 step per control step.  The tension noise segment of a
+  step is that of its phase's clock time.
+* **sensors** (:class:`~ocp.problems.controllers.Sensors`): length ``r - dr + noise``
+  (``dr`` the dispersion's counter error) and rate ``V_r + bias + noise``, latest
+  sample at each control step.  **Estimate**: r, V_r are the measurements; theta,
+  V_theta are *estimated* by the model from them: predicted over each step with the
+  nominal parameters and the mean brake tension, then r and V_r replaced by the new
+  measurement (theta enters no measurement; its dynamics are driven by r and V_r).
+* **brake** (:class:`~ocp.problems.controllers.Actuator`): the controller's demand is
+  rate limited and clipped to [T1, Tmax] (the set point); the tension follows with a
+  first-order lag; the true tension is that mean times ``1 + bias + noise``.
+* **switch, lock and cut**: the open-loop relay switches on the counter (the chain's
+  two Newton steps on ``r = r_n + dr``) and its phase 2 lasts to the nominal lock
+  time; feedback controllers have no switch.  Every controller locks on the nominal
+  clock (V_r set to 0).  The open loop cuts at the nominal swing time plus the error;
+  a feedback controller cuts when the *estimated* swing returns to the vertical (two
+  Newton steps on theta_hat(ts) = 0 from the nominal ts) plus the error.
+
+:func:`simulate` is written once for symbolic runs (open loop, tracking: one CasADi
+function mapped over all samples, :func:`evaluate`) and numeric ones (NMPC, step by
+step, :func:`march`).  Only the rigid tether is simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from models.tether import THETA, V_R, V_THETA, R
+from ocp.integrators import rk4
+from ocp.problems.controllers import CONTROLLERS, NMPC, Actuator, OpenLoop, Sensors, Tracking, lqr_gains
+from ocp.problems.dispersion import _NEWTON_STEPS, N_PERTURBATION, NOISE_SEGMENTS, SOURCES, nominal_vector
+from ocp.problems.release import cut_entry
+from ocp.problems.tether_ocp import relay_guess
+
+_IDX = {k: v[0] for k, v in SOURCES.items()}
+MAX_STRETCH = 3
+"""A numeric controller's phase 1 may last up to this many times the nominal's (its lock time is free)."""
+OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "t", "T", "r")
+
+
+@dataclass(frozen=True)
+class Nominal:
+    """The nominal relay run on the control grid: K steps per phase of h[phase] s; ``x`` (2, K, 5) the
+    state at the start of each step, ``x_lock`` at the lock; ``c`` the chain's nominal numbers."""
+
+    problem: object
+    solution: object
+    c: np.ndarray
+    tmax_N: float
+    steps: int
+    h: tuple
+    x: np.ndarray
+    x_lock: np.ndarray
+
+    @property
+    def lock_time_s(self) -> float:
+        return self.solution.deployment_time_s
+
+
+def nominal(problem, solution, period_s: float = 10.0, steps: int | None = None) -> Nominal:
+    """The nominal run for a converged relay solution; K from ``period_s`` unless ``steps`` is given."""
+    if not solution.converged:
+        raise ValueError(f"the nominal relay solution is not converged: {solution.reason}")
+    t1, t2 = solution.phase1_time_s, solution.phase2_time_s
+    if steps is None:
+        steps = NOISE_SEGMENTS * int(np.ceil(max(t1, t2) / (NOISE_SEGMENTS * period_s)))
+    if steps % NOISE_SEGMENTS or steps < NOISE_SEGMENTS:
+        raise ValueError(f"steps must be a positive multiple of {NOISE_SEGMENTS}, got {steps}")
+    step = rk4(problem.model.deployment, 1)
+    x, xs = problem.x0, np.zeros((2, steps, problem.model.nx))
+    for phase, (h, tension) in enumerate(((t1 / steps, problem.scenario.T1_N), (t2 / steps, solution.T2_N))):
+        for k in range(steps):
+            xs[phase, k] = x
+            x = np.asarray(step(x, tension, problem.params, h)[0]).ravel()
+    return Nominal(problem, solution, nominal_vector(problem, solution), float(problem.scenario.Tmax_N),
+                   steps, (t1 / steps, t2 / steps), xs, x)
+
+
+def sensor_noise(n: int, seed: int, case_index: int, sensors: Sensors, steps: int) -> np.ndarray:
+    """n x (1 + 2 ((1 + MAX_STRETCH) K + 1)) sensor errors: rate bias, length and rate noise per sample.
+
+    A stream of its own (``[seed, case_index, 17]``), so the dispersion's samples are unchanged.
+    """
+    m = (1 + MAX_STRETCH) * steps + 1
+    z = np.random.default_rng([seed, case_index, 17]).standard_normal((n, 1 + 2 * m))
+    sigma = np.concatenate([[sensors.rate_bias_m_s], np.full(m, sensors.length_noise_m),
+                            np.full(m, sensors.rate_noise_m_s)])
+    return z * sigma
+
+
+def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
+    """One closed-loop run (module doc); ``d`` the perturbation vector, ``s`` the sensor errors.
+
+    Symbolic (SX) or numeric inputs.  Returns the entries of :data:`OUTPUTS`: entry
+    cos(gamma) (> 1: no entry) and speed m/s, largest set point N, set points outside
+    [T1, Tmax], steps where the demand was clipped, largest true tension N, the set
+    point's start time s and value N of every step, the true length at every step and the lock, m.
+    """
+    model = nom.problem.model
+    mu, ecc, p_orbit, base_mass, m_capsule, T1, T2, r0, vr0, nu0, t1, t2, ts, r_n, r_e = nom.c
+    K, tmax = nom.steps, nom.tmax_N
+    mass = m_capsule + d[_IDX["capsule_mass"]]
+    p, p_hat = ca.vertcat(mu, ecc, p_orbit, 1 / mass + 1 / base_mass), ca.DM(nom.problem.params)
+    step = rk4(model.deployment, 1)
+    m = (1 + MAX_STRETCH) * K + 1
+    bias_r, bias_v, noise_r, noise_v = -d[_IDX["switch_length"]], s[0], s[1:1 + m], s[1 + m:1 + 2 * m]
+
+    def measured(x_true, x_est, j):
+        return ca.vertcat(x_est[THETA], x_est[V_THETA], x_true[R] + bias_r + noise_r[j],
+                          x_true[V_R] + bias_v + noise_v[j], x_est[4])
+
+    x = ca.vertcat(0, 0, r0 + d[_IDX["r0"]], vr0 + d[_IDX["Vr0"]], nu0)
+    x_hat = measured(x, ca.DM(nom.problem.x0), 0)
+    tension = set_prev = T1
+    out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "t": [], "T": [],
+           "r": [x[R]]}
+    t, h = 0.0, nom.h[0]
+    for phase in (0, 1):
+        bias = d[_IDX[("T1_bias", "T2_bias")[phase]]]
+        noise = [d[i] for i in SOURCES[("T1_noise", "T2_noise")[phase]]]
+        for k in range(K if controller.symbolic or not phase else MAX_STRETCH * K):
+            if not controller.symbolic and phase:  # a free lock time: the last step ends on it
+                h = min(nom.h[1], controller.lock_time() - t)
+                if h < 1e-6:
+                    break
+            if phase or k:
+                x_hat = measured(x, x_hat, phase * K + k)
+            demand = controller.command(phase, k, t, x_hat)
+            u = actuator.set_point(demand, set_prev, h, T1, tmax)
+            tension, mean = actuator.respond(tension, u, h)
+            true_tension = mean * (1 + bias + noise[min(k * NOISE_SEGMENTS // K, NOISE_SEGMENTS - 1)])
+            x, x_hat = step(x, true_tension, p, h)[0], step(x_hat, mean, p_hat, h)[0]
+            out["max_set_point"] = ca.fmax(out["max_set_point"], u)
+            out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
+            out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
+            out["saturated"] += (demand < T1) + (demand > tmax)
+            out["t"].append(t)
+            out["T"].append(u)
+            out["r"].append(x[R])
+            t, set_prev = t + h, u
+        if phase == 0 and controller.switch_on_counter:  # the relay: switch when the counter reads r_n
+            newton, t = rk4(model.deployment, _NEWTON_STEPS), t1
+            for _ in range(2):
+                dt = (r_n + d[_IDX["switch_length"]] - x[R]) / x[V_R]
+                x, t = newton(x, true_tension, p, dt)[0], t + dt
+            h = (t1 + t2 - t) / K  # lock at the nominal clock time
+        elif phase == 0:
+            h = nom.h[1]
+    x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])  # the brake stops the reel at once
+    swing = rk4(model.locked, K)
+    cut_time = ts
+    if not controller.switch_on_counter:  # cut when the estimated swing returns to the vertical
+        x_hat = measured(x, x_hat, phase * K + k + 1)
+        x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
+        for _ in range(2):
+            xs = swing(x_hat, 0, p_hat, cut_time)[0]
+            cut_time = cut_time - xs[THETA] / xs[V_THETA]
+    x = swing(x, 0, p, cut_time + d[_IDX["cut_time"]])[0]
+    _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, base_mass / (base_mass + mass), r_e)
+    out["t"], out["T"], out["r"] = (ca.vertcat(*out[k]) for k in ("t", "T", "r"))
+    return out
+
+
+def chain(nom: Nominal, controller, actuator: Actuator) -> ca.Function:
+    """F(d, s) -> :data:`OUTPUTS` for a symbolic controller (open loop, tracking)."""
+    if not controller.symbolic:
+        raise ValueError(f"controller {controller.name!r} is numeric: use march()")
+    d, s = ca.SX.sym("d", N_PERTURBATION), ca.SX.sym("s", 1 + 2 * ((1 + MAX_STRETCH) * nom.steps + 1))
+    out = simulate(nom, controller, d, s, actuator)
+    return ca.Function(f"closed_loop_{controller.name}", [d, s], [out[k] for k in OUTPUTS], ["d", "s"],
+                       list(OUTPUTS))
+
+
+def _results(values: dict) -> dict:
+    """Outputs as arrays; the entry angle in deg (NaN where the perigee stays above the interface)."""
+    out = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+    cos_e = out.pop("cos_gamma_e").ravel()
+    reached = cos_e < 1
+    out["entry_reached"] = reached
+    out["entry_angle_deg"] = np.where(reached, -np.degrees(np.arccos(np.clip(cos_e, -1, 1))), np.nan)
+    out["v_e"] = np.where(reached, out["v_e"].ravel(), np.nan)
+    for k in ("max_set_point", "violations", "saturated", "max_tension"):
+        out[k] = out[k].ravel()
+    return out
+
+
+def evaluate(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.ndarray) -> dict:
+    """All rows of ``d`` (n x 15) and ``s`` through one mapped chain; per-row arrays (``t``, ``T``, ``r``:
+    steps x n)."""
+    n = d.shape[0]
+    values = chain(nom, controller, actuator).map(n)(d.T, s.T)
+    return _results(dict(zip(OUTPUTS, values)))
+
+
+def march(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.ndarray) -> dict:
+    """One run with numeric values, step by step (any controller; the NMPC needs it)."""
+    out = simulate(nom, controller, ca.DM(d), ca.DM(s), actuator)
+    res = _results({k: out[k] for k in OUTPUTS})
+    return {k: (v[0] if k not in ("t", "T", "r") else v.ravel()) for k, v in res.items()}
+
+
+def controller(name: str, nom: Nominal, period_s: float = 10.0):
+    """A fresh controller called ``name`` (one of :data:`~ocp.problems.controllers.CONTROLLERS`) for the
+    nominal ``nom``; the NMPC re-solves every ``period_s`` s."""
+    problem, sol = nom.problem, nom.solution
+    tensions = (problem.scenario.T1_N, sol.T2_N)
+    if name == "open_loop":
+        return OpenLoop(*tensions)
+    if name == "tracking":
+        gains = lqr_gains(problem.model, problem.params, nom.x, tensions, nom.h, problem.mean_motion,
+                          nom.tmax_N)
+        return Tracking(nom.x, tensions, gains)
+    if name == "nmpc":
+        return NMPC(problem, sol.length_m, nom.tmax_N, sol.theta_K, sol.deployment_time_s, relay_guess(sol),
+                    period_s=period_s)
+    raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+
+
+def run(nom: Nominal, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray,
+        period_s: float = 10.0) -> list[dict]:
+    """Closed-loop runs of rows of ``d`` and ``s``: one mapped chain (open loop, tracking) or one march
+    per row (NMPC, with its ``solves``); one dict of :data:`OUTPUTS`-derived values per row."""
+    ctrl = controller(name, nom, period_s)
+    if ctrl.symbolic:
+        out = evaluate(nom, ctrl, actuator, d, s)
+        return [{k: (v[:, i] if v.ndim == 2 else v[i]) for k, v in out.items()} for i in range(d.shape[0])]
+    rows = []
+    for i in range(d.shape[0]):
+        ctrl = controller(name, nom, period_s)
+        rows.append({**march(nom, ctrl, actuator, d[i], s[i]), "solves": ctrl.solves})
+    return rows

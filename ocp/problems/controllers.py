@@ -1,0 +1,252 @@
+"""Deployment controllers behind one interface, and the sensor and actuator models they work through.
+
+A controller maps the estimated state to a tension set point:
+``command(phase, k, t, x_hat) -> T`` (N), called at every control step ``k`` of
+deployment ``phase`` (0: the relay's T1 stage, 1: its T2 stage) at time ``t`` (s
+from the start).  ``x_hat`` is the estimate of :mod:`ocp.problems.closed_loop`:
+length and rate measured, the in-plane angle and its rate *estimated* by the model
+from them.  Three controllers:
+
+* :class:`OpenLoop`: the relay program (T1, then T2; the switch fires on the length
+  counter) flown unchanged, the baseline of :mod:`ocp.problems.dispersion`;
+* :class:`Tracking`: time-varying LQR about the nominal relay trajectory, gains from
+  the CasADi Jacobians of the RK4 step along it (finite-horizon discrete Riccati
+  recursion with a terminal weight on theta_K, V_theta, r - L and V_r);
+* :class:`NMPC`: shrinking-horizon NMPC, re-solving at every ``period_s`` the
+  tension OCP from the estimate to the nominal lock time with
+  :func:`ocp.shooting.multiple_shooting`, warm-started from its previous solution:
+  terminal conditions r = L, V_r = V_theta = 0, objective (theta_K - theta_K,nom)^2
+  (:func:`nmpc_problem`), i.e. the nominal's entry angle, not the largest theta_K.
+
+Documented choices (not from the papers): :class:`Actuator` (rate limit of the set
+point 0.2 N/s, first-order brake lag 1 s) and :class:`Sensors` (1 Hz samples).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from models.tether import THETA, TetherModel
+from ocp.integrators import rk4
+from ocp.problem import Guess, OptimalControlProblem
+from ocp.problems.relay import LENGTH_SCALE
+from ocp.problems.tether_ocp import TetherOCPOptions, tether_data
+from ocp.shooting import ShootingResult, multiple_shooting
+
+CONTROLLERS = ("open_loop", "tracking", "nmpc")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Brake: set point rate-limited to ``rate_limit_N_s`` and clipped to [T1, Tmax]; the tension
+    follows it with a first-order lag ``lag_s`` (s).  ``Actuator.ideal()``: neither."""
+
+    lag_s: float = 1.0
+    rate_limit_N_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        if not (self.lag_s >= 0 and np.isfinite(self.lag_s)):
+            raise ValueError(f"lag_s must be finite and >= 0, got {self.lag_s}")
+        if not self.rate_limit_N_s > 0:
+            raise ValueError(f"rate_limit_N_s must be > 0, got {self.rate_limit_N_s}")
+
+    @classmethod
+    def ideal(cls) -> "Actuator":
+        return cls(0.0, np.inf)
+
+    def set_point(self, demand, previous, h, lower: float, upper: float):
+        """The set point sent to the brake: rate limit over a step of h s, then the bounds."""
+        if np.isfinite(self.rate_limit_N_s):
+            step = self.rate_limit_N_s * h
+            demand = ca.fmin(ca.fmax(demand, previous - step), previous + step)
+        return ca.fmin(ca.fmax(demand, lower), upper)
+
+    def respond(self, tension, set_point, h):
+        """(tension at the step's end, mean tension over the step) for a constant set point, N."""
+        if self.lag_s == 0:
+            return set_point, set_point
+        decay = np.exp(-h / self.lag_s) if isinstance(h, float) else ca.exp(-h / self.lag_s)
+        mean = set_point + (tension - set_point) * self.lag_s / h * (1 - decay)
+        return set_point + (tension - set_point) * decay, mean
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Length and rate sensors sampled at ``rate_hz``; the controller takes the latest sample.
+
+    The length counter's bias is the dispersion's switch-length error (the counter
+    reads ``r - dr``); its noise is ``length_noise_m`` per sample.  The rate sensor
+    has a per-sample noise ``rate_noise_m_s`` and a per-run bias of 1-sigma
+    ``rate_bias_m_s``.  All Gaussian, 1-sigma.
+    """
+
+    length_noise_m: float = 1.0
+    rate_noise_m_s: float = 0.01
+    rate_bias_m_s: float = 0.005
+    rate_hz: float = 1.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if not (np.isfinite(getattr(self, f.name)) and getattr(self, f.name) >= 0):
+                raise ValueError(f"Sensors.{f.name} must be finite and >= 0, got {getattr(self, f.name)}")
+        if self.rate_hz <= 0:
+            raise ValueError(f"Sensors.rate_hz must be > 0, got {self.rate_hz}")
+
+
+@dataclass
+class OpenLoop:
+    """The relay program: T1 in phase 0, T2 in phase 1 (the switch on the counter, in the simulation)."""
+
+    T1: float
+    T2: float
+    name: str = "open_loop"
+    switch_on_counter: bool = True
+    symbolic: bool = True
+
+    def command(self, phase, k, t, x_hat):
+        return self.T1 if phase == 0 else self.T2
+
+
+@dataclass
+class Tracking:
+    """T = T_nom + K_k (x_hat - x_nom,k) on the first four states; gains from :func:`lqr_gains`.
+
+    Feedback acts in phase 1 only: in phase 0 the nominal tension is the friction
+    floor T1, where feedback can only add tension, so it saturates on every step that
+    asks for less (measured at 400 km: entry-angle sigma 0.055 deg with it, 0.0096
+    without, open loop 0.036); the T2 stage has authority both ways and corrects the
+    state that phase 0 left.
+    """
+
+    nominal_x: np.ndarray  # (2, K, 5) nominal state at each control step of each phase
+    nominal_T: tuple
+    gains: np.ndarray  # (2, K, 4)
+    name: str = "tracking"
+    switch_on_counter: bool = False
+    symbolic: bool = True
+
+    def command(self, phase, k, t, x_hat):
+        err = x_hat[:4] - ca.DM(self.nominal_x[phase, k, :4])
+        return self.nominal_T[phase] + ca.dot(ca.DM(self.gains[phase, k]), err)
+
+
+@lru_cache(maxsize=None)
+def _step_jacobians(model: TetherModel) -> ca.Function:
+    x, u, p, h = ca.SX.sym("x", model.nx), ca.SX.sym("u"), ca.SX.sym("p", model.n_params), ca.SX.sym("h")
+    xf = rk4(model.deployment, 1)(x, u, p, h)[0]
+    return ca.Function("step_jacobians", [x, u, p, h], [ca.jacobian(xf, x), ca.jacobian(xf, u)])
+
+
+def lqr_gains(model: TetherModel, p, nominal_x, nominal_T, steps_h, w: float, tmax: float,
+              terminal_weight: float = 3e4, control_weight: float = 1.0) -> np.ndarray:
+    """Finite-horizon discrete LQR gains (2, K, 4) along the nominal's phase 1 (phase 0: zero), N per unit.
+
+    Scaled states (theta, V_theta / w, r / 10 km, V_r / (10 km w)), tension / Tmax;
+    no running state cost, control weight ``control_weight`` and terminal weight
+    ``terminal_weight`` on (theta - theta_K, V_theta, r - L, V_r).
+    """
+    scale = np.array([1.0, 1 / w, 1 / LENGTH_SCALE, 1 / (LENGTH_SCALE * w)])
+    jac = _step_jacobians(model)
+    S = np.eye(4) * terminal_weight
+    gains = np.zeros((2, nominal_x.shape[1], 4))
+    for phase in (1,):  # phase 0 flies the floor T1 (see Tracking)
+        for k in reversed(range(nominal_x.shape[1])):
+            A, B = (np.asarray(m) for m in jac(nominal_x[phase, k], nominal_T[phase], p, steps_h[phase]))
+            A = scale[:, None] * A[:4, :4] / scale[None, :]  # nu is not fed back
+            B = scale[:, None] * B[:4] * tmax
+            G = np.linalg.solve(control_weight + B.T @ S @ B, B.T @ S @ A)  # u_scaled = -G x_scaled
+            S = A.T @ S @ (A - B @ G)
+            S = 0.5 * (S + S.T)
+            gains[phase, k] = -(G.ravel() * scale) * tmax
+    return gains
+
+
+TIME_WEIGHT = 1e-6
+"""Weight of the lock-time term of the NMPC objective (rad^2 per (w dt)^2): a regulariser only."""
+
+
+@lru_cache(maxsize=None)
+def nmpc_problem(model: TetherModel) -> OptimalControlProblem:
+    """The NMPC's OCP: the model's deployment dynamics and objective
+    ``(theta(t_f) - theta_K)^2 + TIME_WEIGHT (w (t_f - t_nom))^2``, ``q = (theta_K rad, t_nom s, w rad/s)``;
+    the terminal values r = L, V_r = V_theta = 0 are bounds of the data."""
+    xf, tf, q = ca.SX.sym("xf", model.nx), ca.SX.sym("tf"), ca.SX.sym("q", 3)
+    phi = (xf[THETA] - q[0]) ** 2 + TIME_WEIGHT * (q[2] * (tf - q[1])) ** 2
+    objective = ca.Function("theta_K_miss", [xf, tf, q], [phi], ["xf", "tf", "q"], ["phi"])
+    return OptimalControlProblem(model.deployment, objective)
+
+
+def nmpc_data(problem, length_m: float, tmax_N: float, theta_K: float, x_hat, nominal_remaining_s: float,
+              options: TetherOCPOptions):
+    """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, terminal values, free
+    final time) for the NMPC: start at the estimate ``x_hat``, objective :func:`nmpc_problem` aiming at
+    theta_K (rad) and, weakly, at the nominal remaining time (s)."""
+    base = tether_data(problem, length_m, tmax_N, options)
+    q = [theta_K, max(nominal_remaining_s, 0.0), problem.mean_motion]
+    return dataclasses.replace(base, problem=nmpc_problem(problem.model), q=q,
+                               initial_state=np.asarray(x_hat, dtype=float).ravel(), objective_scale=1e-4)
+
+
+@dataclass
+class NMPC:
+    """Shrinking-horizon NMPC (module doc).  Numeric only: the simulation marches step by step.
+
+    The final time is free, so the lock comes when the plan ends (:meth:`lock_time`):
+    at the friction floor T1 a capsule that fell behind cannot catch up with a fixed
+    lock time.  Re-solves at the first control step at least 0.9 ``period_s`` after
+    the last solve while more than ``min_horizon_s`` of the plan remain; in between,
+    after a failed solve (whose answer is discarded) and near the end it plays the
+    last accepted plan.  ``solves`` records each solve's Ipopt status, iterations and
+    wall time.
+    """
+
+    problem: object  # models.deorbit.DeorbitProblem
+    length_m: float
+    tmax_N: float
+    theta_K: float
+    nominal_lock_s: float
+    first_guess: Guess
+    period_s: float = 10.0
+    min_horizon_s: float = 60.0
+    options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
+    name: str = "nmpc"
+    switch_on_counter: bool = False
+    symbolic: bool = False
+
+    def __post_init__(self) -> None:
+        self.solves: list[dict] = []
+        self._plan: ShootingResult | None = None
+        self._plan_start = 0.0
+        self._last_solve = -np.inf
+
+    def solve_from(self, x_hat, t: float) -> ShootingResult:
+        """One NMPC solve from the estimate at time t (s), warm-started from the previous one."""
+        data = nmpc_data(self.problem, self.length_m, self.tmax_N, self.theta_K, x_hat,
+                         self.nominal_lock_s - t, self.options)
+        guess = self._plan if self._plan is not None else self.first_guess
+        return multiple_shooting(data.problem, self.options.shooting()).solve(data, guess)
+
+    def lock_time(self) -> float:
+        """When the current plan ends (the lock), s from the start; the nominal before any plan."""
+        return self.nominal_lock_s if self._plan is None else self._plan_start + self._plan.tf
+
+    def command(self, phase, k, t, x_hat):
+        t = float(t)
+        due = t - self._last_solve >= 0.9 * self.period_s
+        if due and self.lock_time() - t > self.min_horizon_s:
+            res = self.solve_from(np.asarray(x_hat).ravel(), t)
+            self._last_solve = t
+            self.solves.append({"t_s": t, "status": res.status, "success": res.success,
+                                "iterations": res.iterations, "wall_time_s": res.wall_time_s})
+            if res.success:
+                self._plan, self._plan_start = res, t
+        if self._plan is None:
+            raise RuntimeError("NMPC has no plan: the first solve failed")
+        plan = self._plan
+        i = int(np.clip(np.searchsorted(plan.t, t - self._plan_start, side="right") - 1, 0, len(plan.u) - 1))
+        return float(plan.u[i, 0])

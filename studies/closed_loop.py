@@ -1,0 +1,264 @@
+"""Closed-loop deployment control under the dispersion study's errors: open loop, tracking, NMPC.
+
+For each Table 1 case (Ishkov & Sheynikov 2009) the relay BVP at the case's length,
+and at its design length (-1.5 deg, :func:`ocp.problems.relay.design_length`), is the
+nominal; :mod:`ocp.problems.closed_loop` flies it with the three controllers of
+:mod:`ocp.problems.controllers` on the dispersion study's seeded samples (same seed,
+same case index, so the open loop reproduces that study), and with three times the
+1-sigma errors at the Table 1 lengths (stress).  The open loop flies through an ideal
+brake (as in the dispersion study); the feedback controllers through the rate-limited,
+lagged one.  Sensor errors come from a stream of their own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import astuple
+from functools import lru_cache
+
+import numpy as np
+import pandas as pd
+
+from models.deorbit import DeorbitProblem
+from models.ishkov2009 import TABLE1
+from models.scenario import Scenario
+from ocp.problems import closed_loop as cl
+from ocp.problems.controllers import CONTROLLERS, Actuator, Sensors
+from ocp.problems.dispersion import Dispersions, sample
+from ocp.problems.relay import design_length, solve_relay
+from studies.plotting import FAILED_STYLE, figure
+from studies.registry import StudyContext, StudyOutput, case_command, converged, study
+
+CORRIDOR_DEG = (-1.8, -1.3)
+"""Entry corridor, deg (the dispersion study's)."""
+SEED = 20091  # the dispersion study's seed: the same samples
+PERIOD_S = 10.0
+"""Control period, s (the NMPC's re-solve period; the grid's step is at most this)."""
+CHUNK = 500
+HISTORY_SAMPLES = 3
+HIST_EDGES_DEG = np.linspace(-1.65, -1.15, 101)
+
+
+def _actuator(controller: str) -> Actuator:
+    return Actuator.ideal() if controller == "open_loop" else Actuator()
+
+
+@lru_cache(maxsize=None)
+def _nominal(scenario: tuple, altitude_km: float, length: str | float):
+    """The nominal run of one case (``length``: metres, or "design"), cached per process."""
+    problem = DeorbitProblem.circular(Scenario(**dict(scenario)), altitude_km)
+    sol = design_length(problem) if length == "design" else solve_relay(problem, float(length))
+    return cl.nominal(problem, sol, PERIOD_S)
+
+
+def _closed_loop_case(scenario: dict, case: dict) -> dict:
+    """Rows ``first .. first + count`` of one case's seeded samples under one controller."""
+    nom = _nominal(tuple(sorted(scenario.items())), case["altitude_km"], case["length"])
+    n, rows = case["samples"], slice(case["first"], case["first"] + case["count"])
+    d = sample(n, case["seed"], case["case_index"], Dispersions(*case["sigmas"]))[rows]
+    s = cl.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom.steps)[rows]
+    s = s * case["sensor_scale"]
+    runs = cl.run(nom, case["controller"], _actuator(case["controller"]), d, s, PERIOD_S)
+    solves = [q for r in runs for q in r.get("solves", [])]
+    failed = sum(not q["success"] for q in solves)
+    record = {
+        "status": "not_converged" if failed else "converged",
+        "reason": f"{failed} of {len(solves)} NMPC solves failed (the last plan was flown)" if failed
+        else "converged",
+        "nominal_entry_angle_deg": nom.solution.entry.flight_path_angle_deg,
+        "length_m": nom.solution.length_m,
+        "steps_per_phase": nom.steps, "control_step_s": list(nom.h),
+        **{k: [float(r[k]) for r in runs] for k in ("entry_angle_deg", "max_set_point", "violations",
+                                                    "saturated", "max_tension")},
+        "solve_time_s": [q["wall_time_s"] for q in solves], "solves": len(solves), "failed_solves": failed,
+    }
+    if case["first"] == 0:
+        record["histories"] = [{"t": r["t"][::2].tolist(), "T": r["T"][::2].tolist(),
+                                "r": r["r"][:-1][::2].tolist()} for r in runs[:HISTORY_SAMPLES]]
+    return record
+
+
+def _cases(n_symbolic: int, n_nmpc: int, disp: Dispersions) -> list[dict]:
+    """Engine cases: every (group, Table 1 row, controller) split into sample chunks (NMPC: one each)."""
+    stress = Dispersions(*(3 * v for v in astuple(disp)))
+    groups = (("nominal", "table", disp, 1.0), ("design", "design", disp, 1.0),
+              ("stress", "table", stress, 3.0))
+    cases = []
+    for group, length, sig, sensor_scale in groups:
+        for i, row in enumerate(TABLE1.itertuples()):
+            for name in CONTROLLERS:
+                n = n_nmpc if name == "nmpc" else n_symbolic
+                chunk = 1 if name == "nmpc" else CHUNK
+                cases += [{"group": group, "altitude_km": float(row.altitude_km), "controller": name,
+                           "length": float(row.length_m) if length == "table" else "design",
+                           "samples": n_symbolic, "first": first, "count": min(chunk, n - first),
+                           "seed": SEED, "case_index": i, "sigmas": list(astuple(sig)),
+                           "sensor_scale": sensor_scale} for first in range(0, n, chunk)]
+    return cases
+
+
+def _statistics(chunks: list[dict]) -> dict:
+    cat = {k: np.concatenate([np.asarray(c[k], dtype=float) for c in chunks])
+           for k in ("entry_angle_deg", "max_set_point", "violations", "saturated", "solve_time_s")}
+    g = cat["entry_angle_deg"]
+    ok = np.isfinite(g)
+    times = cat["solve_time_s"]
+    nan = float("nan")
+    return {"samples": g.size, "no_entry": int((~ok).sum()),
+            "entry_angle_mean_deg": float(np.mean(g[ok])) if ok.any() else nan,
+            "entry_angle_std_deg": float(np.std(g[ok])) if ok.any() else nan,
+            "corridor_fraction": float(np.mean(ok & (g >= CORRIDOR_DEG[0]) & (g <= CORRIDOR_DEG[1]))),
+            "max_set_point_N": float(cat["max_set_point"].max()),
+            "bound_violations": int(cat["violations"].sum()),
+            "saturated_steps_mean": float(cat["saturated"].mean()),
+            "solves": int(times.size), "failed_solves": int(sum(c.get("failed_solves", 0) for c in chunks)),
+            "solve_time_s_median": float(np.median(times)) if times.size else nan,
+            "solve_time_s_max": float(np.max(times)) if times.size else nan}
+
+
+_LABELS = {"open_loop": "open loop (relay program)", "tracking": "tracking (LQR, phase 2)",
+           "nmpc": "shrinking-horizon NMPC"}
+
+
+def _histogram_figure(records: dict, table: pd.DataFrame):
+    """Entry-angle histograms per Table 1 case and group; NMPC (few samples) as ticks on the floor."""
+    groups = list(dict.fromkeys(table.group))
+    fig, axes = figure(len(groups), len(TABLE1), width=15, height=2.6)
+    axes = np.asarray(axes).reshape(len(groups), len(TABLE1))
+    for gi, group in enumerate(groups):
+        for ai, alt in enumerate(TABLE1.altitude_km):
+            ax = axes[gi, ai]
+            for ci, name in enumerate(CONTROLLERS):
+                chunks = records.get((group, float(alt), name), [])
+                color = f"C{ci}"
+                if not chunks or not all(converged(c) or c.get("status") == "not_converged" for c in chunks):
+                    ax.plot([np.mean(CORRIDOR_DEG)], [0], clip_on=False, **FAILED_STYLE)
+                    continue
+                g = np.concatenate([np.asarray(c["entry_angle_deg"], dtype=float) for c in chunks])
+                g = g[np.isfinite(g)]
+                if g.size >= 50:
+                    counts, _ = np.histogram(np.clip(g, HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1]),
+                                             HIST_EDGES_DEG)
+                    ax.step(0.5 * (HIST_EDGES_DEG[1:] + HIST_EDGES_DEG[:-1]), counts / g.size, where="mid",
+                            color=color, label=_LABELS[name] if gi == ai == 0 else None)
+                else:
+                    ax.plot(g, np.zeros_like(g), "|", color=color, markersize=14, markeredgewidth=2,
+                            clip_on=False, label=f"{_LABELS[name]} (each sample)" if gi == ai == 0 else None)
+            ax.axvline(chunks[0]["nominal_entry_angle_deg"] if chunks else np.nan, color="k", lw=0.8, ls=":")
+            ax.set_xlim(HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1])
+            ax.set_title(f"{group}, {alt:.0f} km", fontsize=9)
+            ax.grid(alpha=0.3)
+            if ai == 0:
+                ax.set_ylabel("fraction per 0.005 deg")
+            if gi == len(groups) - 1:
+                ax.set_xlabel("entry angle, deg")
+    fig.legend(loc="outside lower center", ncol=3, fontsize=9)
+    fig.suptitle("Entry angle under dispersions by controller (dotted: nominal; corridor -1.8..-1.3 deg; "
+                 "angles beyond the axes in the edge bins; red x: case failed)", fontsize=10)
+    return fig
+
+
+def _history_figure(records: dict):
+    """Set point and length histories of the first samples, 400 km at the Table 1 length."""
+    fig, (ax_t, ax_r) = figure(2, 1, width=8, height=3.2)
+    for ci, name in enumerate(CONTROLLERS):
+        chunks = records.get(("nominal", 400.0, name), [])
+        histories = [h for c in chunks if "histories" in c for h in c["histories"]][:HISTORY_SAMPLES]
+        for j, h in enumerate(histories):
+            label = _LABELS[name] if j == 0 else None
+            ax_t.step(h["t"], h["T"], where="post", color=f"C{ci}", lw=1, alpha=0.8, label=label)
+            ax_r.plot(h["t"], np.asarray(h["r"]) / 1e3, color=f"C{ci}", lw=1, alpha=0.8,
+                      label=label)
+    ax_t.set(ylabel="tension set point, N", title=f"400 km, first {HISTORY_SAMPLES} samples per controller")
+    ax_r.set(xlabel="time from the start of deployment, s", ylabel="true tether length, km (to the lock)")
+    for ax in (ax_t, ax_r):
+        ax.grid(alpha=0.3)
+    ax_t.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+@study("closed_loop", "Closed-loop deployment control under dispersions: tracking and NMPC vs open loop",
+       "Ishkov & Sheynikov 2009, Table 1 cases (the closed loop the paper names as the next step)")
+def closed_loop(ctx: StudyContext) -> StudyOutput:
+    disp = Dispersions()
+    n_symbolic, n_nmpc = (2000, 2000) if ctx.fine else (50, 1) if ctx.quick else (500, 1)
+    cases = _cases(n_symbolic, n_nmpc, disp)
+    if not ctx.fine:  # NMPC at default: the five Table 1 cases only (a march costs ~10 s)
+        cases = [c for c in cases if c["controller"] != "nmpc" or c["group"] == "nominal"]
+        if ctx.quick:
+            cases = [c for c in cases if c["controller"] != "nmpc" or c["altitude_km"] == 400.0]
+    results = ctx.map(_closed_loop_case, cases, desc="closed_loop")
+    records: dict = {}
+    for case, rec in zip(cases, results):
+        records.setdefault((case["group"], case["altitude_km"], case["controller"]), []).append(rec)
+    rows = []
+    for (group, alt, name), chunks in records.items():
+        base = {"group": group, "altitude_km": alt, "controller": name}
+        bad = [c for c in chunks if c.get("status") == "failed" or "entry_angle_deg" not in c]
+        if bad:
+            rows.append({**base, "status": "failed", "reason": bad[0].get("reason", "failed")})
+            continue
+        status = "converged" if all(converged(c) for c in chunks) else "not_converged"
+        rows.append({**base, "length_m": chunks[0]["length_m"],
+                     "nominal_entry_angle_deg": chunks[0]["nominal_entry_angle_deg"], **_statistics(chunks),
+                     "status": status, "reason": next((c["reason"] for c in chunks if not converged(c)),
+                                                      "converged")})
+    table = pd.DataFrame(rows)
+    manifest = [{k: v for k, v in {**c, **r}.items() if not isinstance(v, list) or k in ("control_step_s",)}
+                for c, r in zip(cases, results)]
+    return StudyOutput(tables={"closed_loop": table},
+                       figures={"closed_loop_histogram": _histogram_figure(records, table),
+                                "closed_loop_histories": _history_figure(records)},
+                       cases=manifest, summary=_summary(table, n_symbolic, n_nmpc))
+
+
+def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int) -> str:
+    lines = [f"Samples per case: {n_symbolic} (open loop, tracking), {n_nmpc} (NMPC); seed {SEED} (the "
+             f"dispersion study's); control period {PERIOD_S:g} s; failed rows: "
+             f"{int((table.status == 'failed').sum())}, not converged: "
+             f"{int((table.status == 'not_converged').sum())}."]
+    ok = table[table.status != "failed"]
+    for (group, name), part in ok.groupby(["group", "controller"], sort=False):
+        lines.append(f"{group}, {name}: corridor " + ", ".join(
+            f"{a:.0f} km {f:.3f}" for a, f in zip(part.altitude_km, part.corridor_fraction))
+            + "; sigma " + ", ".join(f"{s:.4f}" for s in part.entry_angle_std_deg)
+            + f" deg; bound violations {int(part.bound_violations.sum())}")
+    nmpc = ok[ok.controller == "nmpc"]
+    if len(nmpc):
+        lines.append(f"NMPC solve time per step: median {nmpc.solve_time_s_median.median():.3f} s, "
+                     f"max {nmpc.solve_time_s_max.max():.3f} s (period {PERIOD_S:g} s).")
+    return "\n".join(lines)
+
+
+def _case_arguments(parser) -> None:
+    parser.add_argument("--altitude-km", type=float, default=400.0, help="circular orbit altitude, km")
+    parser.add_argument("--length-m", type=float, default=None,
+                        help="tether length L, m (default: the design length for -1.5 deg)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="nmpc", help="controller (default nmpc)")
+    parser.add_argument("--seed", type=int, default=SEED, help="sample seed (default the dispersion study's)")
+    parser.add_argument("--sample", type=int, default=0, help="sample row (default 0)")
+    parser.add_argument("--stress", type=float, default=1.0,
+                        help="multiple of the 1-sigma errors (default 1)")
+
+
+@case_command("closed-loop", "one closed-loop deployment under dispersions (one sample)", _case_arguments)
+def case_closed_loop(args, scenario: Scenario) -> dict:
+    problem = DeorbitProblem.circular(scenario, args.altitude_km)
+    if args.length_m is not None:
+        problem.check_length(args.length_m)
+    if not 0 <= args.stress <= 5 or args.sample < 0:
+        raise ValueError(f"stress must be in [0, 5] and sample >= 0, got {args.stress}, {args.sample}")
+    disp = Dispersions(*(args.stress * v for v in astuple(Dispersions())))
+    rec = _closed_loop_case(scenario.to_dict(), {
+        "altitude_km": args.altitude_km, "length": "design" if args.length_m is None else args.length_m,
+        "controller": args.controller, "samples": args.sample + 1, "first": args.sample, "count": 1,
+        "seed": args.seed, "case_index": 0, "sigmas": list(astuple(disp)), "sensor_scale": args.stress})
+    times = rec["solve_time_s"]
+    gamma = rec["entry_angle_deg"][0]
+    return {"status": rec["status"], "reason": rec["reason"], "converged": rec["status"] == "converged",
+            "controller": args.controller, "entry_angle_deg": gamma,
+            "entry_reached": bool(np.isfinite(gamma)),
+            "nominal_entry_angle_deg": rec["nominal_entry_angle_deg"], "length_m": rec["length_m"],
+            "max_tension_N": rec["max_set_point"][0], "max_true_tension_N": rec["max_tension"][0],
+            "bound_violations": int(rec["violations"][0]), "solves": rec["solves"],
+            "solve_time_s_median": float(np.median(times)) if times else None,
+            "solve_time_s_max": float(np.max(times)) if times else None, "control_period_s": PERIOD_S}

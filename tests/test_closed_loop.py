@@ -1,0 +1,99 @@
+"""Closed-loop deployment (ocp.problems.closed_loop, ocp.problems.controllers): 400 km, L = 31200 m.
+
+Reference answers: the open-loop chain of ocp.problems.dispersion (the same samples must
+give the same entry angles: both are the same RK4 arithmetic, so to rounding), the
+nominal relay solution (zero error must give its entry angle: only the grid's RK4
+differs, 2e-8 deg), and the free OCP posed directly (the NMPC's first solve).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from models.tether import THETA, V_R, V_THETA, R
+from ocp.problems import closed_loop as cl
+from ocp.problems.controllers import Actuator, Sensors, nmpc_problem
+from ocp.problems.dispersion import N_PERTURBATION, SOURCES, Dispersions, evaluate, sample
+from ocp.problems.tether_ocp import relay_guess, tether_data
+from ocp.shooting import multiple_shooting
+
+SEED = 20091
+
+
+@pytest.fixture(scope="module")
+def nom(problem_400, relay_400):
+    return cl.nominal(problem_400, relay_400, 10.0)
+
+
+def _zero(nom, n=1):
+    width = cl.sensor_noise(1, 0, 0, Sensors(), nom.steps).shape[1]
+    return np.zeros((n, N_PERTURBATION)), np.zeros((n, width))
+
+
+def test_open_loop_equals_the_dispersion_chain(nom):
+    d = sample(40, SEED, 3, Dispersions())
+    s = cl.sensor_noise(40, SEED, 3, Sensors(), nom.steps)
+    out = cl.evaluate(nom, cl.controller("open_loop", nom), Actuator.ideal(), d, s)
+    gamma, _ = evaluate(nom.problem.model, d, nom.c, nom.steps)
+    assert np.isfinite(gamma).all() and np.std(gamma) > 0.01  # the samples do disperse
+    np.testing.assert_allclose(out["entry_angle_deg"], gamma, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("name, actuator, tol_deg", [
+    ("open_loop", Actuator.ideal(), 1e-6), ("tracking", Actuator.ideal(), 1e-6),
+    # the lagged, rate-limited brake rounds the T1 -> T2 step; the feedback removes most of it
+    ("tracking", Actuator(), 5e-4)])
+def test_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400, name, actuator, tol_deg):
+    d, s = _zero(nom)
+    out = cl.evaluate(nom, cl.controller(name, nom), actuator, d, s)
+    assert abs(out["entry_angle_deg"][0] - relay_400.entry.flight_path_angle_deg) < tol_deg
+
+
+def test_a_tension_bias_step_is_recovered_by_feedback(nom, relay_400):
+    """+10 % on the T2 stage: a step of the brake's tension at the switch.  Open loop it moves the entry
+    angle by 0.048 deg; the tracking law must bring it back to within a tenth of that."""
+    d, s = _zero(nom)
+    d[0, SOURCES["T2_bias"][0]] = 0.10
+    nominal = relay_400.entry.flight_path_angle_deg
+    miss = {name: cl.evaluate(nom, cl.controller(name, nom), Actuator(), d, s)["entry_angle_deg"][0] - nominal
+            for name in ("open_loop", "tracking")}
+    assert abs(miss["open_loop"]) > 0.04
+    assert abs(miss["tracking"]) < 0.1 * abs(miss["open_loop"])
+
+
+def test_no_set_point_leaves_its_bounds_even_when_saturated(nom):
+    d = sample(30, SEED, 3, Dispersions(*(3 * v for v in dataclasses.astuple(Dispersions()))))
+    s = 3 * cl.sensor_noise(30, SEED, 3, Sensors(), nom.steps)
+    out = cl.evaluate(nom, cl.controller("tracking", nom), Actuator(), d, s)
+    assert out["saturated"].sum() > 0  # the law did ask for more than the brake can give
+    assert out["violations"].sum() == 0
+    T1, tmax = nom.problem.scenario.T1_N, nom.tmax_N
+    assert out["T"].min() >= T1 and out["T"].max() <= tmax
+
+
+def test_nmpc_first_solve_equals_the_free_ocp_with_its_objective(nom, problem_400, relay_400):
+    """Zero error: the NMPC's first plan (from its own estimate, inside a control step) is the free OCP
+    with objective (theta_K - theta_K,nom)^2 and r = L, V_r = V_theta = 0, solved directly."""
+    ctrl = cl.controller("nmpc", nom)
+    d, s = _zero(nom)
+    x_hat = np.asarray(problem_400.x0, dtype=float)
+    first = ctrl.command(0, 0, 0.0, x_hat)
+    plan = ctrl._plan
+    options = ctrl.options
+    data = dataclasses.replace(tether_data(problem_400, 31200.0, nom.tmax_N, options),
+                               problem=nmpc_problem(problem_400.model), objective_scale=1e-4,
+                               q=[relay_400.theta_K, relay_400.deployment_time_s, problem_400.mean_motion])
+    direct = multiple_shooting(data.problem, options.shooting()).solve(data, relay_guess(relay_400))
+    assert direct.success and plan.success
+    np.testing.assert_allclose(plan.u, direct.u, atol=1e-6 * nom.tmax_N)
+    np.testing.assert_allclose(plan.x, direct.x, rtol=1e-6, atol=1e-6)
+    assert first == pytest.approx(direct.u[0, 0])
+    end = direct.x[-1]
+    assert end[R] == pytest.approx(31200.0) and abs(end[V_R]) < 1e-8 and abs(end[V_THETA]) < 1e-10
+    assert end[THETA] == pytest.approx(relay_400.theta_K, abs=1e-5)
+
+
+def test_bad_controller_name_is_refused(nom):
+    with pytest.raises(ValueError, match="controller must be one of"):
+        cl.controller("pid", nom)
