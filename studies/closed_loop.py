@@ -35,7 +35,7 @@ PERIOD_S = 10.0
 """Control period, s (the NMPC's re-solve period; the grid's step is at most this)."""
 CHUNK = 500
 HISTORY_SAMPLES = 3
-HIST_EDGES_DEG = np.linspace(-1.65, -1.15, 101)
+HIST_EDGES_DEG = np.linspace(-1.85, -1.05, 161)
 
 
 def _actuator(controller: str) -> Actuator:
@@ -105,7 +105,7 @@ def _statistics(chunks: list[dict]) -> dict:
     nan = float("nan")
     return {"samples": g.size, "no_entry": int((~ok).sum()),
             "entry_angle_mean_deg": float(np.mean(g[ok])) if ok.any() else nan,
-            "entry_angle_std_deg": float(np.std(g[ok])) if ok.any() else nan,
+            "entry_angle_std_deg": float(np.std(g[ok])) if ok.sum() > 1 else nan,  # as `dispersion`
             "corridor_fraction": float(np.mean(ok & (g >= CORRIDOR_DEG[0]) & (g <= CORRIDOR_DEG[1]))),
             "max_set_point_N": float(cat["max_set_point"].max()),
             "bound_violations": int(cat["violations"].sum()),
@@ -120,19 +120,25 @@ _LABELS = {"open_loop": "open loop (relay program)", "tracking": "tracking (LQR,
 
 
 def _histogram_figure(records: dict, table: pd.DataFrame):
-    """Entry-angle histograms per Table 1 case and group; NMPC (few samples) as ticks on the floor."""
+    """Entry-angle histograms per Table 1 case and group; NMPC (few samples) as ticks on the floor;
+    a controller not run at this resolution is named in the panel."""
     groups = list(dict.fromkeys(table.group))
     fig, axes = figure(len(groups), len(TABLE1), width=15, height=2.6)
     axes = np.asarray(axes).reshape(len(groups), len(TABLE1))
     for gi, group in enumerate(groups):
         for ai, alt in enumerate(TABLE1.altitude_km):
             ax = axes[gi, ai]
+            missing, nominal = [], np.nan
             for ci, name in enumerate(CONTROLLERS):
                 chunks = records.get((group, float(alt), name), [])
                 color = f"C{ci}"
-                if not chunks or not all(converged(c) or c.get("status") == "not_converged" for c in chunks):
+                if not chunks:
+                    missing.append(name)
+                    continue
+                if any(c.get("status") == "failed" for c in chunks):
                     ax.plot([np.mean(CORRIDOR_DEG)], [0], clip_on=False, **FAILED_STYLE)
                     continue
+                nominal = chunks[0]["nominal_entry_angle_deg"]
                 g = np.concatenate([np.asarray(c["entry_angle_deg"], dtype=float) for c in chunks])
                 g = g[np.isfinite(g)]
                 if g.size >= 50:
@@ -143,7 +149,12 @@ def _histogram_figure(records: dict, table: pd.DataFrame):
                 else:
                     ax.plot(g, np.zeros_like(g), "|", color=color, markersize=14, markeredgewidth=2,
                             clip_on=False, label=f"{_LABELS[name]} (each sample)" if gi == ai == 0 else None)
-            ax.axvline(chunks[0]["nominal_entry_angle_deg"] if chunks else np.nan, color="k", lw=0.8, ls=":")
+            ax.axvline(nominal, color="k", lw=0.8, ls=":")
+            for edge in CORRIDOR_DEG:
+                ax.axvline(edge, color="k", lw=1, ls="--")
+            if missing:
+                ax.text(0.98, 0.95, "not run: " + ", ".join(missing), transform=ax.transAxes, ha="right",
+                        va="top", fontsize=7)
             ax.set_xlim(HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1])
             ax.set_title(f"{group}, {alt:.0f} km", fontsize=9)
             ax.grid(alpha=0.3)
@@ -152,7 +163,7 @@ def _histogram_figure(records: dict, table: pd.DataFrame):
             if gi == len(groups) - 1:
                 ax.set_xlabel("entry angle, deg")
     fig.legend(loc="outside lower center", ncol=3, fontsize=9)
-    fig.suptitle("Entry angle under dispersions by controller (dotted: nominal; corridor -1.8..-1.3 deg; "
+    fig.suptitle("Entry angle under dispersions by controller (dotted: nominal; dashed: corridor; "
                  "angles beyond the axes in the edge bins; red x: case failed)", fontsize=10)
     return fig
 
@@ -226,7 +237,37 @@ def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int) -> str:
     if len(nmpc):
         lines.append(f"NMPC solve time per step: median {nmpc.solve_time_s_median.median():.3f} s, "
                      f"max {nmpc.solve_time_s_max.max():.3f} s (period {PERIOD_S:g} s).")
-    return "\n".join(lines)
+    return "\n".join(lines + _targets(ok))
+
+
+def _targets(ok: pd.DataFrame) -> list[str]:
+    """The issue's targets, each met / not met / not measured at this resolution."""
+    def get(group, name, col):
+        part = ok[(ok.group == group) & (ok.controller == name)]
+        return part.set_index("altitude_km")[col] if col in part else pd.Series(dtype=float)
+
+    def verdict(flag):
+        return "not measured" if flag is None else "met" if flag else "NOT met"
+
+    corridor = get("nominal", "nmpc", "corridor_fraction")
+    sigma_ok = []
+    for group in ("nominal", "stress"):
+        ratio = (get(group, "nmpc", "entry_angle_std_deg")
+                 / get(group, "open_loop", "entry_angle_std_deg")).dropna()
+        sigma_ok.append(None if ratio.empty else bool((ratio <= 1 / 3).all()))
+    times = ok.loc[ok.controller == "nmpc", "solve_time_s_max"].dropna()
+    track = pd.concat([get(g, "tracking", "corridor_fraction") - get(g, "open_loop", "corridor_fraction")
+                       for g in ("nominal", "design", "stress")]).dropna()
+    return ["Targets: " + "; ".join([
+        f"bound violations 0: {verdict(bool(ok.bound_violations.fillna(0).eq(0).all()))}",
+        f"NMPC corridor 1.000 in the five Table 1 cases: "
+        f"{verdict(None if len(corridor) < 5 else bool(corridor.eq(1.0).all()))}",
+        f"NMPC sigma <= open loop / 3 (nominal, stress): {verdict(sigma_ok[0])}, {verdict(sigma_ok[1])}",
+        "NMPC max solve time <= period / 10: "
+        + verdict(None if times.empty else bool(times.max() <= PERIOD_S / 10)),
+        "tracking corridor >= open loop in every case: "
+        + verdict(None if track.empty else bool((track >= 0).all())),
+    ]) + "."]
 
 
 def _case_arguments(parser) -> None:
@@ -240,6 +281,12 @@ def _case_arguments(parser) -> None:
                         help="multiple of the 1-sigma errors (default 1)")
 
 
+def _table1_index(altitude_km: float) -> int:
+    """The Table 1 row of this altitude (the study's sample stream), else 0."""
+    rows = np.flatnonzero(np.isclose(TABLE1.altitude_km, altitude_km))
+    return int(rows[0]) if rows.size else 0
+
+
 @case_command("closed-loop", "one closed-loop deployment under dispersions (one sample)", _case_arguments)
 def case_closed_loop(args, scenario: Scenario) -> dict:
     problem = DeorbitProblem.circular(scenario, args.altitude_km)
@@ -251,7 +298,8 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
     rec = _closed_loop_case(scenario.to_dict(), {
         "altitude_km": args.altitude_km, "length": "design" if args.length_m is None else args.length_m,
         "controller": args.controller, "samples": args.sample + 1, "first": args.sample, "count": 1,
-        "seed": args.seed, "case_index": 0, "sigmas": list(astuple(disp)), "sensor_scale": args.stress})
+        "seed": args.seed, "case_index": _table1_index(args.altitude_km), "sigmas": list(astuple(disp)),
+        "sensor_scale": args.stress})
     times = rec["solve_time_s"]
     gamma = rec["entry_angle_deg"][0]
     return {"status": rec["status"], "reason": rec["reason"], "converged": rec["status"] == "converged",

@@ -135,13 +135,15 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                 h = min(nom.h[1], controller.lock_time() - t)
                 if h < 1e-6:
                     break
-            if phase or k:
+            if controller.feedback and (phase or k):
                 x_hat = measured(x, x_hat, phase * K + k)
             demand = controller.command(phase, k, t, x_hat)
             u = actuator.set_point(demand, set_prev, h, T1, tmax)
             tension, mean = actuator.respond(tension, u, h)
             true_tension = mean * (1 + bias + noise[min(k * NOISE_SEGMENTS // K, NOISE_SEGMENTS - 1)])
-            x, x_hat = step(x, true_tension, p, h)[0], step(x_hat, mean, p_hat, h)[0]
+            x = step(x, true_tension, p, h)[0]
+            if controller.feedback:  # the open loop needs no estimate
+                x_hat = step(x_hat, mean, p_hat, h)[0]
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
             out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
             out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
@@ -150,7 +152,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             out["T"].append(u)
             out["r"].append(x[R])
             t, set_prev = t + h, u
-        if phase == 0 and controller.switch_on_counter:  # the relay: switch when the counter reads r_n
+        if phase == 0 and not controller.feedback:  # the relay: switch when the counter reads r_n
             newton, t = rk4(model.deployment, _NEWTON_STEPS), t1
             for _ in range(2):
                 dt = (r_n + d[_IDX["switch_length"]] - x[R]) / x[V_R]
@@ -161,7 +163,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
     x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])  # the brake stops the reel at once
     swing = rk4(model.locked, K)
     cut_time = ts
-    if not controller.switch_on_counter:  # cut when the estimated swing returns to the vertical
+    if controller.feedback:  # cut when the estimated swing returns to the vertical
         x_hat = measured(x, x_hat, phase * K + k + 1)
         x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
         for _ in range(2):

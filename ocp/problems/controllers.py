@@ -105,7 +105,7 @@ class OpenLoop:
     T1: float
     T2: float
     name: str = "open_loop"
-    switch_on_counter: bool = True
+    feedback: bool = False
     symbolic: bool = True
 
     def command(self, phase, k, t, x_hat):
@@ -127,7 +127,7 @@ class Tracking:
     nominal_T: tuple
     gains: np.ndarray  # (2, K, 4)
     name: str = "tracking"
-    switch_on_counter: bool = False
+    feedback: bool = True
     symbolic: bool = True
 
     def command(self, phase, k, t, x_hat):
@@ -215,7 +215,7 @@ class NMPC:
     min_horizon_s: float = 60.0
     options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
     name: str = "nmpc"
-    switch_on_counter: bool = False
+    feedback: bool = True
     symbolic: bool = False
 
     def __post_init__(self) -> None:
