@@ -198,11 +198,12 @@ def _results(values: dict) -> dict:
     return out
 
 
-def evaluate(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.ndarray) -> dict:
-    """All rows of ``d`` (n x 15) and ``s`` through one mapped chain; per-row arrays (``t``, ``T``, ``r``:
-    steps x n)."""
-    n = d.shape[0]
-    values = chain(nom, controller, actuator).map(n)(d.T, s.T)
+def evaluate(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.ndarray,
+             function: ca.Function | None = None) -> dict:
+    """All rows of ``d`` (n x 15) and ``s`` through one mapped chain (``function``, else built here);
+    per-row arrays (``t``, ``T``, ``r``: steps x n)."""
+    function = function if function is not None else chain(nom, controller, actuator)
+    values = function.map(d.shape[0])(d.T, s.T)
     return _results(dict(zip(OUTPUTS, values)))
 
 
@@ -230,13 +231,20 @@ def controller(name: str, nom: Nominal, period_s: float = 10.0):
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
+_CHAINS: dict = {}  # (id(nominal), controller name, actuator) -> (nominal, chain): built once per process
+
+
 def run(nom: Nominal, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray,
         period_s: float = 10.0) -> list[dict]:
-    """Closed-loop runs of rows of ``d`` and ``s``: one mapped chain (open loop, tracking) or one march
-    per row (NMPC, with its ``solves``); one dict of :data:`OUTPUTS`-derived values per row."""
+    """Closed-loop runs of rows of ``d`` and ``s``: one mapped chain (open loop, tracking; built once per
+    process for a nominal, name and actuator) or one march per row (NMPC, with its ``solves``); one dict of
+    :data:`OUTPUTS`-derived values per row."""
     ctrl = controller(name, nom, period_s)
     if ctrl.symbolic:
-        out = evaluate(nom, ctrl, actuator, d, s)
+        key = (id(nom), name, actuator)
+        if key not in _CHAINS or _CHAINS[key][0] is not nom:
+            _CHAINS[key] = (nom, chain(nom, ctrl, actuator))
+        out = evaluate(nom, ctrl, actuator, d, s, _CHAINS[key][1])
         return [{k: (v[:, i] if v.ndim == 2 else v[i]) for k, v in out.items()} for i in range(d.shape[0])]
     rows = []
     for i in range(d.shape[0]):
