@@ -20,6 +20,7 @@ STUDY_MODULES = (
     "studies.lowthrust",
     "studies.dispersion",
     "studies.entry_hypotheses",
+    "studies.closed_loop",
 )
 """The study modules, one per study family; none imports another (shared code lives in
 :mod:`studies.sweep` and the runner's modules)."""
