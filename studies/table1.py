@@ -54,8 +54,11 @@ def _table1_case(scenario: dict, case: dict) -> dict:
     if cal.success:  # what the row's own parameter set gives
         own_scen = scen.replace(T1_N=cal.T1_N, r0_m=cal.r0_m)
         own, _ = deorbit_record(DeorbitProblem.circular(own_scen, case["altitude_km"]), case["length_m"])
-        row_cal.update(theta_K_deg=own["theta_K_deg"], entry_angle_deg=own["entry_angle_deg"],
-                       entry_speed_km_s=own["entry_speed_km_s"])
+        if converged(own):
+            row_cal.update(theta_K_deg=own["theta_K_deg"], entry_angle_deg=own["entry_angle_deg"],
+                           entry_speed_km_s=own["entry_speed_km_s"])
+        else:
+            row_cal.update(status=own["status"], reason=f"the row's own parameter set: {own['reason']}")
     reasons = [f"{name}: {r['reason']}" for name, r in (("at L", at_l), ("design",
                                                                          design)) if not converged(r)]
     return {"status": "converged" if converged(at_l) and converged(design) else "not_converged",
@@ -65,12 +68,13 @@ def _table1_case(scenario: dict, case: dict) -> dict:
 
 def _read_entry(problem: DeorbitProblem, sol: RelaySolution) -> dict:
     """Entry angle and speed under the scenario's reading (models.entry.EntryReading; inertial by default)."""
+    if not sol.converged:
+        return {"entry_angle_read_deg": np.nan, "entry_speed_read_km_s": np.nan}
     scen, c = problem.scenario, sol.cut
     reading = entry.EntryReading.from_scenario(scen)
     r_e = reading.interface_radius(scen.earth_radius, scen.interface_altitude_km * 1e3)
-    cond = entry.entry_conditions(c.radius_m, c.speed_m_s, c.flight_path_angle, scen.mu_earth_m3_s2,
-                                  r_e) if sol.converged else None
-    angle, speed = reading.read(cond, r_e) if cond else (np.nan, np.nan)
+    cond = entry.entry_conditions(c.radius_m, c.speed_m_s, c.flight_path_angle, scen.mu_earth_m3_s2, r_e)
+    angle, speed = reading.read(cond, r_e)
     return {"entry_angle_read_deg": float(np.degrees(angle)), "entry_speed_read_km_s": speed / 1e3}
 
 

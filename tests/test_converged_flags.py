@@ -84,10 +84,14 @@ def _record(ok: bool) -> dict:
             "theta_K_deg": -57.0, "entry_angle_deg": -1.5, "entry_speed_km_s": 7.87}
 
 
+_NO_CUT = SimpleNamespace(converged=False)  # a solution whose cut is not read (entry-reading columns NaN)
+
+
 @pytest.mark.parametrize("at_l_ok, design_ok", [(True, True), (False, True), (True, False)])
 def test_table1_row_needs_both_solves(monkeypatch, at_l_ok, design_ok):
     monkeypatch.setattr(table1, "deorbit_record",
-                        lambda problem, length_m, **kw: (_record(at_l_ok if length_m else design_ok), None))
+                        lambda problem, length_m, **kw: (_record(at_l_ok if length_m else design_ok),
+                                                         _NO_CUT))
     monkeypatch.setattr(table1, "calibrate", lambda *a: SimpleNamespace(
         success=True, T1_N=0.02, r0_m=3000.0, reason="converged",
         solve=SimpleNamespace(status="ok", iterations=3, residual_norm=0.0)))
@@ -96,11 +100,9 @@ def test_table1_row_needs_both_solves(monkeypatch, at_l_ok, design_ok):
     assert (row["status"] == "converged") == (at_l_ok and design_ok)
 
 
-@pytest.mark.xfail(strict=True, reason="studies/table1.py: the calibration row keeps 'converged' and "
-                   "takes the entry angle of its own relay solve even when that solve failed")
 def test_table1_calibration_row_needs_its_own_solve(monkeypatch):
     calls = iter([True, True, False])  # at L, design, then the row's own parameter set
-    monkeypatch.setattr(table1, "deorbit_record", lambda *a, **kw: (_record(next(calls)), None))
+    monkeypatch.setattr(table1, "deorbit_record", lambda *a, **kw: (_record(next(calls)), _NO_CUT))
     monkeypatch.setattr(table1, "calibrate", lambda *a: SimpleNamespace(
         success=True, T1_N=0.02, r0_m=3000.0, reason="converged",
         solve=SimpleNamespace(status="ok", iterations=3, residual_norm=0.0)))
@@ -112,7 +114,8 @@ def test_table1_calibration_row_needs_its_own_solve(monkeypatch):
 def _fake_solution(ok: bool):
     x = np.tile([0.0, 0.0, 3e4, 0.0, 0.0, 3e4 + 0.01, 0.0], (3, 1))
     return SimpleNamespace(converged=ok, reason="ok" if ok else "forced", theta_K=-1.0,
-                           entry=SimpleNamespace(flight_path_angle_deg=-1.5), trajectory={"x": x},
+                           entry=SimpleNamespace(flight_path_angle_deg=-1.5),
+                           trajectory={"x": x, "t": np.arange(3.0), "T": np.full(3, 0.1), "lock_index": 1},
                            summary=lambda: _record(ok))
 
 
