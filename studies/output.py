@@ -19,12 +19,18 @@ from importlib import metadata
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+import pandas as pd
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+import studies.columns  # noqa: E402, F401  (the column declarations)
+from models.scenario import Scenario  # noqa: E402
+from studies import report  # noqa: E402
 from studies.engine import json_ready  # noqa: E402
-from studies.registry import Study, StudyOutput  # noqa: E402
+from studies.latex import latex_table, unit_of  # noqa: E402
+from studies.registry import COLUMNS, STUDIES, Study, StudyOutput  # noqa: E402
 
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
 
@@ -74,20 +80,21 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
     try:
         files = []
         for name, table in output.tables.items():
+            table = csv_ready(table, name)
             table.to_csv(tmp / f"{name}.csv", index=False)
             (tmp / f"{name}.md").write_text(table.to_markdown(index=False, floatfmt=".6g") + "\n")
-            (tmp / f"{name}.tex").write_text(table.to_latex(index=False, float_format="%.6g"))
+            (tmp / f"{name}.tex").write_text(latex_table(
+                table, caption=f"{study.title}. Reproduces {study.reproduces}. Table {name}.",
+                label=f"tab:{study.name}:{name}"))
             files += [f"{name}.csv", f"{name}.md", f"{name}.tex"]
         for name, fig in output.figures.items():
-            fig.savefig(tmp / f"{name}.png", dpi=130, bbox_inches="tight")
+            fig.savefig(tmp / f"{name}.png", dpi=150, bbox_inches="tight")
             fig.savefig(tmp / f"{name}.pdf", bbox_inches="tight")
             plt.close(fig)
             files += [f"{name}.png", f"{name}.pdf"]
-        readme = [f"# {study.name}: {study.title}", "", f"Reproduces: {study.reproduces}", ""]
-        if output.summary:
-            readme += [output.summary, ""]
-        (tmp / "README.md").write_text("\n".join(readme))
-        manifest = {**manifest, "files": files + ["README.md", "manifest.json"], "cases": output.cases}
+        (tmp / "README.md").write_text(study_readme(study, output, manifest.get("scenario")))
+        manifest = {**manifest, "files": files + ["README.md", "manifest.json"], "cases": output.cases,
+                    "summary": output.summary, "verdict": output.verdict, "key_numbers": output.key_numbers}
         (tmp / "manifest.json").write_text(json.dumps(json_ready(manifest), indent=2, allow_nan=False))
         old = None
         if final.exists():
@@ -103,6 +110,56 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
     return final
 
 
+def csv_ready(table: pd.DataFrame, name: str) -> pd.DataFrame:
+    """``table`` with list cells written as JSON arrays; a dict or set cell is refused (ValueError)."""
+    table = table.copy()
+    for col in table.select_dtypes(include="object").columns:
+        kinds = {type(v) for v in table[col] if not isinstance(v, (str, bool, int, float, type(None)))}
+        if kinds & {dict, set, frozenset}:
+            raise ValueError(f"table {name}, column {col}: dict or set cells; give them columns or rows")
+        if kinds:
+            table[col] = [json.dumps(json_ready(list(v))) if isinstance(v, (list, tuple, np.ndarray)) else v
+                          for v in table[col]]
+    return table
+
+
+def scenario_line(scenario: dict | None) -> str:
+    """'Scenario: default.' or the keys that differ from :class:`Scenario`'s defaults."""
+    if scenario is None:
+        return "Scenario: not recorded."
+    default = Scenario().to_dict()
+    changed = [f"{k} = {v:g} (default {default[k]:g})" for k, v in scenario.items() if default.get(k) != v]
+    return "Scenario: " + ("default (no key overridden)." if not changed else
+                           "default except " + ", ".join(changed) + ".")
+
+
+def glossary(tables: dict[str, pd.DataFrame]) -> list[str]:
+    """The README's column glossary (Markdown), from the column declarations."""
+    lines = ["## Columns", "", "| column | unit | meaning | tables |", "|---|---|---|---|"]
+    seen: dict[str, list[str]] = {}
+    for name, table in tables.items():
+        for col in table.columns:
+            seen.setdefault(col, []).append(name)
+    for col, where in seen.items():
+        meaning = COLUMNS[col].meaning if col in COLUMNS else "not declared (unit from the name)"
+        meaning = meaning.replace("|", "/")
+        lines.append(f"| `{col}` | {unit_of(col) or '-'} | {meaning} | {', '.join(where)} |")
+    return lines + [""]
+
+
+def study_readme(study: Study, output: StudyOutput, scenario: dict | None) -> str:
+    """A study folder's README: title, source, scenario overrides, verdict, summary, column glossary."""
+    lines = [f"# {study.name}: {study.title}", "", f"Reproduces: {study.reproduces}", "",
+             scenario_line(scenario), ""]
+    if output.verdict:
+        lines += [f"Verdict: {output.verdict}", ""]
+    if output.summary:
+        lines += [output.summary, ""]
+    if output.tables:
+        lines += glossary(output.tables)
+    return "\n".join(lines)
+
+
 def case_counts(cases: list[dict]) -> str:
     """'N cases (k not converged[, j refused][, f failed])' from the records' ``status``.
 
@@ -115,25 +172,9 @@ def case_counts(cases: list[dict]) -> str:
 
 
 def write_index(out_dir: Path) -> Path:
-    """``index.md``: every study folder's README, tables and figures in one page."""
-    lines = ["# Results", "", "Every study in this folder, with its tables and figures.", ""]
-    for folder in sorted(p for p in out_dir.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        manifest_path = folder / "manifest.json"
-        if not manifest_path.exists():
-            continue
-        manifest = json.loads(manifest_path.read_text())
-        lines += [f"## {folder.name}: {manifest.get('title', '')}", "",
-                  f"Reproduces: {manifest.get('reproduces', '')}. {case_counts(manifest.get('cases', []))}."
-                  f" Wall time {manifest.get('wall_time_s', 0):.1f} s.", ""]
-        readme = (folder / "README.md").read_text().split("\n", 3)
-        if len(readme) > 3 and readme[3].strip():
-            lines += [readme[3].strip(), ""]
-        for name in manifest.get("files", []):
-            if name.endswith(".md") and name != "README.md":
-                lines += [f"### {name[:-3]}", "", (folder / name).read_text(), ""]
-        for name in manifest.get("files", []):
-            if name.endswith(".png"):
-                lines += [f"![{name[:-4]}]({folder.name}/{name})", ""]
+    """``index.md`` and the self-contained ``index.html`` over every study folder (:mod:`studies.report`)."""
+    secs = report.sections(out_dir, list(STUDIES))
+    atomic_write_text(out_dir / "index.html", report.html(secs, case_counts))
     path = out_dir / "index.md"
-    atomic_write_text(path, "\n".join(lines))
+    atomic_write_text(path, report.markdown(secs, case_counts))
     return path

@@ -33,12 +33,44 @@ class StudyOutput:
     cases : one record per solved case (status, iterations, residual, wall time, ...),
         copied into the manifest.
     summary : Markdown text shown in the study's README and the index.
+    verdict : one line for the index's summary table: what was reproduced and what was not.
+    key_numbers : (quantity, this package, paper) for the summary table, as display text.
     """
 
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
     figures: dict[str, Any] = field(default_factory=dict)
     cases: list[dict] = field(default_factory=list)
     summary: str = ""
+    verdict: str = ""
+    key_numbers: list[tuple[str, str, str]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Column:
+    """One output column: its name, unit ('' for a dimensionless number or a text) and meaning.
+
+    ``digits`` is how many significant digits a printed table (LaTeX) shows; ``key`` marks
+    a column that identifies a row (altitude, length, ...) and is repeated in every part of a
+    table split to fit a page.
+    """
+
+    name: str
+    unit: str
+    meaning: str
+    digits: int = 4
+    key: bool = False
+
+
+COLUMNS: dict[str, Column] = {}
+"""Every declared output column, by name (see :func:`declare_columns`)."""
+
+
+def declare_columns(*columns: Column) -> None:
+    """Register column declarations; a name declared twice must mean the same thing."""
+    for col in columns:
+        if COLUMNS.get(col.name, col) != col:
+            raise RuntimeError(f"column {col.name!r} declared twice with different meanings")
+        COLUMNS[col.name] = col
 
 
 @dataclass(frozen=True)
