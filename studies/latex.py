@@ -15,6 +15,7 @@ import re
 import numpy as np
 import pandas as pd
 
+import studies.columns  # noqa: F401  (the column declarations)
 from studies.registry import COLUMNS
 
 UNIT_SUFFIXES = (("_km_s", "km/s"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_km", "km"), ("_kg", "kg"),
@@ -22,7 +23,7 @@ UNIT_SUFFIXES = (("_km_s", "km/s"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_km",
                  ("_s", "s"), ("_N", "N"), ("_m", "m"))
 """Column-name suffix -> unit, longest first (``entry_speed_km_s`` is km/s, not s)."""
 MAX_COLUMNS = 8
-"""Columns per part of a split table (a long text column counts as three)."""
+"""Columns per part of a split table (a long text column counts as four)."""
 LONG_ROWS = 40
 """Tables with more rows than this are written as a longtable, which breaks across pages."""
 TEXT_WIDTH_CM = 4.0
@@ -58,10 +59,11 @@ def format_column(values: pd.Series, digits: int) -> list[str]:
     """Cells of one column: ``digits`` significant digits on the column's largest value, the same
     decimals on every row, integers as integers, very small or large values in powers of ten,
     booleans as yes/no, missing values as a dash."""
-    if values.dtype == bool or values.map(lambda v: isinstance(v, (bool, np.bool_))).all():
-        return ["yes" if v else "no" for v in values]
+    present = [v for v in values if not _missing(v)]
+    if present and all(isinstance(v, (bool, np.bool_)) for v in present):
+        return ["--" if _missing(v) else ("yes" if v else "no") for v in values]
     numbers = pd.to_numeric(values, errors="coerce")
-    if values.dtype == object and numbers.isna().sum() > values.isna().sum():
+    if not pd.api.types.is_numeric_dtype(values) and numbers.isna().sum() > values.isna().sum():
         return ["--" if _missing(v) else escape(v) for v in values]
     finite = numbers[np.isfinite(numbers)]
     if finite.empty:
@@ -71,11 +73,18 @@ def format_column(values: pd.Series, digits: int) -> list[str]:
     if not integral and (top >= 1e6 or top < 1e-3):
         return [_power_of_ten(v, digits) for v in numbers]
     decimals = 0 if integral else max(0, digits - 1 - math.floor(math.log10(top)))
-    return ["--" if not np.isfinite(v) else f"{v:.{decimals}f}".replace("-", "$-$", 1) for v in numbers]
+    return ["--" if not np.isfinite(v) else _signed(f"{v + 0.0:.{decimals}f}") for v in numbers]
+
+
+def _signed(text: str) -> str:
+    """A math minus sign; a value that rounds to zero is shown without one."""
+    if text.startswith("-"):
+        return text[1:] if not text.strip("-0.") else "$-$" + text[1:]
+    return text
 
 
 def _missing(value) -> bool:
-    return value is None or (isinstance(value, float) and math.isnan(value))
+    return value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value))
 
 
 def _power_of_ten(value: float, digits: int) -> str:
@@ -121,7 +130,7 @@ def _header(name: str, width: int = 9) -> str:
 def latex_table(table: pd.DataFrame, *, caption: str, label: str) -> str:
     """The LaTeX of one table: one ``table`` (or ``longtable``) per column part, caption and label each."""
     cells = {c: format_column(table[c], COLUMNS[c].digits if c in COLUMNS else 4) for c in table.columns}
-    widths = {c: 3 if _is_long_text(cells[c]) else 1 for c in table.columns}
+    widths = {c: 4 if _is_long_text(cells[c]) else 1 for c in table.columns}
     parts = _parts(list(table.columns), widths)
     long = len(table) > LONG_ROWS
     out = ["% Needs \\usepackage{booktabs, longtable, array}. Written by studies.latex."]

@@ -25,7 +25,6 @@ import pandas as pd
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-import studies.columns  # noqa: E402, F401  (the column declarations)
 from models.scenario import Scenario  # noqa: E402
 from studies import report  # noqa: E402
 from studies.engine import json_ready  # noqa: E402

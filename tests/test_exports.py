@@ -1,0 +1,96 @@
+"""What ``studies all --quick`` exports: every .tex compiles with pdflatex, index.html renders in a
+real (headless) browser with the summary table and every figure inline, index.md leads with the
+summary, every README has its column glossary."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from tools import compile_tex, program
+
+from studies import load_all
+from studies.registry import STUDIES
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("results")
+    run = subprocess.run([sys.executable, "-m", "studies", "all", "--quick", "--quiet", "--out", str(out)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=900,
+                         env={**os.environ, "MPLBACKEND": "Agg"})
+    assert run.returncode == 0, run.stderr[-3000:]
+    return out
+
+
+def test_every_tex_table_compiles_and_fits_the_page(results, tmp_path):
+    tex = sorted(results.glob("*/*.tex"))
+    load_all()
+    assert {p.parent.name for p in tex} >= {n for n in STUDIES if n != "fits"} and len(tex) >= 20
+    for path in tex:
+        text = path.read_text()
+        assert r"\caption{" in text and r"\label{tab:" in text and r"\toprule" in text, path.name
+        compile_tex(path, tmp_path)
+
+
+def test_index_md_opens_with_the_summary_table_table1_first(results):
+    text = (results / "index.md").read_text()
+    head = text.split("\n## ", 1)[0]
+    rows = re.findall(r"^\| \[([a-z_0-9]+)\]", head, flags=re.M)
+    load_all()
+    assert rows[:2] == ["table1", "calibration"] and set(rows) == set(STUDIES)
+    assert "| study | reproduces | verdict | key numbers (paper) |" in head
+
+
+def test_every_readme_has_a_generated_glossary_and_the_scenario_line(results):
+    for readme in results.glob("*/README.md"):
+        text = readme.read_text()
+        assert "Scenario: default (no key overridden)." in text, readme
+        assert "## Columns" in text and "| `status` | - |" in text, readme
+
+
+class _Dom(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.summary_rows, self.images, self._in_summary = 0, [], False
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "table" and attrs.get("id") == "summary":
+            self._in_summary = True
+        elif tag == "tr" and self._in_summary:
+            self.summary_rows += 1
+        elif tag == "img":
+            self.images.append(attrs.get("src", ""))
+
+    def handle_endtag(self, tag):
+        if tag == "table":
+            self._in_summary = False
+
+
+def test_index_html_renders_in_a_headless_browser_with_figures_inline(results, tmp_path):
+    browser = program("chromium", "chromium-browser", "google-chrome")
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", "--no-first-run",
+             f"--user-data-dir={tmp_path / 'profile'}"]
+    page = (results / "index.html").as_uri()
+    dom = subprocess.run([browser, *flags, "--dump-dom", page], capture_output=True, text=True, timeout=180)
+    assert dom.returncode == 0 and "</html>" in dom.stdout, dom.stderr[-2000:]
+    parsed = _Dom()
+    parsed.feed(dom.stdout)
+    load_all()
+    pngs = sum(f.endswith(".png") for m in results.glob("*/manifest.json")
+               for f in json.loads(m.read_text())["files"])
+    assert parsed.summary_rows == len(STUDIES) + 1  # header row + one per study
+    assert len(parsed.images) == pngs > 0
+    assert all(s.startswith("data:image/png;base64,") for s in parsed.images)
+    shot = tmp_path / "index.png"
+    subprocess.run([browser, *flags, "--window-size=1280,2000", f"--screenshot={shot}", page],
+                   capture_output=True, timeout=180, cwd=tmp_path)
+    assert shot.exists() and shot.stat().st_size > 10_000  # a rendered page, not a blank one
