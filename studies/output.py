@@ -29,6 +29,7 @@ from models.scenario import Scenario  # noqa: E402
 from studies import report  # noqa: E402
 from studies.engine import json_ready  # noqa: E402
 from studies.latex import latex_table, unit_of  # noqa: E402
+from studies.plotting import min_font  # noqa: E402
 from studies.registry import COLUMNS, STUDIES, Study, StudyOutput  # noqa: E402
 
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
@@ -87,6 +88,7 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
                 label=f"tab:{study.name}:{name}"))
             files += [f"{name}.csv", f"{name}.md", f"{name}.tex"]
         for name, fig in output.figures.items():
+            min_font(fig)
             fig.savefig(tmp / f"{name}.png", dpi=150, bbox_inches="tight")
             fig.savefig(tmp / f"{name}.pdf", bbox_inches="tight")
             plt.close(fig)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -36,3 +37,56 @@ def mark_failed_at_floor(ax, x, label: str = "not converged") -> None:
     """Red crosses on the axis floor at ``x``: failed cases whose values mean nothing."""
     x = np.asarray(x, dtype=float)
     mark_failed(ax, x, np.full(x.shape, np.nan), np.zeros(x.shape, dtype=bool), label)
+
+
+MIN_FONT_PT = 8.0
+"""Smallest font of a saved figure, in points at its saved size (figures are saved unscaled)."""
+
+
+def min_font(fig, size: float = MIN_FONT_PT) -> None:
+    """Raise every text of ``fig`` (titles, labels, ticks, legends) smaller than ``size`` points to it."""
+    for text in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "set_fontsize")):
+        if text.get_fontsize() < size:
+            text.set_fontsize(size)
+
+
+class ValueColors:
+    """One fixed colour per value of a parameter (altitude, L, ...), the same in every figure.
+
+    The colour is the colormap at the value's place in [lo, hi], so it depends on the value only,
+    not on which values a figure shows, and a finer grid still gets distinct colours.
+    """
+
+    def __init__(self, lo: float, hi: float, cmap: str):
+        self.lo, self.hi = lo, hi
+        self.cmap = matplotlib.colormaps[cmap]
+
+    def __call__(self, value: float):
+        frac = (float(value) - self.lo) / (self.hi - self.lo)
+        return self.cmap(0.05 + 0.85 * min(max(frac, 0.0), 1.0))
+
+
+ALTITUDE_COLORS = ValueColors(250.0, 550.0, "viridis")
+"""Orbit altitude (km) -> colour, for 250..550 km."""
+LENGTH_COLORS = ValueColors(25.0, 37.0, "plasma")
+"""Tether length L (km) -> colour, for 25..37 km."""
+
+
+def legend_outside(ax, **kw) -> None:
+    """The axes' legend to the right of the plot, clear of the data (constrained layout makes room)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=MIN_FONT_PT,
+                  **kw)
+
+
+NO_ENTRY_STYLE = dict(marker="o", markerfacecolor="none", linestyle="none", markersize=7, markeredgewidth=1.5)
+"""How every figure shows a converged case whose capsule does not reach the interface (in its colour)."""
+
+
+def mark_no_entry(ax, x, y, colors, label: str = "no entry (perigee above interface)") -> None:
+    """Hollow circles at (x, y) in the per-point ``colors``, and one black legend entry for them all."""
+    if not len(x):
+        return
+    ax.scatter(x, y, s=45, facecolors="none", edgecolors=list(colors), linewidths=1.5, zorder=5,
+               clip_on=False)
+    ax.plot([], [], color="black", label=label, **NO_ENTRY_STYLE)
