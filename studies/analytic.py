@@ -13,7 +13,14 @@ import pandas as pd
 
 from models.ishkov2009 import ACCEPTABLE_BAND_DEG, paper_entry, theta_max_fit_deg
 from models.scenario import Scenario
-from studies.plotting import figure, mark_failed_at_floor
+from studies.plotting import (
+    ALTITUDE_COLORS,
+    figure,
+    legend_outside,
+    mark_failed_at_floor,
+    mark_no_entry,
+    stagger_at_top,
+)
 from studies.registry import StudyContext, StudyOutput, converged, study
 from studies.sweep import case_records, check_grid, grids, status_line, sweep_frame
 
@@ -89,6 +96,39 @@ def verdict(table: pd.DataFrame) -> tuple[dict, list[str]]:
     return usable, lines
 
 
+STYLES = {"printed": ":", "release": "-", "release_bvp": "--"}
+
+
+def _figure(table: pd.DataFrame):
+    """Angle and speed errors against L: colour per altitude, line style per reading; no-entry
+    cases (exact chain, or the printed reading's arccos argument > 1) marked along the top."""
+    fig, axes = figure(ncols=2, width=12.5, height=4.5)
+    for name, ls in STYLES.items():
+        for h, group in table.groupby("altitude_km"):
+            for ax, col in zip(axes, (f"{name}_angle_err_deg", f"{name}_speed_err_m_s")):
+                ax.plot(group["length_m"] / 1e3, group[col], ls, color=ALTITUDE_COLORS(h))
+    for h in sorted(table["altitude_km"].unique()):
+        axes[1].plot([], [], "-", color=ALTITUDE_COLORS(h), label=f"{h:.0f} km")
+    for name, ls in STYLES.items():
+        axes[1].plot([], [], ls, color="black", label=READINGS[name])
+    exact_miss = table[converged(table) & ~table["entry_reached"].astype(bool)]
+    formula_miss = table[table["compared"] & ~table["printed_entry"]]
+    for ax in axes:
+        mark_failed_at_floor(ax, table.loc[~converged(table), "length_m"] / 1e3)
+        misses = pd.concat([exact_miss.assign(marker="o"), formula_miss.assign(marker="v")])
+        y = stagger_at_top(ax, misses["altitude_km"])
+        for marker, label in (("o", "exact chain: no entry"),
+                              ("v", "printed reading: no entry\n(arccos argument > 1)")):
+            mine = (misses["marker"] == marker).to_numpy()
+            mark_no_entry(ax, misses["length_m"][mine] / 1e3, y[mine],
+                          map(ALTITUDE_COLORS, misses["altitude_km"][mine]), label=label, marker=marker)
+        ax.grid(alpha=0.3)
+    axes[0].set(xlabel="L, km", ylabel="formula - exact, deg", title="entry angle error")
+    axes[1].set(xlabel="L, km", ylabel="formula - exact, m/s", title="entry speed error")
+    legend_outside(axes[1])
+    return fig
+
+
 @study("analytic_chain", "Entry angle and speed: exact chain vs the paper's analytic formulas (10), (11)",
        "Ishkov & Sheynikov 2009, section 1.3 eqs. (7)-(9) and section 1.5 eqs. (8)-(11)")
 def analytic_chain(ctx: StudyContext) -> StudyOutput:
@@ -96,20 +136,7 @@ def analytic_chain(ctx: StudyContext) -> StudyOutput:
     check_grid(ctx.scenario, alts, lens)
     sweep = sweep_frame(ctx, alts, lens)
     table = analytic_table(sweep, ctx.scenario)
-    fig, axes = figure(ncols=2, width=13, height=4.5)
-    styles = {"printed": ":", "release": "-", "release_bvp": "--"}
-    for name, ls in styles.items():
-        for i, (h, group) in enumerate(table.groupby("altitude_km")):
-            lab = f"{name}, {h:.0f} km"
-            axes[0].plot(group["length_m"] / 1e3, group[f"{name}_angle_err_deg"], ls, color=f"C{i}",
-                         label=lab)
-            axes[1].plot(group["length_m"] / 1e3, group[f"{name}_speed_err_m_s"], ls, color=f"C{i}")
-    for ax in axes:
-        mark_failed_at_floor(ax, table.loc[~converged(table), "length_m"] / 1e3)
-    axes[0].set(xlabel="L, km", ylabel="formula - exact, deg",
-                title="entry angle error (dotted: printed; solid: release radius; dashed: + BVP theta_max)")
-    axes[1].set(xlabel="L, km", ylabel="formula - exact, m/s", title="entry speed error")
-    axes[0].legend(fontsize=5, ncol=3)
+    fig = _figure(table)
     usable, lines = verdict(table)
     good = [READINGS[n] for n, ok in usable.items() if ok]
     summary = [

@@ -83,10 +83,22 @@ NO_ENTRY_STYLE = dict(marker="o", markerfacecolor="none", linestyle="none", mark
 """How every figure shows a converged case whose capsule does not reach the interface (in its colour)."""
 
 
-def mark_no_entry(ax, x, y, colors, label: str = "no entry (perigee above interface)") -> None:
-    """Hollow circles at (x, y) in the per-point ``colors``, and one black legend entry for them all."""
+def mark_no_entry(ax, x, y, colors, label: str = "no entry (perigee above interface)",
+                  marker: str = "o") -> None:
+    """Hollow markers at (x, y) in the per-point ``colors``, and one black legend entry for them all."""
     if not len(x):
         return
-    ax.scatter(x, y, s=45, facecolors="none", edgecolors=list(colors), linewidths=1.5, zorder=5,
-               clip_on=False)
-    ax.plot([], [], color="black", label=label, **NO_ENTRY_STYLE)
+    ax.scatter(x, y, s=45, marker=marker, facecolors="none", edgecolors=list(colors), linewidths=1.5,
+               zorder=5, clip_on=False)
+    ax.plot([], [], color="black", label=label, **{**NO_ENTRY_STYLE, "marker": marker})
+
+
+def stagger_at_top(ax, values, step: float = 0.05):
+    """y positions in a strip added above the data, one row per distinct value (so no marker hides
+    another or a curve); call after the curves are drawn, once per axes."""
+    lo, hi = ax.get_ylim()
+    n = int(values.nunique())
+    if n:
+        ax.set_ylim(lo, hi + step * (hi - lo) * (n + 1))
+        ax.axhline(hi, color="0.8", lw=0.8)
+    return hi + step * (hi - lo) * (values.rank(method="dense").to_numpy())
