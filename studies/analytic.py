@@ -96,6 +96,13 @@ def verdict(table: pd.DataFrame) -> tuple[dict, list[str]]:
     return usable, lines
 
 
+def _band_error(table: pd.DataFrame, name: str) -> float:
+    """Largest |angle error| of reading ``name`` where the exact entry angle is inside the acceptable band."""
+    cmp = table[table["compared"]]
+    in_band = cmp["entry_angle_deg"].between(*ACCEPTABLE_BAND_DEG)
+    return float(cmp.loc[in_band, f"{name}_angle_err_deg"].abs().max())
+
+
 STYLES = {"printed": ":", "release": "-", "release_bvp": "--"}
 
 
@@ -149,5 +156,11 @@ def analytic_chain(ctx: StudyContext) -> StudyOutput:
         + ". The errors of every reading grow towards the no-entry edge (short tethers on high orbits), "
         "where the entry is shallow.",
     ]
+    band_err = {n: _band_error(table, n) for n in READINGS}
+    line = "; ".join(f"{READINGS[n]}: {'usable' if ok else 'NOT usable'} (max |angle error| in the band "
+                     f"{band_err[n]:.3f} deg)" for n, ok in usable.items())
+    key_numbers = [(f"max angle error in the band, {n} reading", f"{band_err[n]:.3f} deg",
+                    "none given (used as exact)") for n in ("printed", "release")]
     return StudyOutput(tables={"analytic_chain": table}, figures={"analytic_chain_errors": fig},
+                       verdict=line, key_numbers=key_numbers,
                        cases=case_records(sweep, ["altitude_km", "length_m"]), summary="\n".join(summary))

@@ -146,7 +146,14 @@ def circular_sweep(ctx: StudyContext, altitudes_km=None, lengths_m=None) -> Stud
         "the first-stage length r0 = L_first (dashed), the other parameter kept.",
         "Red crosses on the lower edge of a figure mark cases that did not converge.",
     ])
+    fit_err = (ok["theta_K_deg"] - ok["theta_max_fit7_deg"]).abs().max()
+    verdict = (f"{int(converged(frame).sum())}/{len(frame)} sweep cases converged; theta_max within "
+               f"{fit_err:.2f} deg of fit (7); T2 {ok['T2_N'].min():.2f}..{ok['T2_N'].max():.2f} N and "
+               f"k {ok['k'].min():.2f}..{ok['k'].max():.2f} against the paper's 0.9-2.5 N and 0.77-0.94")
+    key_numbers = [("T2 range", f"{ok['T2_N'].min():.2f}-{ok['T2_N'].max():.2f} N", "0.9-2.5 N"),
+                   ("k range", f"{ok['k'].min():.2f}-{ok['k'].max():.2f}", "0.77-0.94")]
     return StudyOutput(
+        verdict=verdict, key_numbers=key_numbers,
         tables={"sweep": frame[SWEEP_COLUMNS], "k_families_400km": family[FAMILY_COLUMNS]},
         figures={"fig4_entry_angle": _fig4(frame, ctx.scenario), "fig5_max_tension": _fig5(frame),
                  "fig6_theta_max": _fig6(frame), "fig7_T2_vs_k": _fig7(family, FIT12_ALTITUDE_KM)},

@@ -60,7 +60,7 @@ def sections(out_dir: Path, order: list[str] = ()) -> list[Section]:
 
 
 def _cell(text: str) -> str:
-    return str(text).replace("|", "/").replace("\n", " ")
+    return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 def markdown(secs: list[Section], counts) -> str:

@@ -22,7 +22,7 @@ from ocp.problems.relay import (
     options_for,
     solve_relay,
 )
-from studies.plotting import figure, mark_failed
+from studies.plotting import figure, legend_outside, mark_failed
 from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 
@@ -75,12 +75,19 @@ def _row_calibration_verdict(per_row: pd.DataFrame) -> str:
             f"mass): physical for the rows at {ok.altitude_km.tolist()} km")
     if len(bad):
         text += "; not for " + "; ".join(f"{int(r.altitude_km)} km ({r.reason})" for r in bad.itertuples())
-    spread = {k: (ok[k].max() - ok[k].min()) / abs(ok[k].mean()) for k in ("T1_N", "r0_m")} if len(ok) else {}
-    one_set = len(bad) == 0 and all(v < 0.01 for v in spread.values())
-    text += (". One parameter set reproduces every row." if one_set else
-             ". No single parameter set reproduces every row (physical rows span T1 "
-             f"{ok.T1_N.min():.4f}-{ok.T1_N.max():.4f} N, r0 {ok.r0_m.min():.0f}-{ok.r0_m.max():.0f} m).")
+    text += (". One parameter set reproduces every row." if per_row_one_set(per_row) else
+             ". No single parameter set reproduces every row" + (
+                 f" (physical rows: T1 {_span(ok.T1_N, '.4f')} N, r0 {_span(ok.r0_m, '.0f')} m)." if len(ok)
+                 else "."))
     return text
+
+
+def per_row_one_set(per_row: pd.DataFrame) -> bool:
+    """Whether every row calibrates to a physical (T1, r0) and they agree within 1 %."""
+    ok = per_row[converged(per_row)]
+    if len(ok) < len(per_row) or not len(ok):
+        return False
+    return all((ok[k].max() - ok[k].min()) / abs(ok[k].mean()) < 0.01 for k in ("T1_N", "r0_m"))
 
 
 @study("table1", "Table 1: relay solutions at the paper's lengths, design mode, per-row calibration",
@@ -115,27 +122,10 @@ def table1(ctx: StudyContext) -> StudyOutput:
         "entry_angle_deg": cal.get("entry_angle_deg"), "entry_angle_paper_deg": paper.entry_angle_deg,
         "status": cal.status, "reason": cal.reason,
     })
-    default = ctx.scenario
-    fig, (ax1, ax2) = figure(ncols=2, width=10)
-    ax1.plot(paper.altitude_km, paper.length_m / 1e3, "ks--", label="paper, Table 1")
-    ax1.plot(paper.altitude_km, design.length_m / 1e3, "o-", label=f"design mode, {target} deg")
-    mark_failed(ax1, paper.altitude_km, design.length_m / 1e3, converged(design))
-    ax1.set(xlabel="orbit altitude, km", ylabel="tether length L, km", title="Length for the target angle")
-    ax2.plot(paper.altitude_km, paper.entry_angle_deg, "ks--", label="paper, Table 1")
-    ax2.plot(paper.altitude_km, at_l.entry_angle_deg, "o-", label="this package at the paper's L")
-    ax2.plot(paper.altitude_km, per_row.entry_angle_deg.astype(float), "v:", label="per-row (T1, r0)")
-    mark_failed(ax2, paper.altitude_km, at_l.entry_angle_deg, converged(at_l))
-    mark_failed(ax2, paper.altitude_km, per_row.entry_angle_deg.astype(float), converged(per_row),
-                label="per-row: no physical (T1, r0)")
-    ax2.set(xlabel="orbit altitude, km", ylabel="entry angle, deg", title="Entry angle at the interface")
-    for ax in (ax1, ax2):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    fig = _table1_figure(paper, compare, designed, at_l, design, per_row, target)
     n_bad = int((~converged(compare)).sum() + (~converged(designed)).sum())
     summary = "\n".join([
-        f"Default scenario: capsule {default.capsule_mass_kg} kg, T1 {default.T1_N} N, r0 {default.r0_m} m, "
-        f"interface {default.interface_altitude_km} km (calibrated on the "
-        f"{int(TABLE1.altitude_km[CALIBRATION_ROW])} km row).",
+        _scenario_text(ctx.scenario),
         f"At the paper's lengths: max |d entry angle| = {compare.d_entry_angle_deg.abs().max():.3f} deg, "
         f"max |d entry speed| = {compare.d_entry_speed_m_s.abs().max():.1f} m/s, "
         f"max |d T2| = {compare.d_T2_N.abs().max():.3f} N, max |d r_n| = "
@@ -146,11 +136,71 @@ def table1(ctx: StudyContext) -> StudyOutput:
         f"of {len(compare)} rows.",
         f"Cases not converged: {n_bad}.",
     ])
+    ok = compare[converged(compare)]
+    at_400 = compare[compare.altitude_km == TABLE1.altitude_km[CALIBRATION_ROW]]
+    verdict = (f"entry angle within {ok.d_entry_angle_deg.abs().max():.3f} deg and entry speed within "
+               f"{ok.d_entry_speed_m_s.abs().max():.1f} m/s of Table 1 at the paper's lengths "
+               f"({len(ok)}/{len(compare)} rows converged); design mode for {target} deg needs L up to "
+               f"{designed.d_L_m.abs().max():.0f} m from the printed one; "
+               + ("one (T1, r0) reproduces every row" if per_row_one_set(per_row) else
+                  "no single (T1, r0) reproduces every row"))
+    key_numbers = [(f"entry angle, {int(r.altitude_km)} km, L = {r.L_m:.0f} m",
+                    f"{r.entry_angle_deg:.3f} deg", f"{r.entry_angle_paper_deg:.3f} deg")
+                   for r in at_400.itertuples()]
+    design_400 = designed[designed.altitude_km == TABLE1.altitude_km[CALIBRATION_ROW]]
+    key_numbers += [(f"L for {target} deg, {int(r.altitude_km)} km", f"{r.L_design_m:.0f} m",
+                     f"{r.L_paper_m:.0f} m") for r in design_400.itertuples()]
     return StudyOutput(
         tables={"table1_at_paper_length": compare, "table1_design": designed,
                 "table1_row_calibration": per_row},
-        figures={"table1": fig}, cases=records, summary=summary,
+        figures={"table1": fig}, cases=records, summary=summary, verdict=verdict, key_numbers=key_numbers,
     )
+
+
+def _scenario_text(scenario: Scenario) -> str:
+    """The scenario's open values, and whether they are the defaults calibrated on Table 1's 400 km row."""
+    keys = ("capsule_mass_kg", "T1_N", "r0_m", "interface_altitude_km")
+    own = {k: getattr(scenario, k) for k in keys}
+    default = {k: getattr(Scenario(), k) for k in keys}
+    text = (f"Scenario: capsule {own['capsule_mass_kg']:g} kg, T1 {own['T1_N']:g} N, r0 {own['r0_m']:g} m, "
+            f"interface {own['interface_altitude_km']:g} km")
+    if own == default:
+        return text + f" (the defaults, calibrated on the {int(TABLE1.altitude_km[CALIBRATION_ROW])} km row)."
+    changed = ", ".join(k for k in keys if own[k] != default[k])
+    return text + f" (overridden: {changed}; not the calibrated defaults)."
+
+
+def _span(values: pd.Series, fmt: str) -> str:
+    """'a-b' of a column, or 'a' when every value is the same."""
+    lo, hi = format(values.min(), fmt), format(values.max(), fmt)
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def _versus_paper(ax, x, paper, ours, failed_ok, ylabel, title, ours_label="this package at the paper's L"):
+    ax.plot(x, paper, "ks--", label="paper, Table 1")
+    ax.plot(x, ours, "o-", color="C0", label=ours_label)
+    mark_failed(ax, x, ours, failed_ok)
+    ax.set(xlabel="orbit altitude, km", ylabel=ylabel, title=title)
+    ax.grid(alpha=0.3)
+
+
+def _table1_figure(paper, compare, designed, at_l, design, per_row, target):
+    """Four panels against altitude: L for the target angle, entry angle, T2 and r_n, each beside Table 1."""
+    fig, axes = figure(nrows=2, ncols=2, width=11, height=3.6)
+    h = paper.altitude_km
+    _versus_paper(axes[0], h, paper.length_m / 1e3, design.length_m / 1e3, converged(design),
+                  "tether length L, km", "Length for the target angle", f"design mode, {target} deg")
+    _versus_paper(axes[1], h, paper.entry_angle_deg, at_l.entry_angle_deg, converged(at_l),
+                  "entry angle, deg", "Entry angle at the interface")
+    axes[1].plot(h, per_row.entry_angle_deg.astype(float), "v:", color="C2", label="per-row (T1, r0)")
+    mark_failed(axes[1], h, per_row.entry_angle_deg.astype(float), converged(per_row),
+                label="per-row: no physical (T1, r0)")
+    _versus_paper(axes[2], h, paper.T2_N, at_l.T2_N, converged(at_l), "T2, N", "Second-stage tension T2")
+    _versus_paper(axes[3], h, paper.r_n_m / 1e3, at_l.r_n_m / 1e3, converged(at_l), "r_n, km",
+                  "Switch length r_n")
+    for ax in axes:
+        legend_outside(ax)
+    return fig
 
 
 def _calibration_case(scenario: dict, case: dict) -> dict:
@@ -187,12 +237,14 @@ def calibration(ctx: StudyContext) -> StudyOutput:
     table = pd.DataFrame(records)[["start_mass_kg", "start_T1_N", "start_r0_m", "capsule_mass_kg", "T1_N",
                                    "r0_m", "check_r_n_m", "check_T2_N", "check_theta_K_deg", "iterations",
                                    "residual_norm", "status"]]
-    targets = pd.DataFrame({
-        "quantity": ["r_n_m", "T2_N", "theta_K_deg"],
-        "target": [row.r_n_m, row.T2_N, float(theta_max_fit_deg(row.length_m))],
-        "source": ["Table 1, 400 km row", "Table 1, 400 km row", "fit (7) at L = 31200 m"],
-        "default_scenario": [table.check_r_n_m[0], table.check_T2_N[0], table.check_theta_K_deg[0]],
-    })
+    target = {"r_n_m": float(row.r_n_m), "T2_N": float(row.T2_N),
+              "theta_K_deg": float(theta_max_fit_deg(row.length_m))}
+    targets = pd.DataFrame([
+        {"source": "target: Table 1 400 km row (r_n, T2), fit (7) at L = 31200 m (theta_K)", **target},
+        *({"source": f"start {i + 1}: fresh relay solve with the calibrated values",
+           "r_n_m": r.check_r_n_m, "T2_N": r.check_T2_N, "theta_K_deg": r.check_theta_K_deg}
+          for i, r in enumerate(table.itertuples())),
+    ])
     summary = (
         "Unknowns: capsule mass, T1, r0 (V_r0 = 0), with the relay phase durations; equations: "
         "the relay BVP's terminal conditions at L = 31200 m plus r_n = 26034 m, T2 = 1.5037 N and "
@@ -200,8 +252,57 @@ def calibration(ctx: StudyContext) -> StudyOutput:
         "isolated. The dynamics see only T M2 with M2 = 1/m_A + 1/M_s, so mass and tensions are "
         "fixed together by T2."
     )
+    ok = table[converged(table)]
+    spread = {k: float(ok[k].max() - ok[k].min()) / abs(float(ok[k].mean())) if len(ok) else np.nan
+              for k in ("capsule_mass_kg", "T1_N", "r0_m")}
+    same = len(ok) == len(table) and all(v < 1e-6 for v in spread.values())
+    answer = (f" to the same capsule mass {ok.capsule_mass_kg.iloc[0]:.4f} kg, T1 {ok.T1_N.iloc[0]:.6f} N, "
+              f"r0 {ok.r0_m.iloc[0]:.1f} m (relative spread below 1e-6): an isolated solution") if same else (
+        "; their answers differ (relative spread "
+        + ", ".join(f"{k} {v:.2g}" for k, v in spread.items()) + ")")
+    verdict = f"{len(ok)}/{len(table)} starts converge{answer}"
+    first = ok.iloc[0] if len(ok) else None
+    key_numbers = [] if first is None else [
+        ("r_n of the calibrated case", f"{first.check_r_n_m:.1f} m", f"{target['r_n_m']:.0f} m"),
+        ("T2 of the calibrated case", f"{first.check_T2_N:.4f} N", f"{target['T2_N']:.4f} N"),
+        ("theta_K of the calibrated case", f"{first.check_theta_K_deg:.3f} deg",
+         f"{target['theta_K_deg']:.3f} deg (fit 7)")]
     return StudyOutput(tables={"calibration": table, "calibration_targets": targets}, cases=records,
-                       summary=summary)
+                       figures={"calibration": _calibration_figure(table, target)}, summary=summary,
+                       verdict=verdict, key_numbers=key_numbers)
+
+
+def _calibration_figure(table: pd.DataFrame, target: dict):
+    """Left: each start and where it converged, in (T1, r0), capsule mass written beside; right:
+    the fresh relay solve's |value - target| / |target| per quantity and the solver's residual norm."""
+    fig, (ax1, ax2) = figure(ncols=2, width=11.5, height=4.2)
+    for i, r in enumerate(table.itertuples()):
+        color = f"C{i}"
+        ax1.plot([r.start_T1_N], [r.start_r0_m], "o", mfc="none", color=color,
+                 label=f"start {i + 1}: {r.start_mass_kg:g} kg")
+        ax1.annotate("", (r.T1_N, r.r0_m), (r.start_T1_N, r.start_r0_m),
+                     arrowprops=dict(arrowstyle="->", color=color, lw=1))
+    ok = table[converged(table)]
+    ax1.plot(ok.T1_N, ok.r0_m, "k*", markersize=12, label="converged: " + ", ".join(
+        dict.fromkeys(f"{m:.4f} kg" for m in ok.capsule_mass_kg)))
+    mark_failed(ax1, table.start_T1_N, table.start_r0_m, converged(table), label="start did not converge")
+    ax1.set(xlabel="T1, N", ylabel="r0, m", title="Starts and the calibrated (T1, r0)")
+    quantities = {"r_n": ("check_r_n_m", "r_n_m"), "T2": ("check_T2_N", "T2_N"),
+                  "theta_K": ("check_theta_K_deg", "theta_K_deg")}
+    width = 0.8 / (len(quantities) + 1)
+    x = np.arange(len(table))
+    for j, (name, (col, key)) in enumerate(quantities.items()):
+        rel = (table[col].astype(float) - target[key]).abs() / abs(target[key])
+        ax2.bar(x + j * width, rel.clip(lower=1e-16), width, label=f"|{name} - target| / target")
+    ax2.bar(x + len(quantities) * width, table.residual_norm.astype(float).clip(lower=1e-16), width,
+            color="0.4", label="solver residual norm (scaled)")
+    ax2.set_yscale("log")
+    ax2.set_xticks(x + 0.4 - width / 2, [f"start {i + 1}" for i in range(len(table))])
+    ax2.set(ylabel="relative error (floor 1e-16)", title="Residuals of the calibrated case")
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3)
+        legend_outside(ax)
+    return fig
 
 
 def _deorbit_arguments(parser) -> None:
