@@ -123,3 +123,13 @@ def test_interrupted_write_keeps_previous_results(tmp_path):
         write_study(tmp_path, study, broken, {"study": study.name})
     assert (tmp_path / study.name / "calibration.csv").read_text() == before
     assert [p.name for p in tmp_path.iterdir()] == [study.name]
+
+
+def test_console_script_entry_is_the_same_command():
+    """``tether-studies`` (studies.cli:cli) runs main and exits with its status."""
+    run = subprocess.run([sys.executable, "-c", "from studies.cli import cli; cli()", "list"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert run.returncode == 0 and "table1" in run.stdout
+    bad = subprocess.run([sys.executable, "-c", "from studies.cli import cli; cli()", "run", "nope"],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert bad.returncode == 2 and "unknown study" in bad.stderr

@@ -70,3 +70,33 @@ def test_layout_section_names_every_module_and_only_real_ones():
         assert named.get(folder, set()) == files, (
             f"README Layout, {folder}/: missing {sorted(files - named.get(folder, set()))}, "
             f"not in the tree {sorted(named.get(folder, set()) - files)}")
+
+
+def test_from_python_example_runs_and_every_case_converges(capsys):
+    """The README's "From Python" block runs as printed and gives converged DataFrames."""
+    import pandas as pd
+
+    blocks = re.findall(r"```python\n(.*?)```", _section("From Python"), flags=re.S)
+    assert len(blocks) == 1
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md: From Python", "exec"), namespace)
+    frames = {k: v for k, v in namespace.items() if isinstance(v, pd.DataFrame)}
+    assert set(frames) == {"relay", "optimum", "spiral"}
+    for name, frame in frames.items():
+        assert frame["status"].eq("converged").all(), f"{name}: {frame['reason'].tolist()}"
+    assert abs(frames["relay"]["T2_N"].iloc[0] - 1.5037) < 1e-3  # the calibrated 400 km row of Table 1
+    assert capsys.readouterr().out.count("converged") >= 3  # the three printed frames
+
+
+def test_licence_citation_and_console_script_agree_with_pyproject():
+    import tomllib
+
+    import yaml
+
+    root = Path(__file__).resolve().parent.parent
+    project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    assert project["license"]["text"] == "MIT" and (root / "LICENSE").read_text().startswith("MIT License")
+    cff = yaml.safe_load((root / "CITATION.cff").read_text())
+    assert cff["license"] == "MIT" and cff["version"] == project["version"]
+    assert {r["authors"][0]["family-names"] for r in cff["references"]} == {"Ishkov", "Avdeev"}
+    assert project["scripts"]["tether-studies"] == "studies.cli:cli"
