@@ -23,7 +23,9 @@ UNIT_SUFFIXES = (("_km_s", "km/s"), ("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_km",
                  ("_s", "s"), ("_N", "N"), ("_m", "m"))
 """Column-name suffix -> unit, longest first (``entry_speed_km_s`` is km/s, not s)."""
 MAX_COLUMNS = 8
-"""Columns per part of a split table (a long text column counts as four)."""
+"""Columns per part of a split table, at most."""
+PAGE_WIDTH_PT = 330.0
+"""Estimated width a part may take: a little under the 345 pt text width of LaTeX's article class."""
 LONG_ROWS = 40
 """Tables with more rows than this are written as a longtable, which breaks across pages."""
 TEXT_WIDTH_CM = 4.0
@@ -100,37 +102,58 @@ def _is_long_text(cells: list[str]) -> bool:
     return max((len(c) for c in cells), default=0) > 24
 
 
-def _parts(columns: list[str], widths: dict[str, int]) -> list[list[str]]:
-    """Column groups of at most MAX_COLUMNS (weighted), each starting with the key columns."""
+def _width_pt(name: str, cells: list[str]) -> float:
+    """Estimated printed width of a column in \\footnotesize, padding included, in points."""
+    if _is_long_text(cells):
+        return TEXT_WIDTH_CM * 28.45 + 6
+    visible = [len(re.sub(r"\\times 10\^\{(-?\d+)\}", r"x10\1", c).replace("$", "").replace("\\", ""))
+               for c in cells]
+    header = max(len(line) for line in _header_lines(name))
+    return 4.6 * max([header, *visible]) + 6
+
+
+def _align(cells: list[str]) -> str:
+    """A wrapped paragraph column for long texts, left for other texts, right for numbers."""
+    if _is_long_text(cells):
+        return f">{{\\raggedright\\arraybackslash}}p{{{TEXT_WIDTH_CM}cm}}"
+    return "r" if any(ch.isdigit() for ch in "".join(cells)) else "l"
+
+
+def _parts(columns: list[str], widths: dict[str, float]) -> list[list[str]]:
+    """Column groups of at most MAX_COLUMNS and PAGE_WIDTH_PT, each starting with the key columns."""
     keys = [c for c in columns if c in COLUMNS and COLUMNS[c].key] or columns[:1]
     rest = [c for c in columns if c not in keys]
-    budget = max(MAX_COLUMNS - sum(widths[k] for k in keys), 1)
-    parts, current, used = [], [], 0
+    budget = PAGE_WIDTH_PT - sum(widths[k] for k in keys)
+    parts, current, used = [], [], 0.0
     for c in rest:
-        if current and used + widths[c] > budget:
+        if current and (used + widths[c] > budget or len(keys) + len(current) >= MAX_COLUMNS):
             parts.append(current)
-            current, used = [], 0
+            current, used = [], 0.0
         current.append(c)
         used += widths[c]
     return [keys + p for p in parts + [current] if p] or [keys]
 
 
-def _header(name: str, width: int = 9) -> str:
-    """The stem, broken at underscores into stacked lines of about ``width`` characters, so that a
-    header is about as narrow as its numbers."""
+def _header_lines(name: str, width: int = 9) -> list[str]:
+    """The stem, broken at underscores into lines of about ``width`` characters."""
     lines: list[str] = []
     for word in _stem(name).split("_"):
         if lines and len(lines[-1]) + 1 + len(word) <= width:
             lines[-1] += "_" + word
         else:
             lines.append(word)
-    return r"\begin{tabular}[b]{@{}c@{}}" + r"\\".join(map(escape, lines)) + r"\end{tabular}"
+    return lines
+
+
+def _header(name: str) -> str:
+    """The stacked header lines, so that a header is about as narrow as its numbers."""
+    return r"\begin{tabular}[b]{@{}c@{}}" + r"\\".join(map(escape, _header_lines(name))) + r"\end{tabular}"
 
 
 def latex_table(table: pd.DataFrame, *, caption: str, label: str) -> str:
     """The LaTeX of one table: one ``table`` (or ``longtable``) per column part, caption and label each."""
     cells = {c: format_column(table[c], COLUMNS[c].digits if c in COLUMNS else 4) for c in table.columns}
-    widths = {c: 4 if _is_long_text(cells[c]) else 1 for c in table.columns}
+    widths = {c: _width_pt(c, cells[c]) for c in table.columns}
     parts = _parts(list(table.columns), widths)
     long = len(table) > LONG_ROWS
     out = ["% Needs \\usepackage{booktabs, longtable, array}. Written by studies.latex."]
@@ -138,8 +161,7 @@ def latex_table(table: pd.DataFrame, *, caption: str, label: str) -> str:
         of = f" (part {i} of {len(parts)})" if len(parts) > 1 else ""
         cap = escape(caption + of)
         lab = f"\\label{{{label}{f'-{i}' if len(parts) > 1 else ''}}}"
-        spec = "".join(f">{{\\raggedright\\arraybackslash}}p{{{TEXT_WIDTH_CM}cm}}" if widths[c] > 1 else
-                       ("l" if not any(ch.isdigit() for ch in "".join(cells[c])) else "r") for c in part)
+        spec = "".join(_align(cells[c]) for c in part)
         units = [" & ".join(escape(unit_of(c)) for c in part) + r" \\"] if any(map(unit_of, part)) else []
         head = [" & ".join(_header(c) for c in part) + r" \\", *units, r"\midrule"]
         body = [" & ".join(cells[c][r] for c in part) + r" \\" for r in range(len(table))]

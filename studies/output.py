@@ -114,7 +114,7 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
 def csv_ready(table: pd.DataFrame, name: str) -> pd.DataFrame:
     """``table`` with list cells written as JSON arrays; a dict or set cell is refused (ValueError)."""
     table = table.copy()
-    for col in table.select_dtypes(include="object").columns:
+    for col in [c for c in table.columns if table[c].dtype == object]:
         kinds = {type(v) for v in table[col] if not isinstance(v, (str, bool, int, float, type(None)))}
         if kinds & {dict, set, frozenset}:
             raise ValueError(f"table {name}, column {col}: dict or set cells; give them columns or rows")

@@ -94,3 +94,10 @@ def test_index_html_renders_in_a_headless_browser_with_figures_inline(results, t
     subprocess.run([browser, *flags, "--window-size=1280,2000", f"--screenshot={shot}", page],
                    capture_output=True, timeout=180, cwd=tmp_path)
     assert shot.exists() and shot.stat().st_size > 10_000  # a rendered page, not a blank one
+
+
+def test_every_column_of_the_table1_circular_and_analytic_studies_is_declared(results):
+    for name in ("table1", "calibration", "circular_sweep", "analytic_chain"):
+        glossary = (results / name / "README.md").read_text().split("## Columns", 1)[1]
+        undeclared = [line.split("`")[1] for line in glossary.splitlines() if "not declared" in line]
+        assert not undeclared, f"{name}: columns without a declaration in studies/columns.py: {undeclared}"

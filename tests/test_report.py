@@ -1,0 +1,80 @@
+"""The report (studies.report via studies.output.write_index), the README header and glossary, the CSV
+guard, and the figure helpers that every study's figures rely on."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+from models.scenario import Scenario
+from studies.output import csv_ready, glossary, scenario_line, write_index, write_study
+from studies.plotting import ALTITUDE_COLORS, LENGTH_COLORS, MIN_FONT_PT, figure, legend_outside, min_font
+from studies.registry import Study, StudyOutput
+
+
+def _write(out, name, rows, verdict=""):
+    st = Study(name, f"title of {name}", f"source of {name}", lambda ctx: None)
+    output = StudyOutput(tables={f"{name}_table": pd.DataFrame({"altitude_km": np.arange(rows) * 1.0,
+                                                                "status": ["converged"] * rows})},
+                         cases=[{"status": "converged"}], summary=f"summary of {name}", verdict=verdict,
+                         key_numbers=[("x", "1.0 deg", "1.1 deg")] if verdict else [])
+    write_study(out, st, output, {"title": st.title, "reproduces": st.reproduces, "wall_time_s": 1.0,
+                                  "scenario": Scenario().replace(T1_N=0.03).to_dict()})
+
+
+def test_index_leads_with_summary_table1_first_and_links_large_tables(tmp_path):
+    _write(tmp_path, "alpha", 3)
+    _write(tmp_path, "table1", 2, verdict="reproduced within 0.1 | deg")
+    _write(tmp_path, "big", 31)
+    text = write_index(tmp_path).read_text()
+    summary, body = text.split("\n<a id=", 1)
+    rows = [line for line in summary.splitlines() if line.startswith("| [")]
+    assert [r.split("]")[0][3:] for r in rows] == ["table1", "alpha", "big"]
+    assert "reproduced within 0.1 \\| deg" in rows[0] and "x: 1.0 deg (paper 1.1 deg)" in rows[0]
+    assert "see README" in rows[1]
+    assert "31 rows: [big_table.csv](big/big_table.csv)" in body and "| 30 |" not in body
+    assert "|             2 | converged |" in body  # alpha's 3-row table inline
+    html = (tmp_path / "index.html").read_text()
+    assert 'id="summary"' in html and html.index('href="#table1"') < html.index('href="#alpha"')
+
+
+def test_readme_names_the_overridden_keys_and_carries_the_glossary(tmp_path):
+    _write(tmp_path, "alpha", 2)
+    readme = (tmp_path / "alpha" / "README.md").read_text()
+    assert "Scenario: default except T1_N = 0.03 (default 0.022134)." in readme
+    assert "| `altitude_km` | km | circular orbit altitude above the Earth's radius | alpha_table |" in readme
+    assert scenario_line(Scenario().to_dict()) == "Scenario: default (no key overridden)."
+    assert "not declared" in "\n".join(glossary({"t": pd.DataFrame({"mystery_kg": [1.0]})}))
+
+
+def test_csv_writes_lists_as_json_and_refuses_dicts(tmp_path):
+    table = csv_ready(pd.DataFrame({"switch_lengths_m": [[330.0, 339.5], []]}), "t")
+    assert [json.loads(v) for v in table["switch_lengths_m"]] == [[330.0, 339.5], []]
+    with pytest.raises(ValueError, match="column arcs"):
+        csv_ready(pd.DataFrame({"arcs": [{"a": 1}]}), "t")
+
+
+def test_one_fixed_distinct_colour_per_altitude_and_length():
+    fine = [ALTITUDE_COLORS(h) for h in np.arange(250, 551, 25)]
+    assert len(set(fine)) == len(fine)
+    assert ALTITUDE_COLORS(400) == ALTITUDE_COLORS(400.0)  # by value, not by position in a figure
+    assert ALTITUDE_COLORS(250) != ALTITUDE_COLORS(500)
+    lengths = [LENGTH_COLORS(L) for L in np.arange(25, 37.01, 0.5)]
+    assert len(set(lengths)) == len(lengths)
+
+
+def test_legend_outside_clears_the_axes_and_fonts_reach_the_minimum():
+    fig, ax = figure()
+    for i in range(6):
+        ax.plot([0, 1], [i, i + 1], label=f"curve {i}")
+    legend_outside(ax)
+    ax.set_title("t", fontsize=5)
+    min_font(fig)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    legend, frame = ax.get_legend().get_window_extent(renderer), ax.get_window_extent(renderer)
+    assert legend.x0 >= frame.x1  # entirely to the right of the plot
+    sizes = [t.get_fontsize() for t in fig.findobj(lambda a: hasattr(a, "get_fontsize"))]
+    assert min(sizes) >= MIN_FONT_PT
