@@ -24,6 +24,7 @@ import pandas as pd
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from models.scenario import Scenario  # noqa: E402
 from studies import report  # noqa: E402
@@ -88,7 +89,8 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
                 label=f"tab:{study.name}:{name}"))
             files += [f"{name}.csv", f"{name}.md", f"{name}.tex"]
         for name, fig in output.figures.items():
-            min_font(fig)
+            if isinstance(fig, Figure):
+                min_font(fig)
             fig.savefig(tmp / f"{name}.png", dpi=150, bbox_inches="tight")
             fig.savefig(tmp / f"{name}.pdf", bbox_inches="tight")
             plt.close(fig)
