@@ -7,6 +7,12 @@ states, columns in time order.  The duration is an input, so phase durations can
 be unknowns of a root solve (no event detection needed), and the whole function
 is differentiable.  Functions are cached by ``(f, steps)``: build once, call many
 times.
+
+``rk4`` unrolls the steps into one SX expression: cheapest to evaluate and to
+differentiate for a few dozen steps, but its build (and its Jacobian's) grows with
+the step count.  ``rk4_fold(f, steps)`` has the same inputs and outputs, built as a
+CasADi ``mapaccum`` of one RK4 step: its build cost does not depend on ``steps``,
+for long fine-step integrations (stiff elastic tethers, thousands of steps).
 """
 
 from __future__ import annotations
@@ -16,11 +22,15 @@ from functools import lru_cache
 import casadi as ca
 
 
+def _check(steps: int) -> None:
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+
+
 @lru_cache(maxsize=None)
 def rk4(f: ca.Function, steps: int) -> ca.Function:
     """RK4 over a variable duration with ``steps`` equal substeps (see module doc)."""
-    if steps < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
+    _check(steps)
     nx, nu, n_p = (f.size1_in(i) for i in range(3))
     x0, u, p = ca.SX.sym("x0", nx), ca.SX.sym("u", nu), ca.SX.sym("p", n_p)
     duration = ca.SX.sym("duration")
@@ -37,6 +47,25 @@ def rk4(f: ca.Function, steps: int) -> ca.Function:
         f"rk4_{f.name()}_{steps}",
         [x0, u, p, duration],
         [x, ca.horzcat(*states)],
+        ["x0", "u", "p", "duration"],
+        ["xf", "X"],
+    )
+
+
+@lru_cache(maxsize=None)
+def rk4_fold(f: ca.Function, steps: int) -> ca.Function:
+    """``rk4(f, steps)`` as a mapaccum of one step: same ``(x0, u, p, duration) -> (xf, X)``."""
+    _check(steps)
+    one = rk4(f, 1)
+    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x", "u", "p", "h")))
+    step = ca.Function(f"rk4_step_{f.name()}", [x, u, p, h], [one(x, u, p, h)[0]])
+    chain = step.mapaccum(f"rk4_chain_{f.name()}_{steps}", steps)
+    x0, u, p, duration = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x0", "u", "p", "d")))
+    X = chain(x0, *(ca.repmat(v, 1, steps) for v in (u, p, duration / steps)))
+    return ca.Function(
+        f"rk4_fold_{f.name()}_{steps}",
+        [x0, u, p, duration],
+        [X[:, -1], ca.horzcat(x0, X)],
         ["x0", "u", "p", "duration"],
         ["xf", "X"],
     )

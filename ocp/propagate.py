@@ -45,7 +45,11 @@ def rk4_march(f: ca.Function, monitor: ca.Function, steps: int) -> ca.Function:
     h = ca.SX.sym("h")
     xn = one(x, u, p, h)[0]
     step = ca.Function(f"step_{f.name()}", [x, u, p, h], [xn, monitor(xn, p)])
-    return step.mapaccum(f"march_{f.name()}_{monitor.name()}_{steps}", steps)
+    chain = step.mapaccum(f"chain_{f.name()}_{monitor.name()}_{steps}", steps)
+    # u, p and h enter once and are repeated inside the (compiled) function, not by the caller
+    mx = [ca.MX.sym(name, step.sparsity_in(i)) for i, name in enumerate("xuph")]
+    out = chain(mx[0], *(ca.repmat(v, 1, steps) for v in mx[1:]))
+    return ca.Function(f"march_{f.name()}_{monitor.name()}_{steps}", mx, out)
 
 
 @lru_cache(maxsize=None)
@@ -149,45 +153,56 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
     else:
         fn, compile_time, is_native = rk4_march(f, monitor, steps_per_call), 0.0, False
     start = time.perf_counter()
+    n, nm = steps_per_call, m0.size
+    # one call binding preallocated arrays: no conversions, no allocations per chunk.  Row k of
+    # X (M) is the state (monitor) after step k: C order here is CasADi's column-major nx x n.
+    x, X, M = x0.copy(), np.empty((n, x0.size)), np.empty((n, nm))
+    buffer, call = fn.buffer()
+    for i, v in enumerate((x, u, p, np.array([step]))):
+        buffer.set_arg(i, memoryview(v))
+    buffer.set_res(0, memoryview(X))
+    buffer.set_res(1, memoryview(M))
     kept_s, kept_x = [np.array([s0])], [x0[:, None]]
     m_min, m_max = m0.copy(), m0.copy()
-    x, done = x0, 0
+    done = 0
     while done < max_steps:
-        X, M = (np.asarray(v) for v in fn(x, u, p, step))
-        bad = ~(np.all(np.isfinite(X), axis=0) & np.all(np.isfinite(M), axis=0))
-        out = (M >= upper[:, None]) | (M <= lower[:, None])
-        hit = np.flatnonzero(out.any(axis=0) | bad)
-        n_ok = hit[0] if hit.size else X.shape[1]
-        n_ok = min(n_ok, max_steps - done)
-        idx = np.arange(done + 1, done + n_ok + 1)
-        sel = idx % keep_every == 0
-        kept_s.append(s0 + idx[sel] * step)
-        kept_x.append(X[:, :n_ok][:, sel])
+        call()
+        lo, hi = M.min(axis=0), M.max(axis=0)  # NaN propagates into both
+        if np.all((lo > lower) & (hi < upper)) and np.isfinite(X).all():
+            n_ok, hit = min(n, max_steps - done), None
+        else:
+            bad = ~(np.isfinite(X).all(axis=1) & np.isfinite(M).all(axis=1))
+            out = (M >= upper) | (M <= lower)
+            hit = np.flatnonzero(out.any(axis=1) | bad)[0]
+            n_ok = min(hit, max_steps - done)
+            lo, hi = M[:n_ok].min(axis=0, initial=np.inf), M[:n_ok].max(axis=0, initial=-np.inf)
+        first = (keep_every - 1 - done) % keep_every  # the first row whose node index is kept
+        kept_s.append(s0 + np.arange(done + 1 + first, done + n_ok + 1, keep_every) * step)
+        kept_x.append(X[first:n_ok:keep_every].T.copy())
+        m_min, m_max = np.minimum(m_min, lo), np.maximum(m_max, hi)
         if n_ok:
-            m_min = np.minimum(m_min, M[:, :n_ok].min(axis=1))
-            m_max = np.maximum(m_max, M[:, :n_ok].max(axis=1))
-            x = X[:, n_ok - 1]
+            x[:] = X[n_ok - 1]
         done += n_ok
-        if not hit.size or n_ok < hit[0]:
+        if hit is None or n_ok < hit:
             continue  # no bound reached in this chunk (or max_steps hit inside it)
-        j = hit[0]
+        j = hit
         if bad[j]:
             return _result(False, "nonfinite", -1, s0 + done * step, x, monitor, p, kept_s, kept_x,
                            m_min, m_max, done, 0, np.nan, start, compile_time, is_native)
         # locate the earliest crossing among the quantities out of the box at node j
         m_prev = np.asarray(monitor(x, p)).ravel()
         best = None
-        for i in np.flatnonzero(out[:, j]):
-            bound = upper[i] if M[i, j] >= upper[i] else lower[i]
+        for i in np.flatnonzero(out[j]):
+            bound = upper[i] if M[j, i] >= upper[i] else lower[i]
             scale = abs(bound) if bound != 0 else 1.0
-            guess = np.clip((bound - m_prev[i]) / (M[i, j] - m_prev[i]), 0.0, 1.0)
+            guess = np.clip((bound - m_prev[i]) / (M[j, i] - m_prev[i]), 0.0, 1.0)
             q = np.concatenate([x, u, p, [step, bound, scale]])
             sol = _locator(f, monitor, int(i)).solve([guess], q)
             theta = float(sol.z[0])
             if sol.success and -1e-9 <= theta <= 1 + 1e-9 and (best is None or theta < best[0]):
                 best = (theta, int(i), sol)
         if best is None:
-            return _result(False, "locate_failed", int(np.flatnonzero(out[:, j])[0]),
+            return _result(False, "locate_failed", int(np.flatnonzero(out[j])[0]),
                            s0 + done * step, x, monitor, p, kept_s, kept_x, m_min, m_max, done, 0,
                            np.nan, start, compile_time, is_native)
         theta, i, sol = best

@@ -28,12 +28,16 @@ import numpy as np
 
 from models.entry import EntryConditions
 from models.tether import NU, THETA, V_R, V_THETA, R, TetherModel
-from ocp.integrators import rk4
+from ocp.integrators import rk4, rk4_fold
 from ocp.problems.release import Release, cut_entry, entry_reason, release, swing_reason
 from ocp.roots import RootResult, RootSolver
 
 LENGTH_SCALE = 1e4
 """Length unit of the scaled residuals, m."""
+
+UNROLLED_STEPS = 200
+"""Up to this many RK4 steps a phase the phases are unrolled SX (fastest to solve); above it they are
+a fold of one step (:func:`ocp.integrators.rk4_fold`), whose build does not grow with the steps."""
 
 
 def layout(model: TetherModel) -> tuple[dict, int]:
@@ -69,8 +73,9 @@ def phases(model: TetherModel, z, c, steps: int):
     """
     idx, _ = layout(model)
     p, x0, w_ref = c[idx["p"]], c[idx["x0"]], c[idx["w_ref"]]
-    deploy = rk4(model.deployment, steps)
-    swing = rk4(model.locked, steps)
+    integrator = rk4 if steps <= UNROLLED_STEPS else rk4_fold
+    deploy = integrator(model.deployment, steps)
+    swing = integrator(model.locked, steps)
     x1, traj1 = deploy(x0, c[idx["T1"]], p, z[1] / w_ref)
     x2, traj2 = deploy(x1, z[0], p, z[2] / w_ref)
     x3, traj3 = swing(x2, 0, p, z[3] / w_ref)
@@ -86,8 +91,9 @@ def terminal_residuals(x2, x3, length, w_ref) -> list:
 def _chain_functions(steps: int, design: bool, model: TetherModel) -> tuple[ca.Function, ca.Function]:
     """(residual(z, c), chain(z, c) -> x1, x2, x3, X1, X2, X3), built once per setting."""
     idx, nc = layout(model)
-    z = ca.SX.sym("z", 5 if design else 4)
-    c = ca.SX.sym("c", nc)
+    sym = ca.SX if steps <= UNROLLED_STEPS else ca.MX  # SX symbols would unroll the fold again
+    z = sym.sym("z", 5 if design else 4)
+    c = sym.sym("c", nc)
     (x1, x2, x3), trajs = phases(model, z, c, steps)
     length = z[4] * LENGTH_SCALE if design else c[idx["L"]]
     res = terminal_residuals(x2, x3, length, c[idx["w_ref"]])
