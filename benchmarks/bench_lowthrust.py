@@ -1,18 +1,23 @@
-"""Low-thrust spiral: this package (compiled RK4 march over L) against scipy's DOP853.
+"""Low-thrust spiral: this package (compiled RK4 march over L) against heyoka and scipy's DOP853.
 
 Case: n = 1e-5, I = 3000 s, perigee 600 km, e0 = 0.001, i = 51.6 deg, J2 and drag
 on, to a semi-major axis of R_GEO: about 3080 revolutions.  Both integrate the
 same equations, the Gauss equations in equinoctial elements over the true
 longitude L: the package through its CasADi function, the baseline through a
 plain-Python transcription (checked equal to the CasADi function at random
-states before timing), with solve_ivp(DOP853) and a terminal event on a.
+states before timing), with solve_ivp(DOP853) and a terminal event on a, and
+heyoka (adaptive Taylor, LLVM-compiled; the same transcription evaluated on heyoka
+expressions, the atmosphere's bands as select()) with a terminal event on a.
+heyoka is optional (``pip install .[bench]``); without it its rows are skipped.
 Accuracy of both (end time and end longitude at the event) is measured against
 a tight reference, DOP853 at rtol = 1e-10 (about 1e-12 from rtol = 1e-12), in
 the same run.  The baseline is timed at every rtol of a ladder; for each step
 count of the package the ratio is printed against the tightest baseline still
 *less* accurate than the package (the package at equal or better accuracy) and
-against the loosest baseline at least as accurate.
-Compilation (first build on this machine, into a fresh cache) is timed apart.
+against the loosest baseline at least as accurate (the matched-accuracy ratio).
+Compilation (the package's first build on this machine into a fresh cache,
+heyoka's JIT at each tolerance) is timed apart.  The package is timed by the wall
+time of the whole raise_orbit call.
 
 Run: python benchmarks/bench_lowthrust.py
 """
@@ -22,6 +27,7 @@ import os
 import statistics
 import tempfile
 import time
+from types import SimpleNamespace
 
 os.environ["TLO_JIT_CACHE"] = tempfile.mkdtemp(prefix="tlo_jit_bench_")  # measure a cold compile
 
@@ -33,26 +39,52 @@ from models.atmosphere import _log_density_expr  # noqa: E402  (the model's own 
 from models.constants import G0, MU_EARTH, R_EARTH, R_GEO  # noqa: E402
 from ocp.problems import orbit_raising  # noqa: E402
 
+try:
+    import heyoka as hy  # noqa: E402
+except ImportError:  # the optional peer
+    hy = None
+
 PROBLEM = lt.OrbitRaise(1e-5, 3000.0, 600e3, 0.001, math.radians(51.6))
+PY = SimpleNamespace(cos=math.cos, sin=math.sin, sqrt=math.sqrt, exp=math.exp, hypot=math.hypot,
+                     altitude=float)
 
 
-def rhs(L, y, n, isp, b0, eps, drag_on):
-    """dy/dL of y = (p, f, g, h, k, mu_m, t): models.lowthrust's equations in plain Python."""
+class _Altitude:
+    """A heyoka altitude for models.atmosphere's band sums: ``h >= base`` becomes a select()."""
+
+    def __init__(self, expr):
+        self.expr = expr
+
+    def __ge__(self, base):
+        return hy.select(hy.gte(self.expr, float(base)), 1.0, 0.0)
+
+    def __mul__(self, other):
+        return self.expr * other
+
+
+if hy is not None:
+    HY = SimpleNamespace(cos=hy.cos, sin=hy.sin, sqrt=hy.sqrt, exp=hy.exp,
+                         hypot=lambda a, b: hy.sqrt(a * a + b * b), altitude=_Altitude)
+
+
+def rhs(L, y, n, isp, b0, eps, drag_on, m=PY):
+    """dy/dL of y = (p, f, g, h, k, mu_m, t): models.lowthrust's equations in plain Python
+    (``m`` = PY, floats) or as heyoka expressions (``m`` = HY)."""
     p, f, g, h, k, mass = y[:6]
-    cl, sl = math.cos(L), math.sin(L)
+    cl, sl = m.cos(L), m.sin(L)
     w = 1 + f * cl + g * sl
     s2 = 1 + h * h + k * k
     chi = h * sl - k * cl
     r = p / w
-    sq = math.sqrt(p / MU_EARTH)
+    sq = m.sqrt(p / MU_EARTH)
     si_su, si_cu, ci = 2 * chi / s2, 2 * (h * cl + k * sl) / s2, (1 - h * h - k * k) / s2
     e4 = eps / r**4
     v_r, v_t = (f * sl - g * cl) / sq, w / sq
-    drag = drag_on * math.exp(_log_density_expr(r - R_EARTH)) * b0 / mass * math.hypot(v_r, v_t)
+    drag = drag_on * m.exp(_log_density_expr(m.altitude(r - R_EARTH))) * b0 / mass * m.hypot(v_r, v_t)
     S = e4 * (3 * si_su**2 - 1) - drag * v_r
     T = -2 * e4 * si_su * si_cu - drag * v_t + n * G0 / mass
     W = -2 * e4 * ci * si_su
-    l_dot = math.sqrt(MU_EARTH * p) * (w / p) ** 2 + sq * chi * W / w
+    l_dot = m.sqrt(MU_EARTH * p) * (w / p) ** 2 + sq * chi * W / w
     return [2 * p / w * sq * T / l_dot,
             sq * (S * sl + ((w + 1) * cl + f) * T / w - g * chi * W / w) / l_dot,
             sq * (-S * cl + ((w + 1) * sl + g) * T / w + f * chi * W / w) / l_dot,
@@ -90,51 +122,90 @@ def scipy_spiral(rtol):
     return sol.t_events[0][0], sol.y_events[0][0][6], wall, sol.nfev
 
 
+def heyoka_spiral(tol, repeats=5):
+    """(L_end, t_end, median wall time, JIT compile time, steps) of heyoka at ``tol`` to a = R_GEO."""
+    y = hy.make_vars("p", "f", "g", "h", "k", "mu_m", "t")
+    rates = rhs(hy.time, y, *PROBLEM.params, m=HY)
+    target = hy.t_event(y[0] / (1 - y[1] ** 2 - y[2] ** 2) - R_GEO, direction=hy.event_direction.positive)
+    start = time.perf_counter()
+    ta = hy.taylor_adaptive(list(zip(y, rates)), PROBLEM.state0, time=PROBLEM.longitude0, tol=tol,
+                            t_events=[target])
+    jit = time.perf_counter() - start
+    walls = []
+    for _ in range(repeats):
+        ta.time, ta.state[:] = PROBLEM.longitude0, PROBLEM.state0
+        start = time.perf_counter()
+        outcome = ta.propagate_until(PROBLEM.longitude0 + 2 * math.pi * 10000)
+        walls.append(time.perf_counter() - start)
+        assert outcome[0] == hy.taylor_outcome(-1), outcome  # the terminal event 0 stopped it
+    return ta.time, ta.state[6], statistics.median(walls), jit, outcome[3]
+
+
+def error(L_end, t_end, ref):
+    """The accuracy metric: max of |t/t_ref - 1| and the end longitude's error per 3000 revolutions."""
+    return max(abs(t_end / ref[1] - 1), abs(L_end - ref[0]) / (2 * math.pi) / 3000)
+
+
+def print_ratios(peer, ours, base):
+    """For each package step count: peer wall time / package wall time at the neighbouring tolerances."""
+    print(f"\nratios ({peer} wall time / package wall time):")
+    for k, (wall, err) in ours.items():
+        cells = [f"{k:3d} steps/rev (err {err:.1e}):"]
+        worse = [r for r, (_, e) in base.items() if e >= err]
+        better = [r for r, (_, e) in base.items() if e <= err]
+        for pick, what in ((min(worse) if worse else None, "package equal or better"),
+                           (max(better) if better else None, "peer at least as accurate: matched")):
+            if pick is not None:
+                cells.append(f"{base[pick][0] / wall:6.1f}x vs tol {pick:.0e} (err {base[pick][1]:.1e}, "
+                             f"{what})")
+        print("  " + "  ".join(cells))
+
+
 def main():
     check_same_equations()
     first = orbit_raising.raise_orbit(PROBLEM)
     print(f"compile (cold cache): {first.compile_time_s:.2f} s, native={first.native}; "
           f"first run {first.wall_time_s:.3f} s")
     L_ref, t_ref, wall_ref, nfev_ref = scipy_spiral(1e-10)
+    ref = (L_ref, t_ref)
     print(f"reference DOP853 rtol=1e-10: t = {t_ref / 86400:.6f} d, L = {L_ref:.6f} rad, "
           f"{wall_ref:.1f} s, {nfev_ref} evaluations")
 
-    print("\npackage (RK4 over L, compiled, functions reused):")
+    print("\npackage (RK4 over L, compiled, functions reused; wall time of the raise_orbit call):")
     ours = {}
     for k in (16, 24, 32, 48, 64):
-        runs = [orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k) for _ in range(5)]
-        wall = statistics.median(r.wall_time_s for r in runs)
-        res = runs[0]
-        err = max(abs(res.time / t_ref - 1), abs(res.final_state[7] - L_ref) / (2 * math.pi) / 3000)
-        ours[k] = (wall, err)
-        print(f"  {k:3d} steps/rev: {wall:.3f} s, {res.revolutions:.3f} rev, "
-              f"rel err t {res.time / t_ref - 1:+.1e}, L {res.final_state[7] - L_ref:+.1e} rad")
+        orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)  # compile or load apart
+        walls = []
+        for _ in range(7):
+            start = time.perf_counter()
+            res = orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)
+            walls.append(time.perf_counter() - start)
+        ours[k] = (statistics.median(walls), error(res.final_state[7], res.time, ref))
+        print(f"  {k:3d} steps/rev: {ours[k][0]:.4f} s (march {res.wall_time_s:.4f} s), "
+              f"{res.revolutions:.3f} rev, rel err t {res.time / t_ref - 1:+.1e}, "
+              f"L {res.final_state[7] - L_ref:+.1e} rad")
+
+    if hy is None:
+        print("\nheyoka not installed (pip install .[bench]): its rows are skipped")
+    else:
+        print(f"\nheyoka {hy.__version__} (adaptive Taylor, LLVM JIT; median of 5 propagations):")
+        peer = {}
+        for tol in (1e-2, 1e-3, 1e-4, 1e-6):
+            L_end, t_end, wall, jit, steps = heyoka_spiral(tol)
+            peer[tol] = (wall, error(L_end, t_end, ref))
+            print(f"  tol {tol:.0e}: {wall:.4f} s (JIT compile apart: {jit:.2f} s), {steps} steps, "
+                  f"rel err t {t_end / t_ref - 1:+.1e}, L {L_end - L_ref:+.1e} rad")
+        print_ratios("heyoka", ours, peer)
 
     print("\nbaseline (solve_ivp DOP853, plain-Python right-hand side):")
     base = {}
     for rtol in (1e-3, 1e-4, 1e-5, 1e-6):
         L_end, t_end, wall, nfev = scipy_spiral(rtol)
-        err = max(abs(t_end / t_ref - 1), abs(L_end - L_ref) / (2 * math.pi) / 3000)
-        base[rtol] = (wall, err)
+        base[rtol] = (wall, error(L_end, t_end, ref))
         print(f"  rtol {rtol:.0e}: {wall:.2f} s, {nfev} evaluations, rel err t {t_end / t_ref - 1:+.1e}, "
               f"L {L_end - L_ref:+.1e} rad")
-
-    print("\nratios (baseline wall time / package wall time):")
-    for k, (wall, err) in ours.items():
-        worse = [r for r, (_, e) in base.items() if e >= err]
-        better = [r for r, (_, e) in base.items() if e <= err]
-        cells = [f"{k:3d} steps/rev (err {err:.1e}):"]
-        if worse:
-            r = min(worse)
-            cells.append(f"{base[r][0] / wall:5.0f}x vs rtol {r:.0e} (err {base[r][1]:.1e}, package "
-                         "equal or better)")
-        if better:
-            r = max(better)
-            cells.append(f"{base[r][0] / wall:5.0f}x vs rtol {r:.0e} (err {base[r][1]:.1e}, baseline "
-                         "at least as accurate)")
-        print("  " + "  ".join(cells))
-    wall = ours[32][0]
-    print(f"spiral wall time at the default 32 steps/rev: {wall:.3f} s (target < 0.5 s)")
+    print_ratios("DOP853", ours, base)
+    print(f"spiral wall time at the default 32 steps/rev: {ours[32][0]:.4f} s")
 
 
 if __name__ == "__main__":

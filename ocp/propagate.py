@@ -4,9 +4,11 @@ For long propagations with a stopping condition (a spiral of thousands of
 revolutions that ends at a target radius, or when the propellant runs out):
 
 * ``rk4_march(f, monitor, steps)`` is one CasADi function
-  ``(x0, u, p, h) -> (X, M)`` doing ``steps`` classical RK4 steps of size ``h``
+  ``(x0, u, p, h) -> (X, M, ...)`` doing ``steps`` classical RK4 steps of size ``h``
   (the step of :func:`ocp.integrators.rk4`) with constant ``u``; ``X`` holds the
-  state after each step and ``M = monitor(X, p)`` the monitored quantities there.
+  state after each step and ``M = monitor(X, p)`` the monitored quantities there
+  (with their extremes and sum over the steps, so that a chunk with no event is
+  screened from ten numbers).
   It is built once per ``(f, monitor, steps)`` and compiled to native code once
   per machine (:func:`ocp.jit.compiled`).
 * :func:`march` calls it chunk after chunk and stops at the first node where a
@@ -35,7 +37,8 @@ from ocp.roots import RootSolver
 
 @lru_cache(maxsize=None)
 def rk4_march(f: ca.Function, monitor: ca.Function, steps: int) -> ca.Function:
-    """``(x0, u, p, h) -> (X, M)``: ``steps`` RK4 steps and the monitor after each (see module doc)."""
+    """``(x0, u, p, h) -> (X, M, min M, max M, sum M)``: ``steps`` RK4 steps, the monitor after each
+    and its extremes and sum over the steps, by row (see module doc)."""
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     one = rk4(f, 1)
@@ -48,8 +51,10 @@ def rk4_march(f: ca.Function, monitor: ca.Function, steps: int) -> ca.Function:
     chain = step.mapaccum(f"chain_{f.name()}_{monitor.name()}_{steps}", steps)
     # u, p and h enter once and are repeated inside the (compiled) function, not by the caller
     mx = [ca.MX.sym(name, step.sparsity_in(i)) for i, name in enumerate("xuph")]
-    out = chain(mx[0], *(ca.repmat(v, 1, steps) for v in mx[1:]))
-    return ca.Function(f"march_{f.name()}_{monitor.name()}_{steps}", mx, out)
+    X, M = chain(mx[0], *(ca.repmat(v, 1, steps) for v in mx[1:]))
+    rows = [M[i, :] for i in range(M.size1())]
+    lo, hi = (ca.vertcat(*(fn(r) for r in rows)) for fn in (ca.mmin, ca.mmax))
+    return ca.Function(f"march_{f.name()}_{monitor.name()}_{steps}", mx, [X, M, lo, hi, ca.sum2(M)])
 
 
 @lru_cache(maxsize=None)
@@ -156,30 +161,34 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
     n, nm = steps_per_call, m0.size
     # one call binding preallocated arrays: no conversions, no allocations per chunk.  Row k of
     # X (M) is the state (monitor) after step k: C order here is CasADi's column-major nx x n.
-    x, X, M = x0.copy(), np.empty((n, x0.size)), np.empty((n, nm))
+    # The buffer keeps raw pointers: every array bound here must stay referenced until the end.
+    x, h, X, M = x0.copy(), np.array([step]), np.empty((n, x0.size)), np.empty((n, nm))
+    lo, hi, total = np.empty(nm), np.empty(nm), np.empty(nm)
     buffer, call = fn.buffer()
-    for i, v in enumerate((x, u, p, np.array([step]))):
+    for i, v in enumerate((x, u, p, h)):
         buffer.set_arg(i, memoryview(v))
-    buffer.set_res(0, memoryview(X))
-    buffer.set_res(1, memoryview(M))
+    for i, v in enumerate((X, M, lo, hi, total)):
+        buffer.set_res(i, memoryview(v))
     kept_s, kept_x = [np.array([s0])], [x0[:, None]]
     m_min, m_max = m0.copy(), m0.copy()
     done = 0
     while done < max_steps:
         call()
-        lo, hi = M.min(axis=0), M.max(axis=0)  # NaN propagates into both
-        if np.all((lo > lower) & (hi < upper)) and np.isfinite(X).all():
-            n_ok, hit = min(n, max_steps - done), None
-        else:
+        # a non-finite state stays non-finite in later steps, so the last one shows it
+        if n <= max_steps - done and (lo > lower).all() and (hi < upper).all() \
+                and np.isfinite(total).all() and np.isfinite(X[-1]).all():
+            n_ok, hit, chunk_lo, chunk_hi = n, None, lo, hi
+        else:  # an event, a non-finite value or max_steps inside this chunk: node by node
             bad = ~(np.isfinite(X).all(axis=1) & np.isfinite(M).all(axis=1))
             out = (M >= upper) | (M <= lower)
-            hit = np.flatnonzero(out.any(axis=1) | bad)[0]
-            n_ok = min(hit, max_steps - done)
-            lo, hi = M[:n_ok].min(axis=0, initial=np.inf), M[:n_ok].max(axis=0, initial=-np.inf)
+            hits = np.flatnonzero(out.any(axis=1) | bad)
+            hit = hits[0] if hits.size else None
+            n_ok = min(n if hit is None else hit, max_steps - done)
+            chunk_lo, chunk_hi = M[:n_ok].min(axis=0, initial=np.inf), M[:n_ok].max(axis=0, initial=-np.inf)
         first = (keep_every - 1 - done) % keep_every  # the first row whose node index is kept
         kept_s.append(s0 + np.arange(done + 1 + first, done + n_ok + 1, keep_every) * step)
         kept_x.append(X[first:n_ok:keep_every].T.copy())
-        m_min, m_max = np.minimum(m_min, lo), np.maximum(m_max, hi)
+        m_min, m_max = np.minimum(m_min, chunk_lo), np.maximum(m_max, chunk_hi)
         if n_ok:
             x[:] = X[n_ok - 1]
         done += n_ok
