@@ -1,0 +1,93 @@
+"""The fixed-step integrators and the event march (ocp.integrators, ocp.propagate): a harmonic
+oscillator, whose exact solution and RK4's known behaviour give the answers."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp.integrators import rk4, rk4_fold
+from ocp.propagate import march
+
+
+def _oscillator() -> ca.Function:
+    """x = (q, v, s): q'' = -w^2 q + u, w = p[0]; s' = 1 rides along (s = time)."""
+    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u"), ca.SX.sym("p")
+    return ca.Function("oscillator", [x, u, p], [ca.vertcat(x[1], -p[0] ** 2 * x[0] + u, 1)])
+
+
+def _monitor() -> ca.Function:
+    """(q, time): the march stops when q reaches a bound or the time its limit."""
+    x, p = ca.SX.sym("x", 3), ca.SX.sym("p")
+    return ca.Function("oscillator_monitor", [x, p], [ca.vertcat(x[0], x[2])])
+
+
+@pytest.mark.parametrize("steps", [1, 7, 250])
+def test_fold_is_the_unrolled_rk4_and_so_is_its_jacobian(steps):
+    f = _oscillator()
+    args = ([0.3, -1.2, 0.0], 0.4, 1.7, 2.5)
+    for a, b in zip(rk4(f, steps)(*args), rk4_fold(f, steps)(*args)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-13, atol=1e-15)
+    jacs = [F.jacobian()(*args, *F(*args)) for F in (rk4(f, steps), rk4_fold(f, steps))]
+    for a, b in zip(*jacs):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-14)
+
+
+def test_fold_converges_to_the_exact_solution_at_fourth_order():
+    f = _oscillator()
+    errors = [abs(float(rk4_fold(f, n)([1.0, 0.0, 0.0], 0.0, 1.0, 10.0)[0][0]) - np.cos(10.0))
+              for n in (200, 400)]
+    assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.05)
+
+
+def _march(steps_per_call, keep_every=5, max_steps=10_000, native=False):
+    """q(t) = cos t from q = 1, h = 0.01, until q <= -0.5 (bounds on q: (-0.5, 1.5)); the VM by
+    default (the same buffer logic, no compiler run for every chunk size)."""
+    return march(_oscillator(), _monitor(), [1.0, 0.0, 0.0], [0.0], [1.0], 0.0, 0.01,
+                 [-0.5, -np.inf], [1.5, np.inf], max_steps=max_steps,
+                 steps_per_call=steps_per_call, keep_every=keep_every, native=native)
+
+
+def test_march_locates_the_event_on_the_exact_crossing():
+    res = _march(64, native=True)
+    vm = _march(64)
+    np.testing.assert_array_equal(res.x_kept, vm.x_kept)  # compiled code, same IEEE arithmetic
+    assert res.success and res.status == "event" and res.event == 0
+    # q = cos t = -0.5 first at t = 2 pi / 3; RK4 at h = 0.01 is within 1e-9 of it
+    assert res.s_final == pytest.approx(2 * np.pi / 3, abs=1e-9)
+    assert res.x_final[2] == pytest.approx(res.s_final, rel=1e-12)
+    assert res.event_residual < 1e-10
+    assert res.monitor_min[0] == pytest.approx(-0.5, abs=1e-12)
+    assert res.monitor_max[0] == 1.0
+
+
+@pytest.mark.parametrize("steps_per_call", [1, 3, 64, 500])
+def test_march_does_not_depend_on_the_chunk_size(steps_per_call):
+    ref, res = _march(37), _march(steps_per_call)
+    assert res.steps == ref.steps
+    np.testing.assert_array_equal(res.x_final, ref.x_final)
+    np.testing.assert_array_equal(res.s_kept, ref.s_kept)
+    np.testing.assert_array_equal(res.x_kept, ref.x_kept)
+    np.testing.assert_array_equal(res.monitor_min, ref.monitor_min)
+    # every 5th node is kept, at s = 0.05 k
+    np.testing.assert_allclose(res.s_kept, 0.05 * np.arange(res.s_kept.size), atol=1e-12)
+    np.testing.assert_allclose(res.x_kept[2], res.s_kept, atol=1e-12)
+
+
+@pytest.mark.parametrize("steps_per_call", [16, 64])
+def test_march_stops_at_max_steps_inside_a_chunk(steps_per_call):
+    res = _march(steps_per_call, max_steps=100)
+    assert not res.success and res.status == "max_steps" and res.steps == 100
+    assert res.s_final == pytest.approx(1.0, abs=1e-12)
+    # the extremes cover nodes 0..100 only: q(1) = cos 1 is the lowest
+    assert res.monitor_min[0] == pytest.approx(np.cos(1.0), abs=1e-9)
+
+
+def test_march_reports_a_state_that_blows_up():
+    # q' = q^2 from q = 1 blows up at t = 1; only the time is watched, so no bound stops it first
+    x, u, p = ca.SX.sym("x", 3), ca.SX.sym("u"), ca.SX.sym("p")
+    f = ca.Function("riccati", [x, u, p], [ca.vertcat(x[0] ** 2, 0, 1)])
+    monitor = ca.Function("riccati_monitor", [x, p], [x[2]])
+    res = march(f, monitor, [1.0, 0.0, 0.0], [0.0], [0.0], 0.0, 0.01, [-np.inf], [np.inf],
+                max_steps=10_000, steps_per_call=64, keep_every=10, native=False)
+    assert not res.success and res.status == "nonfinite"
+    assert np.all(np.isfinite(res.x_final)) and 0.9 < res.s_final < 1.1
