@@ -44,6 +44,7 @@ try:
 except ImportError:  # the optional peer
     hy = None
 
+REPEATS = 7
 PROBLEM = lt.OrbitRaise(1e-5, 3000.0, 600e3, 0.001, math.radians(51.6))
 PY = SimpleNamespace(cos=math.cos, sin=math.sin, sqrt=math.sqrt, exp=math.exp, hypot=math.hypot,
                      altitude=float)
@@ -122,23 +123,33 @@ def scipy_spiral(rtol):
     return sol.t_events[0][0], sol.y_events[0][0][6], wall, sol.nfev
 
 
-def heyoka_spiral(tol, repeats=5):
-    """(L_end, t_end, median wall time, JIT compile time, steps) of heyoka at ``tol`` to a = R_GEO."""
+def heyoka_integrator(tol):
+    """heyoka's integrator of the spiral at ``tol`` with a terminal event at a = R_GEO, and its JIT time."""
     y = hy.make_vars("p", "f", "g", "h", "k", "mu_m", "t")
     rates = rhs(hy.time, y, *PROBLEM.params, m=HY)
     target = hy.t_event(y[0] / (1 - y[1] ** 2 - y[2] ** 2) - R_GEO, direction=hy.event_direction.positive)
     start = time.perf_counter()
     ta = hy.taylor_adaptive(list(zip(y, rates)), PROBLEM.state0, time=PROBLEM.longitude0, tol=tol,
                             t_events=[target])
-    jit = time.perf_counter() - start
-    walls = []
-    for _ in range(repeats):
-        ta.time, ta.state[:] = PROBLEM.longitude0, PROBLEM.state0
-        start = time.perf_counter()
-        outcome = ta.propagate_until(PROBLEM.longitude0 + 2 * math.pi * 10000)
-        walls.append(time.perf_counter() - start)
-        assert outcome[0] == hy.taylor_outcome(-1), outcome  # the terminal event 0 stopped it
-    return ta.time, ta.state[6], statistics.median(walls), jit, outcome[3]
+    return ta, time.perf_counter() - start
+
+
+def heyoka_spiral(ta):
+    """(L_end, t_end, wall time, steps) of one propagation to the event; the outcome if it failed."""
+    ta.time, ta.state[:] = PROBLEM.longitude0, PROBLEM.state0
+    start = time.perf_counter()
+    outcome = ta.propagate_until(PROBLEM.longitude0 + 2 * math.pi * 10000)
+    wall = time.perf_counter() - start
+    if outcome[0] != hy.taylor_outcome(-1):  # -1: the terminal event 0 stopped it
+        return outcome[0]
+    return ta.time, ta.state[6], wall, outcome[3]
+
+
+def package_spiral(k):
+    """(result, wall time of the whole raise_orbit call) at ``k`` RK4 steps per revolution."""
+    start = time.perf_counter()
+    res = orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)
+    return res, time.perf_counter() - start
 
 
 def error(L_end, t_end, ref):
@@ -171,29 +182,41 @@ def main():
     print(f"reference DOP853 rtol=1e-10: t = {t_ref / 86400:.6f} d, L = {L_ref:.6f} rad, "
           f"{wall_ref:.1f} s, {nfev_ref} evaluations")
 
-    print("\npackage (RK4 over L, compiled, functions reused; wall time of the raise_orbit call):")
-    ours = {}
-    for k in (16, 24, 32, 48, 64):
+    steps = (16, 24, 32, 48, 64)
+    for k in steps:
         orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)  # compile or load apart
-        walls = []
-        for _ in range(7):
-            start = time.perf_counter()
-            res = orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)
-            walls.append(time.perf_counter() - start)
-        ours[k] = (statistics.median(walls), error(res.final_state[7], res.time, ref))
-        print(f"  {k:3d} steps/rev: {ours[k][0]:.4f} s (march {res.wall_time_s:.4f} s), "
-              f"{res.revolutions:.3f} rev, rel err t {res.time / t_ref - 1:+.1e}, "
-              f"L {res.final_state[7] - L_ref:+.1e} rad")
+    tols = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10) if hy is not None else ()
+    integrators = {tol: heyoka_integrator(tol) for tol in tols}
+    # the runs of both interleaved, so that a busy machine slows both alike; medians of REPEATS
+    runs = {("package", k): [] for k in steps} | {("heyoka", tol): [] for tol in tols}
+    for _ in range(REPEATS):
+        for k in steps:
+            runs["package", k].append(package_spiral(k))
+        for tol in tols:
+            runs["heyoka", tol].append(heyoka_spiral(integrators[tol][0]))
 
+    print(f"\npackage (RK4 over L, compiled, functions reused; wall time of the raise_orbit call, "
+          f"median of {REPEATS}):")
+    ours = {}
+    for k in steps:
+        res = runs["package", k][0][0]
+        wall = statistics.median(w for _, w in runs["package", k])
+        ours[k] = (wall, error(res.final_state[7], res.time, ref))
+        print(f"  {k:3d} steps/rev: {ours[k][0]:.4f} s, {res.steps} steps, {res.revolutions:.3f} rev, "
+              f"rel err t {res.time / t_ref - 1:+.1e}, L {res.final_state[7] - L_ref:+.1e} rad")
     if hy is None:
         print("\nheyoka not installed (pip install .[bench]): its rows are skipped")
     else:
-        print(f"\nheyoka {hy.__version__} (adaptive Taylor, LLVM JIT; median of 5 propagations):")
+        print(f"\nheyoka {hy.__version__} (adaptive Taylor, LLVM JIT; median of {REPEATS}):")
         peer = {}
-        for tol in (1e-2, 1e-3, 1e-4, 1e-6):
-            L_end, t_end, wall, jit, steps = heyoka_spiral(tol)
-            peer[tol] = (wall, error(L_end, t_end, ref))
-            print(f"  tol {tol:.0e}: {wall:.4f} s (JIT compile apart: {jit:.2f} s), {steps} steps, "
+        for tol in tols:
+            run, jit = runs["heyoka", tol], integrators[tol][1]
+            if not all(isinstance(r, tuple) for r in run):
+                print(f"  tol {tol:.0e}: failed ({run[0]}), left out")
+                continue
+            L_end, t_end, _, n_steps = run[0]
+            peer[tol] = (statistics.median(r[2] for r in run), error(L_end, t_end, ref))
+            print(f"  tol {tol:.0e}: {peer[tol][0]:.4f} s (JIT compile apart: {jit:.2f} s), {n_steps} steps, "
                   f"rel err t {t_end / t_ref - 1:+.1e}, L {L_end - L_ref:+.1e} rad")
         print_ratios("heyoka", ours, peer)
 

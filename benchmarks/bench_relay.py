@@ -6,7 +6,10 @@ both is measured against a reference (this package with 2000 RK4 steps a phase),
 the baseline is timed at the loosest tolerance that is at least as accurate as the
 package's default (60 steps a phase).  Same cases, same run; medians of repeated
 solves, cold (from the Coriolis-free guess) and warm (from the solution at a
-neighbouring length, 100 m away).  Also times the whole ``table1`` study in process.
+neighbouring length, 100 m away).  Also times the whole ``table1`` study in process,
+and the elastic tether's relay (1200 RK4 steps a phase) in its first call (build of
+the functions and the solve) and warm, its phases folded (a mapaccum of one RK4 step,
+the package's way above ``UNROLLED_STEPS``) against unrolled into one SX expression.
 
 Run: python benchmarks/bench_relay.py
 """
@@ -20,6 +23,7 @@ from scipy.optimize import fsolve
 
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
+from ocp.problems import relay
 from ocp.problems.relay import RelayOptions, cold_guess, solve_relay
 
 REPEATS = 15
@@ -60,7 +64,31 @@ def median_time(fn, repeats=REPEATS):
     return statistics.median(times)
 
 
+def elastic_relay(unrolled_steps):
+    """(first call s, warm median s, T2) of the elastic relay with phases unrolled up to this many steps."""
+    relay.UNROLLED_STEPS = unrolled_steps
+    relay._chain_functions.cache_clear()
+    relay._solver.cache_clear()
+    problem = DeorbitProblem.circular(Scenario(), 400.0, tether="elastic")
+    options = relay.options_for(problem.model)
+    start = time.perf_counter()
+    sol = solve_relay(problem, 31200.0, options=options)
+    first = time.perf_counter() - start
+    near = solve_relay(problem, 31100.0, options=options)
+    warm = median_time(lambda: solve_relay(problem, 31200.0, guess=near, options=options), repeats=5)
+    assert sol.converged, sol.reason
+    return first, warm, sol.T2_N
+
+
 def main():
+    default_unrolled = relay.UNROLLED_STEPS
+    rows = [("folded", *elastic_relay(default_unrolled)), ("unrolled SX", *elastic_relay(10**9))]
+    relay.UNROLLED_STEPS = default_unrolled
+    print(f"elastic relay, {relay.ELASTIC_STEPS_PER_PHASE} RK4 steps a phase, 400 km, L = 31.2 km:")
+    for label, first, warm, t2 in rows:
+        print(f"  {label:<12} first call {first:6.2f} s, warm {1e3 * warm:7.1f} ms, T2 = {t2!r} N")
+    print(f"  first call: folded {rows[1][1] / rows[0][1]:.1f}x faster; warm: {rows[1][2] / rows[0][2]:.2f}x")
+
     problem = DeorbitProblem.circular(Scenario(), 400.0)
     build = time.perf_counter()
     ref = solve_relay(problem, 31200.0)  # first call builds the CasADi functions

@@ -47,7 +47,7 @@ def rk4_march(f: ca.Function, monitor: ca.Function, steps: int) -> ca.Function:
     p = ca.SX.sym("p", f.size1_in(2))
     h = ca.SX.sym("h")
     xn = one(x, u, p, h)[0]
-    step = ca.Function(f"step_{f.name()}", [x, u, p, h], [xn, monitor(xn, p)])
+    step = ca.Function(f"step_{f.name()}", [x, u, p, h], [xn, monitor(xn, p)], {"cse": True})
     chain = step.mapaccum(f"chain_{f.name()}_{monitor.name()}_{steps}", steps)
     # u, p and h enter once and are repeated inside the (compiled) function, not by the caller
     mx = [ca.MX.sym(name, step.sparsity_in(i)) for i, name in enumerate("xuph")]
