@@ -52,16 +52,27 @@ def rk4(f: ca.Function, steps: int) -> ca.Function:
     )
 
 
+BLOCK_STEPS = 20
+"""Most RK4 steps unrolled into the one block that :func:`rk4_fold` repeats (fewer, heavier calls)."""
+
+
 @lru_cache(maxsize=None)
 def rk4_fold(f: ca.Function, steps: int) -> ca.Function:
-    """``rk4(f, steps)`` as a mapaccum of one step: same ``(x0, u, p, duration) -> (xf, X)``."""
+    """``rk4(f, steps)`` as a mapaccum of a block of a few unrolled steps: same
+    ``(x0, u, p, duration) -> (xf, X)``; the block is the largest divisor of ``steps`` up to
+    :data:`BLOCK_STEPS`, so the build cost does not grow with ``steps``."""
     _check(steps)
+    block = max(b for b in range(1, min(BLOCK_STEPS, steps) + 1) if steps % b == 0)
     one = rk4(f, 1)
     x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x", "u", "p", "h")))
-    step = ca.Function(f"rk4_step_{f.name()}", [x, u, p, h], [one(x, u, p, h)[0]])
-    chain = step.mapaccum(f"rk4_chain_{f.name()}_{steps}", steps)
+    path = [x]
+    for _ in range(block):
+        path.append(one(path[-1], u, p, h)[0])
+    step = ca.Function(f"rk4_block_{f.name()}_{block}", [x, u, p, h], [path[-1], ca.horzcat(*path[1:])])
+    calls = steps // block
+    chain = step.mapaccum(f"rk4_chain_{f.name()}_{steps}", calls)
     x0, u, p, duration = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x0", "u", "p", "d")))
-    X = chain(x0, *(ca.repmat(v, 1, steps) for v in (u, p, duration / steps)))
+    _, X = chain(x0, *(ca.repmat(v, 1, calls) for v in (u, p, duration / steps)))
     return ca.Function(
         f"rk4_fold_{f.name()}_{steps}",
         [x0, u, p, duration],

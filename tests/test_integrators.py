@@ -21,7 +21,7 @@ def _monitor() -> ca.Function:
     return ca.Function("oscillator_monitor", [x, p], [ca.vertcat(x[0], x[2])])
 
 
-@pytest.mark.parametrize("steps", [1, 7, 250])
+@pytest.mark.parametrize("steps", [1, 7, 41, 250])
 def test_fold_is_the_unrolled_rk4_and_so_is_its_jacobian(steps):
     f = _oscillator()
     args = ([0.3, -1.2, 0.0], 0.4, 1.7, 2.5)
