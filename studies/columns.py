@@ -52,6 +52,13 @@ declare_columns(
     C("entry_speed_km_s", "km/s", "speed at the interface", digits=5),
     C("entry_speed_paper_km_s", "km/s", "entry speed printed in Table 1", digits=5),
     C("d_entry_speed_m_s", "m/s", "entry speed minus the printed one", digits=3),
+    C("d_r_n_pct", "%", "(r_n_m - r_n_paper_m) / r_n_paper_m, percent", digits=3),
+    C("d_T2_pct", "%", "(T2_N - T2_paper_N) / T2_paper_N, percent", digits=3),
+    C("entry_angle_read_deg", "deg", "entry angle under the scenario's reading (models.entry.EntryReading; "
+      "the inertial angle unless a reading key is set)"),
+    C("d_entry_angle_read_deg", "deg", "entry_angle_read_deg minus the printed angle", digits=3),
+    C("d_entry_speed_read_m_s", "m/s", "entry speed under the scenario's reading minus the printed one",
+      digits=3),
     C("deployment_time_s", "s", "duration of the deployment (both relay stages)"),
     C("max_deploy_tension_N", "N", "largest tension during deployment, max(T1, T2)"),
     C("max_tension_N", "N", "largest tension including the locked swing before the cut"),
@@ -65,6 +72,9 @@ declare_columns(
     C("check_r_n_m", "m", "r_n of a fresh relay solve with the calibrated values", digits=5),
     C("check_T2_N", "N", "T2 of a fresh relay solve with the calibrated values", digits=5),
     C("check_theta_K_deg", "deg", "theta_K of a fresh relay solve with the calibrated values"),
+    C("check_entry_angle_deg", "deg", "entry angle of the fresh relay solve with the calibrated values "
+      "(not a calibration target)"),
+    C("check_entry_speed_km_s", "km/s", "entry speed of that solve (not a calibration target)", digits=5),
     C("quantity", "", "the calibrated quantity (a column name, with its unit suffix)"),
     C("target", "", "its target value, in the unit of the quantity's name", digits=5),
     C("source", "", "where the target comes from in the paper"),
