@@ -103,7 +103,7 @@ class OrbitRaise:
     Parameters
     ----------
     thrust_to_weight : float
-        n = thrust / initial weight, in (0, 1).
+        n = thrust / initial weight, in [1e-6, 1).
     isp_s : float
         Specific impulse I, s (> 0).
     perigee_altitude : float
@@ -173,6 +173,8 @@ class OrbitRaise:
                     e0: float = 0.001, inclination_deg: float = 0.0,
                     target_radius_km: float = R_GEO / 1e3, **options) -> "OrbitRaise":
         """Construct from the user's units: perigee altitude and target in km, angles in degrees."""
+        if not (math.isfinite(inclination_deg) and 0 <= inclination_deg < 180):
+            raise ValueError(f"inclination_deg must be in [0, 180) deg, got {inclination_deg}")
         return cls(thrust_to_weight, isp_s, altitude_km * 1e3, e0, math.radians(inclination_deg),
                    target_radius_km * 1e3, **options)
 

@@ -4,7 +4,9 @@ Ishkov & Sheynikov (2009) give neither the masses, the friction tension T1, the
 first-stage length r0 nor the entry interface.  Each default below carries its
 reason.  The object is frozen, validates itself on construction (naming the
 field and its valid range), loads from a flat TOML file and takes ``key=value``
-overrides from the command line.  Keys carry their units; inside the package
+overrides from the command line.  Types are strict: a value must be a TOML number
+(integer or float); a boolean, a string (also a quoted number), a list or a table
+is refused with the key named, so nothing is silently coerced.  Keys carry their units; inside the package
 everything is converted to SI by the properties at the end.
 """
 
@@ -12,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,18 +29,33 @@ def _key(default: float, lo: float, hi: float, reason: str, *, lo_open=True, hi_
     )
 
 
+LOWER_BOUND_REASONS = {
+    "_kg": " (masses below 1 g are no spacecraft, and 1/m must stay finite)",
+    "_m": " (lengths below 1 m are no tether stage, and 1/r must stay finite)",
+}
+"""Why masses and lengths have a physical lower bound, by the unit suffix of the key."""
+
+
+def _number(key: str, value) -> None:
+    """Refuse any value but an int or a float (bool, str, list, table), naming the key."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"scenario key {key!r} must be a number, got {type(value).__name__} {value!r}")
+    if isinstance(value, int) and abs(value) > 1e300:
+        raise ValueError(f"scenario key {key!r} = {value:.3e} is beyond any valid range")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Open parameters of the tether deorbit study (units in the names)."""
 
     capsule_mass_kg: float = _key(
-        15.8512, 0.0, 1e4,
+        15.8512, 1e-3, 1e4,
         "Calibrated (study `calibration`) with T1_N and r0_m so that the 400 km row of "
         "Table 1 (r_n = 26034 m, T2 = 1.5037 N at L = 31200 m) and fit (7) "
         "(theta_max = -57.44 deg) hold; the dynamics see only T / m_A.",
     )
     base_mass_kg: float = _key(
-        6500.0, 0.0, 1e6,
+        6500.0, 1e-3, 1e6,
         "A Foton-class recoverable spacecraft (YES2 flew from Foton-M3, about 6.5 t); "
         "it only enters through the reduced mass and the centre-of-mass offset.",
     )
@@ -50,7 +69,7 @@ class Scenario:
         "the free optimal control problem.",
     )
     r0_m: float = _key(
-        3055.71, 0.0, 2e5,
+        3055.71, 1.0, 2e5,
         "Length at the end of the first (stabilisation) stage, L_first of the paper; "
         "calibrated with capsule_mass_kg and T1_N (study `calibration`).",
     )
@@ -90,8 +109,7 @@ class Scenario:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise TypeError(f"scenario key {f.name!r} must be a number, got {value!r}")
+            _number(f.name, value)
             m = f.metadata
             lo_ok = value > m["lo"] if m["lo_open"] else value >= m["lo"]
             hi_ok = value < m["hi"] if m["hi_open"] else value <= m["hi"]
@@ -99,6 +117,7 @@ class Scenario:
                 raise ValueError(
                     f"scenario key {f.name!r} = {value} is outside its valid range "
                     f"{'(' if m['lo_open'] else '['}{m['lo']}, {m['hi']}{')' if m['hi_open'] else ']'}"
+                    + (LOWER_BOUND_REASONS.get(f.name[f.name.rfind("_"):], "") if value <= m["lo"] else "")
                 )
         if not self.Tmax_N > self.T1_N:
             raise ValueError(
@@ -118,17 +137,32 @@ class Scenario:
             raise ValueError(
                 f"unknown scenario key(s) {', '.join(unknown)}; valid keys: {', '.join(self.keys())}"
             )
+        for k, v in changes.items():
+            _number(k, v)
         return dataclasses.replace(self, **{k: float(v) for k, v in changes.items()})
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "Scenario":
-        """Scenario from a flat TOML file of ``key = value`` lines."""
+    def from_toml(cls, path: str | Path, option: str = "scenario file") -> "Scenario":
+        """Scenario from a flat TOML file of ``key = value`` lines.
+
+        The path must name a regular file (an empty name, a directory or a FIFO is
+        refused before it is opened, naming ``option``).
+        """
+        if not str(path).strip():
+            raise ValueError(f"{option} must name a TOML file, got an empty string")
+        try:
+            mode = os.stat(path).st_mode
+        except FileNotFoundError:
+            raise ValueError(f"{option} {str(path)!r} does not exist") from None
+        if not stat.S_ISREG(mode):
+            kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
+            raise ValueError(f"{option} {str(path)!r} is {kind}; give a TOML file")
         try:
             data = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise ValueError(f"scenario file {str(path)!r} does not exist") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{option} {str(path)!r} is not a UTF-8 text file") from None
         except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+            raise ValueError(f"{option} {str(path)!r} is not valid TOML: {exc}") from None
         return cls().replace(**data)
 
     def with_assignments(self, assignments: list[str]) -> "Scenario":

@@ -5,9 +5,18 @@ with the system C compiler into a shared library named by the SHA-256 of the
 source and the flags, and loads it with ``casadi.external``.  A second call with
 the same function (in any process) finds the library and only loads it, so
 compilation is paid once per machine and code version; the cost is reported in
-:class:`Compiled`, apart from any run time.  Without a working compiler the
-original (virtual-machine) function is returned, marked ``native=False``, so
-results never depend on a compiler being present, only their speed does.
+:class:`Compiled`, apart from any run time.
+
+The cache heals itself and never changes a result, only its speed:
+
+* a library is loaded only if its checksum file (``.sha256``, written after a
+  successful compile) matches; a broken or foreign one is rebuilt;
+* a compile runs under a file lock (two processes never race on one library),
+  in a temporary folder, with a timeout of ``COMPILE_TIMEOUT_S``, and is moved
+  into place atomically (library first, then its checksum);
+* without a working compiler, or a cache folder it can write, the original
+  (virtual-machine) function is returned, marked ``native=False``, with one
+  ``RuntimeWarning`` per process saying why.
 
 The cache folder is ``$TLO_JIT_CACHE`` if set, else
 ``$XDG_CACHE_HOME/tether-lowthrust-ocp`` (``~/.cache/...`` by default).
@@ -15,12 +24,14 @@ The cache folder is ``$TLO_JIT_CACHE`` if set, else
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +39,11 @@ import casadi as ca
 
 FLAGS = ("-O2", "-shared", "-fPIC")
 """Compiler flags: optimised, but no fast-math, so IEEE results equal the VM's up to rounding."""
+
+COMPILE_TIMEOUT_S = 300.0
+"""Longest a compiler call may take before the VM is used instead, s."""
+
+_warned: set[str] = set()
 
 
 @dataclass(frozen=True)
@@ -57,6 +73,30 @@ def cache_dir() -> Path:
     return Path(base) / "tether-lowthrust-ocp"
 
 
+def _checksum(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _load(name: str, library: Path) -> ca.Function | None:
+    """The library's function if its checksum file matches and it loads; None otherwise."""
+    stamp = library.with_suffix(".sha256")
+    try:
+        if not (library.is_file() and stamp.is_file() and stamp.read_text().strip() == _checksum(library)):
+            return None
+        return ca.external(name, str(library))
+    except (OSError, RuntimeError):
+        return None
+
+
+def _vm(fn: ca.Function, start: float, message: str) -> Compiled:
+    """The VM function, with one warning per process."""
+    if message.split(":")[0] not in _warned:
+        _warned.add(message.split(":")[0])
+        warnings.warn(f"compiled code unavailable, using CasADi's virtual machine (slower, same "
+                      f"results): {message}", RuntimeWarning, stacklevel=3)
+    return Compiled(fn, False, time.perf_counter() - start, "", message)
+
+
 def compiled(fn: ca.Function, compiler: str = "gcc") -> Compiled:
     """Native version of ``fn``, compiled once per source and flags (see module doc)."""
     start = time.perf_counter()
@@ -67,20 +107,51 @@ def compiled(fn: ca.Function, compiler: str = "gcc") -> Compiled:
     digest = hashlib.sha256((source + " ".join(FLAGS) + compiler).encode()).hexdigest()[:20]
     folder = cache_dir()
     library = folder / f"{name}_{digest}.so"
-    if library.exists():
-        return Compiled(ca.external(name, str(library)), True, 0.0, str(library))
+    loaded = _load(name, library)
+    if loaded is not None:
+        return Compiled(loaded, True, 0.0, str(library))
     if shutil.which(compiler) is None:
-        return Compiled(fn, False, 0.0, "", f"compiler {compiler!r} not found")
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:
-        c_file = Path(tmp) / f"{name}.c"
-        c_file.write_text(source)
-        out = Path(tmp) / library.name
-        proc = subprocess.run([compiler, *FLAGS, str(c_file), "-o", str(out), "-lm"],
-                              capture_output=True, text=True)
+        return _vm(fn, start, f"compiler {compiler!r} not found")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with open(library.with_suffix(".lock"), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # one compile per library at a time
+            loaded = _load(name, library)  # another process may have built it meanwhile
+            if loaded is None:
+                error = _build(source, name, library, compiler)
+                if error:
+                    return _vm(fn, start, error)
+                loaded = _load(name, library)
+    except OSError as exc:
+        return _vm(fn, start, f"cache folder {folder} not writable ({exc.strerror or exc}); "
+                              "set TLO_JIT_CACHE to a writable folder")
+    if loaded is None:
+        return _vm(fn, start, f"{library} does not load after a fresh compile")
+    return Compiled(loaded, True, time.perf_counter() - start, str(library))
+
+
+def _build(source: str, name: str, library: Path, compiler: str) -> str:
+    """Compile ``source`` into ``library`` (atomically, checksum after); '' or why it failed."""
+    with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
+        (Path(tmp) / f"{name}.c").write_text(source)
+        try:  # relative names and cwd: the library's bytes do not depend on the temporary folder
+            proc = subprocess.run([compiler, *FLAGS, f"{name}.c", "-o", library.name, "-lm"], cwd=tmp,
+                                  capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            return f"{compiler} took longer than {COMPILE_TIMEOUT_S:.0f} s"
         if proc.returncode != 0:
-            return Compiled(fn, False, time.perf_counter() - start, "",
-                            f"{compiler} failed: {proc.stderr.strip()[:300]}")
-        os.replace(out, library)  # atomic: a concurrent process sees all or nothing
-    return Compiled(ca.external(name, str(library)), True, time.perf_counter() - start,
-                    str(library))
+            return f"{compiler} failed: {proc.stderr.strip()[:300]}"
+        out = Path(tmp) / library.name
+        stamp = Path(tmp) / "stamp"
+        stamp.write_text(_checksum(out) + "\n")
+        os.chmod(out, 0o755 & ~_umask())
+        os.chmod(stamp, 0o644 & ~_umask())
+        os.replace(out, library)  # atomic: a concurrent reader sees all or nothing
+        os.replace(stamp, library.with_suffix(".sha256"))
+    return ""
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask

@@ -1,35 +1,71 @@
 """Command line: ``python -m studies list | run NAME... | all | case NAME``.
 
-Bad input (an unknown study or scenario key, a value outside its range) exits
-with status 2 and a one-line reason on stderr; ``case`` exits 0 when the case
-converged and 1 when it did not, printing one JSON object either way.
+Exit status (every status but 0 prints one line on stderr, never a traceback;
+``--debug`` adds the traceback):
+  0    done: ``case`` converged; ``run``/``all`` wrote every study (cases that did not
+       converge are rows marked in its tables);
+  1    ``case``: the case did not converge (or failed), its JSON on stdout says why;
+  2    bad input: the line names the parameter and its valid range or type;
+  3    environment or I/O: the line names the file, address or tool, and the remedy;
+  130  interrupted (Ctrl-C, SIGTERM): nothing unfinished is stored; ``run`` resumes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import signal
+import sqlite3
 import sys
+import threading
 import time
+import traceback
+import warnings
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from models.scenario import Scenario
 from studies import load_all
-from studies.engine import CaseEngine, CaseStore, code_version, json_ready
-from studies.output import case_counts, git_revision, versions, write_index, write_study
+from studies.engine import CaseEngine, CaseStore, EnvironmentFault, code_version, json_ready
+from studies.lifecycle import check_interrupt, install_interrupt_handlers, report_interrupt
+from studies.output import case_counts, git_revision, remove_stale, versions, write_index, write_study
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
+
+SIZE_BOUNDS = {
+    "intervals": (10, 2000, "the NLP grows with N (N = 2000 takes minutes and gigabytes to build) "
+                            "and the mesh study converges by N = 400"),
+    "steps_per_revolution": (8, 512, "RK4 is unstable below 8 steps per revolution, and above 512 "
+                                     "only memory grows (every node of 16 revolutions is kept)"),
+    "jobs": (1, 4 * (os.cpu_count() or 1), "more than 4 processes per core (about 160 MB each) "
+                                           "only add memory"),
+}
+"""Option dest -> (lowest, highest, reason): the bounds of every size given on the command line."""
+
+INTERRUPTED = {"case": "interrupted: the case was not finished, nothing was stored",
+               "run": "interrupted: the cases finished so far are stored; run again to resume"}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors raised as bad input (one line, exit 2), not printed with the usage."""
+
+    def error(self, message):
+        raise ValueError(f"{self.prog}: {message}")
 
 
 def _scenario_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE", help="TOML file of scenario keys")
+    parser.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of an error")
     parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                         help="override one scenario key (repeatable)")
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="python -m studies", description=__doc__.split("\n")[0],
+                     epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the studies and what each reproduces")
     for name, help_text in (("run", "run the named studies"), ("all", "run every study")):
@@ -59,25 +95,53 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _scenario(args) -> Scenario:
-    scenario = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    scenario = Scenario() if args.scenario is None else Scenario.from_toml(args.scenario, option="--scenario")
     return scenario.with_assignments(args.set)
+
+
+def _check_sizes(args) -> None:
+    """Every number given is finite, and every size within :data:`SIZE_BOUNDS` (bad input otherwise)."""
+    for dest, value in vars(args).items():
+        option = "--" + dest.replace("_", "-")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{option} must be a finite number, got {value}")
+        if dest in SIZE_BOUNDS and value is not None:
+            lo, hi, reason = SIZE_BOUNDS[dest]
+            if not lo <= value <= hi:
+                raise ValueError(f"{option} must be in [{lo}, {hi}] ({reason}), got {value}")
+
+
+def _out_folder(text: str) -> Path:
+    """The ``--out`` folder: not empty, not a file (bad input); created if missing."""
+    if not text.strip():
+        raise ValueError("--out must name a folder, got an empty string")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {text!r} is a file, not a folder")
+    return out
 
 
 def _run_studies(names: list[str], args) -> int:
     studies = [get_study(n) for n in names]  # refuse unknown names before any work
     scenario = _scenario(args)
-    if args.jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    out = Path(args.out)
+    out = _out_folder(args.out)
     with ExitStack() as stack:
         executor = stack.enter_context(_dask_executor(args.scheduler)) if args.scheduler else None
-        engine = stack.enter_context(CaseEngine(CaseStore(out / ".cases.sqlite"), jobs=args.jobs,
-                                                fresh=args.fresh, quiet=args.quiet, executor=executor))
+        store = CaseStore(out / ".cases.sqlite", fresh=args.fresh)
+        stack.callback(store.close)
+        if store.moved_aside:
+            print(f"warning: {store.moved_aside}", file=sys.stderr)
+        remove_stale(out)
+        engine = stack.enter_context(CaseEngine(store, jobs=args.jobs, fresh=args.fresh, quiet=args.quiet,
+                                                executor=executor))
         _run_each(studies, scenario, engine, out, args)
-    index = write_index(out)
     if not args.quiet:
-        print(f"index: {index}", file=sys.stderr)
+        print(f"index: {out / 'index.md'}", file=sys.stderr)
     return 0
+
+
+DASK_TIMEOUT_S = 5
+"""Seconds to reach a Dask scheduler before giving up (exit 3)."""
 
 
 @contextmanager
@@ -85,9 +149,14 @@ def _dask_executor(address: str):
     """A concurrent.futures executor on the Dask scheduler at ``address``."""
     try:
         from distributed import Client
-    except ImportError as exc:
-        raise ValueError("--scheduler needs Dask: pip install 'tether-lowthrust-ocp[dask]'") from exc
-    with Client(address) as client:
+    except ImportError:
+        raise EnvironmentFault("--scheduler needs Dask: pip install 'tether-lowthrust-ocp[dask]'") from None
+    try:
+        client = Client(address, timeout=DASK_TIMEOUT_S)
+    except (OSError, TimeoutError) as exc:
+        raise EnvironmentFault(f"cannot reach the Dask scheduler at {address!r} within {DASK_TIMEOUT_S} s "
+                               f"({exc}); start it, or check --scheduler") from None
+    with client:
         executor = client.get_executor(pure=False)
         try:
             yield executor
@@ -110,36 +179,72 @@ def _run_each(studies, scenario, engine, out, args) -> None:
             "wall_time_s": time.perf_counter() - start,
         }
         folder = write_study(out, st, output, manifest)
+        write_index(out)  # after every study: the index never lags behind the folders
         if not args.quiet:
             print(f"[{st.name}] {case_counts(output.cases)}, {manifest['wall_time_s']:.1f} s -> {folder}",
                   file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit status."""
+    """Entry point; returns the process exit status (see module doc)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = "case" if argv[:1] == ["case"] else "run"
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    if threading.current_thread() is threading.main_thread():
+        install_interrupt_handlers(INTERRUPTED[command])
+    warnings.formatwarning = lambda message, *rest, **kw: f"warning: {message}\n"
+    try:
+        return _dispatch(argv)
+    except KeyboardInterrupt:
+        report_interrupt(INTERRUPTED[command])
+        return 130
+    except Exception as exc:
+        code, line = _classify(exc)
+        print(" ".join(line.split())[:600], file=sys.stderr)
+        if "--debug" in argv:
+            traceback.print_exc()
+        return code
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+
+
+def _classify(exc: Exception) -> tuple[int, str]:
+    """Exit status and one line for an exception that ended the command (see module doc)."""
+    if isinstance(exc, EnvironmentFault):
+        return 3, f"error: {exc}"
+    if isinstance(exc, sqlite3.Error):
+        return 3, f"error: case store: {exc}; run again with --fresh"
+    if isinstance(exc, MemoryError):
+        return 3, "error: out of memory; use smaller sizes or fewer --jobs"
+    if isinstance(exc, OSError):
+        name = exc.filename or ""
+        return 3, f"error: cannot use {name!r}: {exc.strerror or exc}; check it is writable and has space"
+    if isinstance(exc, (ValueError, TypeError)):
+        return 2, f"error: {exc}"
+    return 1, f"failed: {type(exc).__name__}: {exc} (--debug shows the traceback)"
+
+
+def _dispatch(argv: list[str]) -> int:
     load_all()
     args = _parser().parse_args(argv)
-    try:
-        if args.command == "list":
-            width = max((len(n) for n in STUDIES), default=0)
-            for st in STUDIES.values():
-                print(f"{st.name:<{width}}  {st.title}  [{st.reproduces}]")
-            return 0
-        if args.command in ("run", "all"):
-            return _run_studies(args.names if args.command == "run" else list(STUDIES), args)
-        record = CASE_COMMANDS[args.case_name].run(args, _scenario(args))
-        print(json.dumps(json_ready(record), indent=2, allow_nan=False))
-        if record.get("status") != "converged":
-            print(f"{record.get('status', 'failed').replace('_', ' ')}: {record.get('reason', 'see JSON')}",
-                  file=sys.stderr)
-            return 1
+    _check_sizes(args)
+    if args.command == "list":
+        width = max((len(n) for n in STUDIES), default=0)
+        for st in STUDIES.values():
+            print(f"{st.name:<{width}}  {st.title}  [{st.reproduces}]")
         return 0
-    except (ValueError, TypeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted: finished cases are stored; run again to resume", file=sys.stderr)
-        return 130
+    if args.command in ("run", "all"):
+        return _run_studies(args.names if args.command == "run" else list(STUDIES), args)
+    record = CASE_COMMANDS[args.case_name].run(args, _scenario(args))
+    check_interrupt(record)
+    print(json.dumps(json_ready(record), indent=2, allow_nan=False))
+    if record.get("status") != "converged":
+        reason = " ".join(str(record.get("reason", "see JSON")).split())
+        print(f"{record.get('status', 'failed').replace('_', ' ')}: {reason}", file=sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == "__main__":

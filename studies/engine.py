@@ -6,6 +6,14 @@ interrupted sweep resumes from what it already computed, and running a study
 again reuses its cases (``fresh=True`` ignores the store).  A case that raises
 is recorded as failed with its reason; it never stops the sweep.
 
+Only a case's own outcome is stored.  An interruption (SIGINT, SIGTERM, or an
+Ipopt solve that ended as interrupted: :data:`INTERRUPT_STATUSES`) raises
+``KeyboardInterrupt`` and stores nothing; a lost worker is retried once on a
+fresh pool and then raises :class:`EnvironmentFault`; an unreadable or locked
+store raises :class:`EnvironmentFault` naming the file and the remedy.  Local
+workers die with the runner, even when it is killed (``PR_SET_PDEATHSIG`` on
+Linux and a watchdog on the runner's pid).
+
 Executors.  Cases run on any ``concurrent.futures.Executor``: in this process
 (``jobs=1``), on a local ``ProcessPoolExecutor`` of ``jobs`` processes owned by
 the engine and kept for its lifetime (workers keep their cached CasADi functions
@@ -22,17 +30,20 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sqlite3
 import sys
 import time
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from datetime import datetime
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from models.scenario import Scenario
+from studies.lifecycle import check_interrupt, worker_init
 
 
 def code_version() -> str:
@@ -50,31 +61,77 @@ def code_version() -> str:
     return digest.hexdigest()[:16]
 
 
+class EnvironmentFault(Exception):
+    """An environment or I/O fault, not a case's outcome (exit 3); the message names the
+    file, address or tool and the remedy."""
+
+
 def _run_case(fn: Callable[[dict, dict], dict], scenario: dict, case: dict) -> dict:
-    """Run one case; an exception becomes a failed record with its reason."""
+    """Run one case; an exception becomes a failed record with its reason.
+
+    An interruption (see :func:`check_interrupt`) raises ``KeyboardInterrupt`` instead,
+    so it never becomes a record.
+    """
     start = time.perf_counter()
     try:
         record = dict(fn(scenario, case))
     except Exception as exc:  # a failed case is data, not a crash of the sweep
+        check_interrupt(None)
         record = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}",
                   "traceback": traceback.format_exc(limit=3)}
+    check_interrupt(record)
     record.setdefault("case_wall_time_s", time.perf_counter() - start)
     return record
 
 
 class CaseStore:
-    """SQLite table of finished cases: key -> JSON record."""
+    """SQLite table of finished cases: key -> JSON record.
 
-    def __init__(self, path: Path):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(str(path), timeout=60)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        # WAL + NORMAL: a commit survives the process being killed (not a power cut)
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.execute(
-            "CREATE TABLE IF NOT EXISTS cases (key TEXT PRIMARY KEY, study TEXT, record TEXT)"
-        )
-        self._db.commit()
+    WAL mode and a busy timeout of ``BUSY_TIMEOUT_S``: concurrent runs on one store wait
+    for each other.  A file that is not this store (corrupted, foreign, unreadable)
+    raises :class:`EnvironmentFault` naming it; with ``fresh=True`` it is moved aside to
+    ``NAME.corrupt-<time>`` and a new store is begun.  A record that cannot be read is
+    treated as absent (recomputed).
+    """
+
+    BUSY_TIMEOUT_S = 30.0
+    COLUMNS = ["key", "study", "record"]
+
+    def __init__(self, path: Path, fresh: bool = False):
+        self.path, self.moved_aside = path, ""
+        try:
+            self._db = self._open()
+        except sqlite3.DatabaseError as exc:
+            if not fresh or not path.is_file():
+                raise EnvironmentFault(self._fault(exc, "run again with --fresh to move it aside")) from None
+            aside = path.with_name(f"{path.name}.corrupt-{datetime.now():%Y%m%dT%H%M%S}")
+            os.replace(path, aside)
+            for suffix in ("-wal", "-shm"):
+                Path(f"{path}{suffix}").unlink(missing_ok=True)
+            self.moved_aside = f"case store {path} was unreadable ({exc}); moved aside to {aside.name}"
+            self._db = self._open()
+
+    def _open(self) -> sqlite3.Connection:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        db = sqlite3.connect(str(self.path), timeout=self.BUSY_TIMEOUT_S)
+        try:
+            db.execute("PRAGMA journal_mode=WAL")
+            # WAL + NORMAL: a commit survives the process being killed (not a power cut)
+            db.execute("PRAGMA synchronous=NORMAL")
+            if db.execute("PRAGMA quick_check").fetchone()[0] != "ok":
+                raise sqlite3.DatabaseError("integrity check failed")
+            db.execute("CREATE TABLE IF NOT EXISTS cases (key TEXT PRIMARY KEY, study TEXT, record TEXT)")
+            columns = [row[1] for row in db.execute("PRAGMA table_info(cases)")]
+            if columns != self.COLUMNS:
+                raise sqlite3.DatabaseError(f"not a case store (table 'cases' has columns {columns})")
+            db.commit()
+        except BaseException:
+            db.close()
+            raise
+        return db
+
+    def _fault(self, exc: Exception, remedy: str) -> str:
+        return f"case store {self.path}: {exc}; {remedy}"
 
     @staticmethod
     def key(study: str, scenario: dict, case: dict, version: str) -> str:
@@ -87,17 +144,37 @@ class CaseStore:
         found = {}
         for i in range(0, len(keys), 500):
             chunk = keys[i:i + 500]
-            rows = self._db.execute(
-                f"SELECT key, record FROM cases WHERE key IN ({','.join('?' * len(chunk))})", chunk
-            )
-            found.update({k: json.loads(r) for k, r in rows})
+            try:
+                rows = self._db.execute(
+                    f"SELECT key, record FROM cases WHERE key IN ({','.join('?' * len(chunk))})", chunk
+                ).fetchall()
+            except sqlite3.Error as exc:
+                raise EnvironmentFault(self._fault(exc, "run again with --fresh")) from None
+            found.update({k: r for k, r in ((k, _readable(r)) for k, r in rows) if r is not None})
         return found
 
     def put(self, key: str, study: str, record: dict) -> None:
         """Store one finished case at once (committed)."""
-        self._db.execute("INSERT OR REPLACE INTO cases VALUES (?, ?, ?)",
-                         (key, study, json.dumps(json_ready(record, strict=False))))
-        self._db.commit()
+        try:
+            self._db.execute("INSERT OR REPLACE INTO cases VALUES (?, ?, ?)",
+                             (key, study, json.dumps(json_ready(record, strict=False))))
+            self._db.commit()
+        except sqlite3.Error as exc:
+            raise EnvironmentFault(self._fault(
+                exc, "free disk space, or wait for the other run on this --out to finish")) from None
+
+    def close(self) -> None:
+        """Close the database connection."""
+        self._db.close()
+
+
+def _readable(text) -> dict | None:
+    """A stored record, or None if it is not a JSON object with a status (then it is recomputed)."""
+    try:
+        record = json.loads(text)
+    except (TypeError, ValueError):
+        return None
+    return record if isinstance(record, dict) and "status" in record else None
 
 
 def json_ready(value, *, strict: bool = True):
@@ -154,14 +231,21 @@ class CaseEngine:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, *exc):
+        self.close(abort=exc_type is not None)
 
-    def close(self) -> None:
-        """Close the progress bar and shut the engine's own process pool down."""
+    def close(self, abort: bool = False) -> None:
+        """Close the progress bar and shut the engine's own process pool down.
+
+        ``abort`` (an exception or interruption is unwinding): kill the workers at once
+        instead of waiting for their cases.
+        """
         self.end_study()
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            if abort:
+                for process in list(getattr(self._pool, "_processes", {}).values()):
+                    process.kill()
+            self._pool.shutdown(wait=not abort, cancel_futures=True)
             self._pool = None
 
     def end_study(self) -> None:
@@ -176,15 +260,16 @@ class CaseEngine:
         if self.jobs == 1 or n_todo <= 1:
             return None
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=self.jobs)
+            self._pool = ProcessPoolExecutor(max_workers=min(self.jobs, n_todo), initializer=worker_init,
+                                             initargs=(os.getpid(),))
         return self._pool
 
     def map(self, study: str, fn, scenario: Scenario, cases: list[dict], desc: str = "") -> list[dict]:
         """Records of ``fn(scenario_dict, case)`` for all cases, in the order given.
 
         Cases are submitted in the order given (put long ones first for a balanced
-        pool).  A case whose executor fails (a worker lost) is returned failed with
-        the reason but not stored, so the next run retries it.
+        pool).  A case whose executor fails (a worker lost) is never stored: it is run
+        again once on a fresh pool, then :class:`EnvironmentFault` is raised.
         """
         scen = scenario.to_dict()
         keys = [CaseStore.key(study, scen, c, self.version) for c in cases]
@@ -193,9 +278,9 @@ class CaseEngine:
         results = {i: done[k] for i, k in enumerate(keys) if k in done}
         bar = self._progress(study, desc, len(cases), len(results))
 
-        def finish(i, record, store=True):
+        def finish(i, record):
             results[i] = record
-            if store and self.store is not None:
+            if self.store is not None:
                 self.store.put(keys[i], study, record)
             bar.failures += record.get("status") != "converged"
             bar.set_postfix(failed=bar.failures, refresh=False)
@@ -206,19 +291,37 @@ class CaseEngine:
             for i in todo:
                 finish(i, _run_case(fn, scen, cases[i]))
         else:
-            futures = {executor.submit(_run_case, fn, scen, cases[i]): i for i in todo}
-            try:
-                for fut in as_completed(futures):
-                    try:
-                        record, store = fut.result(), True
-                    except Exception as exc:  # the executor, not the case, failed
-                        record = {"status": "failed", "reason": f"executor: {type(exc).__name__}: {exc}"}
-                        store = False
-                    finish(futures[fut], record, store)
-            finally:
-                for fut in futures:
-                    fut.cancel()
+            for attempt in range(2):  # a lost worker is retried once on a fresh pool
+                todo, lost = self._submit(executor, fn, scen, cases, todo, finish)
+                if not todo:
+                    break
+                if self._pool is not None:
+                    self.close(abort=True)
+                    executor = self._executor(len(todo))
+            else:
+                raise EnvironmentFault(
+                    f"{len(todo)} case(s) of {study!r} lost their worker twice ({lost}); the machine "
+                    "may be out of memory: run again with fewer --jobs")
         return [results[i] for i in range(len(cases))]
+
+    @staticmethod
+    def _submit(executor, fn, scen, cases, todo, finish) -> tuple[list[int], str]:
+        """Run ``todo`` on ``executor``; the indices whose executor (not case) failed, and why."""
+        futures = {executor.submit(_run_case, fn, scen, cases[i]): i for i in todo}
+        lost, reason = [], ""
+        try:
+            for fut in as_completed(futures):
+                try:
+                    record = fut.result()
+                except Exception as exc:  # the executor, not the case, failed: never stored
+                    lost.append(futures[fut])
+                    reason = f"{type(exc).__name__}: {exc}"
+                    continue
+                finish(futures[fut], record)
+        finally:
+            for fut in futures:
+                fut.cancel()
+        return sorted(lost), reason
 
     def _progress(self, study: str, desc: str, total: int, initial: int):
         """The study's bar, opened on its first ``map`` and extended by the later ones."""

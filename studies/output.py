@@ -29,13 +29,21 @@ from studies.registry import Study, StudyOutput  # noqa: E402
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
+    """Write ``text`` to ``path`` through a temporary file in the same folder (mode as the umask
+    gives a new file, 0644 by default)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -70,8 +78,9 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
     """Write every table and figure of one study, then swap the folder into place."""
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / study.name
-    tmp = Path(tempfile.mkdtemp(prefix=f".{study.name}.partial.", dir=out_dir))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{study.name}.partial.{os.getpid()}.", dir=out_dir))
     try:
+        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
         files = []
         for name, table in output.tables.items():
             table.to_csv(tmp / f"{name}.csv", index=False)
@@ -101,6 +110,27 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return final
+
+
+def remove_stale(out_dir: Path) -> list[Path]:
+    """Remove the ``.NAME.partial.PID.*`` folders of runs that are no longer alive (killed ones)."""
+    removed = []
+    for folder in out_dir.glob(".*.partial.*") if out_dir.is_dir() else ():
+        pid = folder.name.split(".partial.", 1)[1].split(".", 1)[0]
+        if folder.is_dir() and not (pid.isdigit() and _alive(int(pid))):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return pid != 0
 
 
 def case_counts(cases: list[dict]) -> str:

@@ -285,7 +285,12 @@ def design_length(problem, *, target_deg: float | None = None, guess=None,
     """
     c = numbers(problem, None, target_deg)
     if guess is None:
-        problem.check_length(length_guess_m)
+        lo, hi = problem.scenario.r0_m, problem.max_length()
+        if not lo < hi:  # bad input named as such, not as the guess the user never gave
+            raise ValueError(f"design mode: no tether length fits this orbit: the longest above the "
+                             f"interface ({hi:.0f} m) is below r0_m ({lo:.0f} m); raise the orbit")
+        if not lo < length_guess_m < hi:  # a guess outside the orbit's range: start in its middle
+            length_guess_m = 0.5 * (lo + hi)
         base = solve_relay(problem, length_guess_m, options=options)
         guess = np.append(base.z, length_guess_m / LENGTH_SCALE)
     res = _solver(options, True, problem.model).solve(_guess_z(guess, 5, length_guess_m), c)
