@@ -16,7 +16,6 @@ import argparse
 import json
 import math
 import os
-import signal
 import sqlite3
 import sys
 import threading
@@ -29,7 +28,12 @@ from pathlib import Path
 from models.scenario import Scenario
 from studies import load_all
 from studies.engine import CaseEngine, CaseStore, EnvironmentFault, code_version, json_ready
-from studies.lifecycle import check_interrupt, install_interrupt_handlers, report_interrupt
+from studies.lifecycle import (
+    check_interrupt,
+    install_interrupt_handlers,
+    report_interrupt,
+    restore_interrupt_handlers,
+)
 from studies.output import case_counts, git_revision, remove_stale, versions, write_index, write_study
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
 
@@ -189,9 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit status (see module doc)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     command = "case" if argv[:1] == ["case"] else "run"
-    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    if threading.current_thread() is threading.main_thread():
-        install_interrupt_handlers(INTERRUPTED[command])
+    main_thread = threading.current_thread() is threading.main_thread()
+    handlers = install_interrupt_handlers(INTERRUPTED[command]) if main_thread else {}
     warnings.formatwarning = lambda message, *rest, **kw: f"warning: {message}\n"
     try:
         return _dispatch(argv)
@@ -205,9 +208,8 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         return code
     finally:
-        if threading.current_thread() is threading.main_thread():
-            for sig, handler in handlers.items():
-                signal.signal(sig, handler)
+        if main_thread:
+            restore_interrupt_handlers(handlers)
 
 
 def _classify(exc: Exception) -> tuple[int, str]:

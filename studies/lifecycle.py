@@ -21,7 +21,8 @@ INTERRUPT_STATUSES = ("NonIpopt_Exception_Thrown", "User_Requested_Stop")
 GRACE_S = 3.0
 """Seconds an interrupted run has to unwind before it exits 130 at once (a C call may not return)."""
 
-_signal_state = {"signal": 0, "reported": False}
+_signal_state = {"signal": 0, "reported": False, "active": False, "message": "", "watcher": False}
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def interrupted() -> bool:
@@ -29,25 +30,49 @@ def interrupted() -> bool:
     return bool(_signal_state["signal"])
 
 
-def install_interrupt_handlers(message: str) -> None:
-    """SIGINT and SIGTERM: remember the signal and raise ``KeyboardInterrupt``.
+def install_interrupt_handlers(message: str) -> dict:
+    """SIGINT and SIGTERM: remember the signal and raise ``KeyboardInterrupt``; the previous
+    handlers are returned for :func:`restore_interrupt_handlers`.  Main thread only.
 
     CasADi may swallow the exception inside a solve (the solve then ends with a status
     of :data:`INTERRUPT_STATUSES`), so the engine checks :func:`interrupted` after every
-    case.  If the run has not unwound ``GRACE_S`` s later, ``message`` is printed
-    (unless :func:`report_interrupt` did) and the process exits 130 at once: everything
-    stored so far is committed, and workers die with the runner.
+    case.  Python runs handlers only between bytecodes of the main thread, which a long
+    C call (an NLP build) may not reach for many seconds; so the signal also wakes a
+    watcher thread (``signal.set_wakeup_fd``): if the run has not ended ``GRACE_S`` s
+    later, it prints ``message`` (unless :func:`report_interrupt` did) and exits 130 at
+    once.  Everything stored so far is committed, and workers die with the runner.
     """
     def handler(signum, frame):
-        if not _signal_state["signal"]:
-            timer = threading.Timer(GRACE_S, _exit_interrupted, (message,))
-            timer.daemon = True
-            timer.start()
         _signal_state["signal"] = signum
         raise KeyboardInterrupt
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    previous = {sig: signal.signal(sig, handler) for sig in SIGNALS}
+    _signal_state.update(signal=0, reported=False, active=True, message=message)
+    if not _signal_state["watcher"]:
+        read, write = os.pipe()
+        os.set_blocking(write, False)
+        signal.set_wakeup_fd(write, warn_on_full_buffer=False)
+        threading.Thread(target=_watch, args=(read,), daemon=True, name="interrupt-watcher").start()
+        _signal_state["watcher"] = True
+    return previous
+
+
+def restore_interrupt_handlers(previous: dict) -> None:
+    """Put back the handlers :func:`install_interrupt_handlers` replaced; the watcher sleeps."""
+    _signal_state["active"] = False
+    for sig, handler in previous.items():
         signal.signal(sig, handler)
+
+
+def _watch(fd: int) -> None:
+    while True:
+        signums = [b for b in os.read(fd, 64) if b in SIGNALS]
+        if signums and _signal_state["active"]:
+            _signal_state["signal"] = signums[-1]
+            time.sleep(GRACE_S)
+            if _signal_state["active"]:
+                report_interrupt(_signal_state["message"])
+                os._exit(130)
 
 
 def report_interrupt(message: str) -> None:
@@ -55,11 +80,6 @@ def report_interrupt(message: str) -> None:
     if not _signal_state["reported"]:
         _signal_state["reported"] = True
         print(message, file=sys.stderr, flush=True)
-
-
-def _exit_interrupted(message: str) -> None:
-    report_interrupt(message)
-    os._exit(130)
 
 
 def check_interrupt(record: dict | None) -> None:

@@ -52,6 +52,31 @@ def _table(folder: Path, name: str) -> pd.DataFrame:
     return frame.drop(columns=[c for c in frame.columns if c.endswith(TIMING)])
 
 
+def _children(pid: int) -> set[int]:
+    """Pids whose parent is ``pid`` (Linux /proc)."""
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.add(pid)
+    return alive
+
+
 def test_killed_sweep_resumes_with_every_case_once(tmp_path):
     reference = tmp_path / "reference"
     assert _cli("circular_sweep", "--out", str(reference)).returncode == 0
@@ -62,13 +87,19 @@ def test_killed_sweep_resumes_with_every_case_once(tmp_path):
     for attempt in range(3):  # the sweep lasts ~2 s; a kill that comes too late is retried
         out = tmp_path / f"killed{attempt}"
         db = out / ".cases.sqlite"
-        proc = _cli("circular_sweep", "--out", str(out), wait=False)
+        proc = _cli("circular_sweep", "--jobs", "2", "--out", str(out), wait=False)
         deadline = time.monotonic() + 120
+        workers = set()
         while proc.poll() is None and not _rows(db, "circular_sweep") and time.monotonic() < deadline:
+            workers |= _children(proc.pid)
             time.sleep(0.002)
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
         proc.wait()
+        deadline = time.monotonic() + 5  # the workers die with the runner, even when it is killed
+        while _alive(workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert workers and not _alive(workers), f"workers {_alive(workers)} outlived the runner"
         stored = len(_rows(db, "circular_sweep"))
         if proc.returncode == -signal.SIGKILL and 1 <= stored < n_cases:
             killed_midway = True
