@@ -21,7 +21,8 @@ INTERRUPT_STATUSES = ("NonIpopt_Exception_Thrown", "User_Requested_Stop")
 GRACE_S = 3.0
 """Seconds an interrupted run has to unwind before it exits 130 at once (a C call may not return)."""
 
-_signal_state = {"signal": 0, "reported": False, "active": False, "message": "", "watcher": False}
+_signal_state = {"signal": 0, "reported": False, "active": False, "message": "", "watcher": False,
+                 "generation": 0}
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -47,7 +48,8 @@ def install_interrupt_handlers(message: str) -> dict:
         raise KeyboardInterrupt
 
     previous = {sig: signal.signal(sig, handler) for sig in SIGNALS}
-    _signal_state.update(signal=0, reported=False, active=True, message=message)
+    _signal_state.update(signal=0, reported=False, active=True, message=message,
+                         generation=_signal_state["generation"] + 1)
     if not _signal_state["watcher"]:
         read, write = os.pipe()
         os.set_blocking(write, False)
@@ -67,10 +69,11 @@ def restore_interrupt_handlers(previous: dict) -> None:
 def _watch(fd: int) -> None:
     while True:
         signums = [b for b in os.read(fd, 64) if b in SIGNALS]
+        generation = _signal_state["generation"]
         if signums and _signal_state["active"]:
             _signal_state["signal"] = signums[-1]
             time.sleep(GRACE_S)
-            if _signal_state["active"]:
+            if _signal_state["active"] and _signal_state["generation"] == generation:
                 report_interrupt(_signal_state["message"])
                 os._exit(130)
 

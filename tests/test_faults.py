@@ -1,0 +1,371 @@
+"""Fault injection (issue 13): every fault ends with its exit status and one line on stderr,
+nothing wrong is stored, no process outlives the run, and tables equal a clean run's.
+
+Exit statuses: 0 done, 1 not converged, 2 bad input, 3 environment or I/O, 130 interrupted.
+"""
+
+import json
+import os
+import resource
+import signal
+import sqlite3
+import stat
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import casadi as ca
+import pandas as pd
+import pytest
+
+from models.scenario import Scenario
+from ocp import jit
+from studies import lifecycle
+from studies.engine import CaseEngine, CaseStore, EnvironmentFault
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMING = ("wall_time_s", "samples_per_s", "mc_wall_time_s", "build_time_s")
+
+
+def _cli(*args, env=None, timeout=300, cwd=ROOT, **kw):
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT), **(env or {})}
+    return subprocess.run([sys.executable, "-m", "studies", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout, **kw)
+
+
+def _one_line(run, code: int, *needles: str) -> str:
+    """The run ended with ``code`` and exactly one stderr line holding every needle."""
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == code, run.stderr[-2000:]
+    assert len(lines) == 1 and "Traceback" not in run.stderr, run.stderr[-2000:]
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def _records(db: Path) -> list[dict]:
+    with sqlite3.connect(str(db)) as con:
+        return [json.loads(r) for (r,) in con.execute("SELECT record FROM cases")]
+
+
+def _table(folder: Path, name: str) -> pd.DataFrame:
+    frame = pd.read_csv(folder / f"{name}.csv")
+    return frame.drop(columns=[c for c in frame.columns if c.endswith(TIMING)])
+
+
+# --- interruptions ------------------------------------------------------------------------
+def _interrupt(args, sig, delay):
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.Popen([sys.executable, "-m", "studies", *args], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    return subprocess.CompletedProcess(args, proc.returncode, out, err), time.monotonic() - sent
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
+def test_case_optimal_interrupted_exits_130_promptly(sig):
+    """Ctrl-C in the NLP build (a long C call) or the Ipopt solve: 130 within the grace time, no JSON."""
+    run, took = _interrupt(["case", "optimal", "--intervals", "400"], sig, 4.0)
+    _one_line(run, 130, "interrupted", "not finished")
+    assert "stored" not in run.stderr.replace("nothing was stored", "")
+    assert run.stdout == "" and took < lifecycle.GRACE_S + 7.0  # 7 s: slack for a loaded machine
+
+
+def _swallowing_case(scenario: dict, case: dict) -> dict:
+    """A case whose solver swallows Ctrl-C, as CasADi does: it returns a 'result' anyway."""
+    if case["x"] == 1:
+        os.kill(os.getpid(), signal.SIGINT)
+        try:
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass  # swallowed
+    return {"status": "not_converged", "ipopt_status": "Solve_Succeeded", "x": case["x"]}
+
+
+def _interrupted_status_case(scenario: dict, case: dict) -> dict:
+    status = "NonIpopt_Exception_Thrown" if case["x"] == 1 else "Solve_Succeeded"
+    return {"status": "not_converged", "ipopt_status": status}
+
+
+@pytest.mark.parametrize("fn", [_swallowing_case, _interrupted_status_case])
+def test_an_interrupted_solve_is_never_stored(tmp_path, fn):
+    store = CaseStore(tmp_path / "cases.sqlite")
+    previous = lifecycle.install_interrupt_handlers("interrupted")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            CaseEngine(store, jobs=1, quiet=True).map("s", fn, Scenario(), [{"x": 0}, {"x": 1}, {"x": 2}])
+    finally:
+        lifecycle.restore_interrupt_handlers(previous)
+    assert [r["status"] for r in _records(tmp_path / "cases.sqlite")] == ["not_converged"]  # x = 0 only
+
+
+@pytest.mark.slow
+def test_interrupted_run_resumes_to_the_clean_tables(tmp_path):
+    """`run relay_vs_optimal --jobs 1` under Ctrl-C: 130, no interrupted record, and the resumed
+    run's tables equal a clean run's."""
+    args = ["run", "relay_vs_optimal", "--quick", "--quiet", "--jobs", "1"]
+    assert _cli(*args, "--out", str(tmp_path / "clean")).returncode == 0
+    for delay in (3.0, 5.0, 7.0):
+        run, _ = _interrupt([*args, "--out", str(tmp_path / "cut")], signal.SIGINT, delay)
+        if run.returncode == 130:
+            break
+    _one_line(run, 130, "interrupted", "run again to resume")
+    for record in _records(tmp_path / "cut" / ".cases.sqlite"):
+        assert record.get("ipopt_status") not in lifecycle.INTERRUPT_STATUSES
+    assert _cli(*args, "--out", str(tmp_path / "cut")).returncode == 0
+    for name in ("relay_vs_optimal",):
+        pd.testing.assert_frame_equal(_table(tmp_path / "cut" / "relay_vs_optimal", name),
+                                      _table(tmp_path / "clean" / "relay_vs_optimal", name))
+
+
+# --- lost workers -------------------------------------------------------------------------
+def _dies_once(scenario: dict, case: dict) -> dict:
+    marker = Path(case["marker"])
+    if case["x"] == 1 and not marker.exists():
+        marker.touch()
+        os._exit(9)  # the worker is lost, as by the OOM killer
+    return {"status": "converged", "value": case["x"] ** 2}
+
+
+def _always_dies(scenario: dict, case: dict) -> dict:
+    os._exit(9)
+
+
+def test_a_lost_worker_is_retried_and_never_stored(tmp_path):
+    cases = [{"x": x, "marker": str(tmp_path / "died")} for x in range(4)]
+    with CaseEngine(CaseStore(tmp_path / "c.sqlite"), jobs=2, quiet=True) as engine:
+        records = engine.map("s", _dies_once, Scenario(), cases)
+    assert (tmp_path / "died").exists()
+    assert [r["value"] for r in records] == [0, 1, 4, 9]
+    assert sorted(r["value"] for r in _records(tmp_path / "c.sqlite")) == [0, 1, 4, 9]
+    with pytest.raises(EnvironmentFault, match="lost their worker"):
+        with CaseEngine(CaseStore(tmp_path / "d.sqlite"), jobs=2, quiet=True) as engine:
+            engine.map("s", _always_dies, Scenario(), [{"x": 0}, {"x": 1}])
+    assert _records(tmp_path / "d.sqlite") == []
+
+
+@pytest.mark.slow
+def test_dask_worker_killed_mid_run_gives_the_clean_tables(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    cases = [{"x": x, "marker": str(tmp_path / "died")} for x in range(6)]
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        engine = CaseEngine(None, quiet=True, executor=client.get_executor(pure=False))
+        records = engine.map("s", _dies_once, Scenario(), cases)
+    assert (tmp_path / "died").exists()
+    assert records == [{"status": "converged", "value": x ** 2, "case_wall_time_s": r["case_wall_time_s"]}
+                       for x, r in zip(range(6), records)]
+
+
+def test_closed_scheduler_exits_3_within_10_s(tmp_path):
+    pytest.importorskip("distributed")
+    start = time.monotonic()
+    run = _cli("run", "calibration", "--quick", "--out", str(tmp_path), "--scheduler", "tcp://127.0.0.1:9")
+    _one_line(run, 3, "tcp://127.0.0.1:9", "--scheduler")
+    assert time.monotonic() - start < 10.0 + 15.0  # 15 s: starting Python and Dask on a loaded machine
+
+
+# --- the compiled-code cache --------------------------------------------------------------
+def _function(name="h13_square"):
+    x = ca.SX.sym("x", 2)
+    return ca.Function(name, [x], [x * x + 1.0])
+
+
+def test_junk_library_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path))
+    first = jit.compiled(_function())
+    assert first.native
+    Path(first.library).unlink()  # a new junk file (rewriting the loaded one in place would crash us)
+    Path(first.library).write_bytes(b"junk")
+    again = jit.compiled(_function())
+    assert again.native and again.compile_time_s > 0 and float(again.function([2, 3])[1]) == 10.0
+    Path(first.library).with_suffix(".sha256").unlink()  # no checksum: not trusted, rebuilt
+    assert jit.compiled(_function()).compile_time_s > 0
+
+
+def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_path, monkeypatch):
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path / "file" / "cache"))  # a folder under a file
+    monkeypatch.setattr(jit, "_warned", set())
+    with pytest.warns(RuntimeWarning, match="not writable") as seen:
+        fallbacks = [jit.compiled(_function(f"h13_ro_{i}")) for i in range(3)]
+    assert len(seen) == 1 and not any(c.native for c in fallbacks)
+    assert float(fallbacks[0].function([2, 3])[0][0]) == 5.0  # the VM: same results
+    slow = tmp_path / "bin" / "gcc"
+    slow.parent.mkdir()
+    slow.write_text("#!/bin/sh\nsleep 30\n")
+    slow.chmod(0o755)
+    monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("PATH", f"{slow.parent}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setattr(jit, "COMPILE_TIMEOUT_S", 1.0)
+    start = time.monotonic()
+    with pytest.warns(RuntimeWarning, match="longer than"):
+        hung = jit.compiled(_function("h13_hang"))
+    assert not hung.native and time.monotonic() - start < 10
+
+
+def test_two_compiles_of_one_library_do_not_race(tmp_path, monkeypatch):
+    monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path))
+    results = []
+    threads = [threading.Thread(target=lambda: results.append(jit.compiled(_function("h13_race"))))
+               for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(results) == 3 and all(r.native for r in results)
+    assert len(list(tmp_path.glob("*.so"))) == 1 and not [p for p in tmp_path.iterdir() if p.is_dir()]
+
+
+def test_junk_cache_case_raise_converges_and_stores_nothing_wrong(tmp_path):
+    cache = tmp_path / "cache"
+    env = {"TLO_JIT_CACHE": str(cache)}
+    args = ["case", "raise", "--thrust-to-weight", "1e-4", "--isp-s", "3000", "--altitude-km", "600"]
+    clean = _cli(*args, env=env)
+    assert clean.returncode == 0
+    for lib in cache.glob("*.so"):
+        lib.write_bytes(b"junk")
+    junk = _cli(*args, env=env)
+    assert junk.returncode == 0 and json.loads(junk.stdout)["status"] == "converged", junk.stderr
+    (tmp_path / "file").write_text("")
+    ro = _cli(*args, env={"TLO_JIT_CACHE": str(tmp_path / "file" / "cache")})
+    _one_line(ro, 0, "warning", "virtual machine", "TLO_JIT_CACHE")
+    strip = lambda out: {k: v for k, v in json.loads(out).items() if "time" not in k}  # noqa: E731
+    assert strip(junk.stdout) == strip(clean.stdout)
+    assert strip(ro.stdout).keys() == strip(clean.stdout).keys()
+
+
+# --- the case store -----------------------------------------------------------------------
+RUN = ("run", "calibration", "--quick", "--quiet", "--jobs", "1")
+
+
+def test_corrupted_or_foreign_store_exit_3_and_fresh_moves_it_aside(tmp_path):
+    db = tmp_path / ".cases.sqlite"
+    db.write_text("junk, not SQLite")
+    _one_line(_cli(*RUN, "--out", str(tmp_path)), 3, str(db), "--fresh")
+    assert not (tmp_path / "calibration").exists()
+    fresh = _cli(*RUN, "--out", str(tmp_path), "--fresh")
+    _one_line(fresh, 0, "moved aside", ".cases.sqlite.corrupt-")
+    assert len(list(tmp_path.glob(".cases.sqlite.corrupt-*"))) == 1
+    assert (tmp_path / "calibration" / "manifest.json").exists()
+    other = tmp_path / "foreign"
+    other.mkdir()
+    with sqlite3.connect(str(other / ".cases.sqlite")) as con:
+        con.execute("CREATE TABLE cases (a, b)")
+    _one_line(_cli(*RUN, "--out", str(other)), 3, "not a case store")
+
+
+def test_unreadable_record_is_recomputed_and_a_locked_store_waits(tmp_path):
+    assert _cli(*RUN, "--out", str(tmp_path)).returncode == 0
+    before = _table(tmp_path / "calibration", "calibration")
+    with sqlite3.connect(str(tmp_path / ".cases.sqlite")) as con:
+        con.execute("UPDATE cases SET record = 'not JSON {'")
+    holder = sqlite3.connect(str(tmp_path / ".cases.sqlite"), isolation_level=None, check_same_thread=False)
+    holder.execute("BEGIN EXCLUSIVE")  # another run holds the store for 2 s
+    threading.Timer(2.0, lambda: holder.execute("COMMIT")).start()
+    run = _cli(*RUN, "--out", str(tmp_path))
+    holder.close()
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    pd.testing.assert_frame_equal(_table(tmp_path / "calibration", "calibration"), before)
+    assert all(r["status"] for r in _records(tmp_path / ".cases.sqlite"))
+
+
+def test_full_disk_exit_3_one_line(tmp_path):
+    limit = lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))  # noqa: E731
+    run = _cli(*RUN, "--out", str(tmp_path), preexec_fn=limit)
+    _one_line(run, 3)
+
+
+# --- bad input, sizes, messages -----------------------------------------------------------
+@pytest.mark.parametrize("args,needle", [
+    (("case", "optimal", "--intervals", "100000"), "--intervals"),
+    (("case", "optimal", "--intervals", "1e9"), "--intervals"),
+    (("case", "raise", "--thrust-to-weight", "1e-4", "--isp-s", "3000", "--altitude-km", "600",
+      "--steps-per-revolution", "100000000"), "--steps-per-revolution"),
+    (("run", "calibration", "--jobs", "1000"), "--jobs"),
+    (("case", "raise", "--thrust-to-weight", "1e-4", "--isp-s", "1e308", "--altitude-km", "600"), "isp_s"),
+    (("case", "raise", "--thrust-to-weight", "1e-300", "--isp-s", "3000", "--altitude-km", "600"),
+     "thrust_to_weight"),
+    (("case", "raise", "--thrust-to-weight", "1e-4", "--isp-s", "3000", "--altitude-km", "600",
+      "--inclination-deg", "200"), "[0, 180) deg"),
+    (("case", "deorbit", "--altitude-km", "121", "--design"), "no tether length fits"),
+    (("case", "deorbit", "--altitude-km", "nan", "--length-m", "31200"), "--altitude-km"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", ""), "--scenario"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", "/"), "directory"),
+    (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "Vr0_m_s=true"), "Vr0_m_s"),
+    (("run", "calibration", "--out", ""), "--out"),
+    (("case", "optimal", "--guess", "bogus"), "--guess"),
+])
+def test_bad_input_and_sizes_exit_2_one_line_in_seconds(args, needle, tmp_path):
+    start = time.monotonic()
+    line = _one_line(_cli(*args, cwd=tmp_path, timeout=60), 2, needle)
+    assert time.monotonic() - start < 30 and "31000" not in line and "pi) rad" not in line
+    assert not list(tmp_path.iterdir())  # nothing written, not even into the working folder
+
+
+def test_scenario_fifo_refused_before_it_is_opened(tmp_path):
+    fifo = tmp_path / "scenario.toml"
+    os.mkfifo(fifo)  # opening it would block for ever
+    run = _cli("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", str(fifo),
+               timeout=60)
+    _one_line(run, 2, "--scenario", "not a regular file")
+
+
+def test_out_a_file_is_bad_input_and_unwritable_out_is_environment(tmp_path):
+    (tmp_path / "file").write_text("")
+    _one_line(_cli(*RUN, "--out", str(tmp_path / "file")), 2, "--out", "is a file")
+    _one_line(_cli(*RUN, "--out", str(tmp_path / "file" / "sub")), 3, str(tmp_path / "file"))
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    (tmp_path / "file").write_text("")
+    run = _cli("--debug", *RUN, "--out", str(tmp_path / "file" / "sub"))
+    assert run.returncode == 3 and "Traceback" in run.stderr
+
+
+# --- leftovers, permissions, the index ----------------------------------------------------
+def test_permissions_follow_the_umask_and_stale_partials_are_removed(tmp_path):
+    dead = tmp_path / ".calibration.partial.999999999.x1"  # a killed run's (no such pid)
+    legacy = tmp_path / ".table1.partial.abcd"
+    live = tmp_path / f".table1.partial.{os.getpid()}.y2"  # a live run's: kept
+    for folder in (dead, legacy, live):
+        folder.mkdir(parents=True)
+    run = _cli(*RUN, "--out", str(tmp_path), preexec_fn=lambda: os.umask(0o022))
+    assert run.returncode == 0, run.stderr
+    assert not dead.exists() and not legacy.exists() and live.exists()
+    mode = lambda p: stat.S_IMODE(p.stat().st_mode)  # noqa: E731
+    assert mode(tmp_path / "calibration") == 0o755
+    assert mode(tmp_path / "index.md") == mode(tmp_path / "calibration" / "calibration.csv") == 0o644
+
+
+def test_index_follows_every_written_study_even_when_the_run_is_killed(tmp_path):
+    assert _cli(*RUN, "--out", str(tmp_path)).returncode == 0
+    index = (tmp_path / "index.md").read_text()
+    # a second run with another scenario: killed by SIGKILL after it wrote its first study
+    proc = subprocess.Popen([sys.executable, "-m", "studies", "run", "calibration", "circular_sweep",
+                             "--quiet", "--jobs", "1", "--set", "interface_altitude_km=110", "--out",
+                             str(tmp_path)], cwd=ROOT, env={**os.environ, "MPLBACKEND": "Agg"},
+                            stderr=subprocess.DEVNULL)
+    manifest = tmp_path / "calibration" / "manifest.json"
+
+    def altitude():
+        try:
+            return json.loads(manifest.read_text())["scenario"]["interface_altitude_km"]
+        except (OSError, ValueError):
+            return None
+
+    deadline = time.monotonic() + 200
+    while time.monotonic() < deadline and proc.poll() is None and altitude() != 110:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.kill()
+    proc.wait()
+    assert altitude() == 110 and not (tmp_path / "circular_sweep").exists()
+    # the index was written after the new study, not left from the earlier run
+    assert (tmp_path / "index.md").read_text() != index
+    assert (tmp_path / "index.md").stat().st_mtime_ns >= manifest.stat().st_mtime_ns
