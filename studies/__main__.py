@@ -67,13 +67,13 @@ def _scenario_args(parser: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m studies", description=__doc__.split("\n")[0],
-                     epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+    exits = {"epilog": __doc__.split("\n", 2)[2], "formatter_class": argparse.RawDescriptionHelpFormatter}
+    parser = _Parser(prog="python -m studies", description=__doc__.split("\n")[0], **exits)
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the studies and what each reproduces")
     for name, help_text in (("run", "run the named studies"), ("all", "run every study")):
-        p = sub.add_parser(name, help=help_text)
+        p = sub.add_parser(name, help=help_text, **exits)
         if name == "run":
             p.add_argument("names", nargs="+", metavar="NAME")
         p.add_argument("--out", default="results", help="output folder (default: results)")
@@ -92,7 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     case = sub.add_parser("case", help="solve one case and print it as JSON")
     case_sub = case.add_subparsers(dest="case_name", required=True)
     for cmd in CASE_COMMANDS.values():
-        p = case_sub.add_parser(cmd.name, help=cmd.help)
+        p = case_sub.add_parser(cmd.name, help=cmd.help, **exits)
         cmd.add_arguments(p)
         _scenario_args(p)
     return parser
