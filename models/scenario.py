@@ -41,7 +41,7 @@ def _number(key: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise TypeError(f"scenario key {key!r} must be a number, got {type(value).__name__} {value!r}")
     if isinstance(value, int) and abs(value) > 1e300:
-        raise ValueError(f"scenario key {key!r} = {value:.3e} is beyond any valid range")
+        raise ValueError(f"scenario key {key!r} = {str(value)[:12]}... is beyond any valid range")
 
 
 @dataclass(frozen=True)
