@@ -49,8 +49,8 @@ def check_estimate_inputs(**values) -> None:
     checks = {
         # n >= 1e-6: below it a LEO-GEO raise takes decades (dv / (n g0) > 4.8e8 s)
         "thrust_to_weight": (lambda v: (v >= 1e-6) & (v < 1), "[1e-6, 1)"),
-        # 50 s: below cold gas; 1e5 s: beyond any electric thruster built or proposed
-        "isp_s": (lambda v: (v >= 50) & (v <= 1e5), "[50, 1e5] s"),
+        # 50 s: below cold gas; 1e8 s: far into the constant-mass limit (propellant fraction 5e-6)
+        "isp_s": (lambda v: (v >= 50) & (v <= 1e8), "[50, 1e8] s"),
         "r1": (lambda v: v > 0, "(0, inf) m"),
     }
     for name, value in values.items():
