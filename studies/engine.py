@@ -241,6 +241,9 @@ class CaseEngine:
         instead of waiting for their cases.
         """
         self.end_study()
+        self._shutdown_pool(abort)
+
+    def _shutdown_pool(self, abort: bool) -> None:
         if self._pool is not None:
             if abort:
                 for process in list(getattr(self._pool, "_processes", {}).values()):
@@ -259,8 +262,11 @@ class CaseEngine:
             return self.executor
         if self.jobs == 1 or n_todo <= 1:
             return None
+        workers = min(self.jobs, n_todo)  # never more processes than cases (fork starts them all)
+        if self._pool is not None and self._pool._max_workers < workers:
+            self._shutdown_pool(abort=False)  # grow the pool for a larger map
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=min(self.jobs, n_todo), initializer=worker_init,
+            self._pool = ProcessPoolExecutor(max_workers=workers, initializer=worker_init,
                                              initargs=(os.getpid(),))
         return self._pool
 
@@ -292,15 +298,15 @@ class CaseEngine:
                 finish(i, _run_case(fn, scen, cases[i]))
         else:
             for attempt in range(2):  # a lost worker is retried once on a fresh pool
-                todo, lost = self._submit(executor, fn, scen, cases, todo, finish)
+                todo, why = self._submit(executor, fn, scen, cases, todo, finish)
                 if not todo:
                     break
-                if self._pool is not None:
-                    self.close(abort=True)
-                    executor = self._executor(len(todo))
+                if self._pool is not None:  # a fresh pool (never in-process: a lost case may crash us)
+                    self._shutdown_pool(abort=True)
+                    executor = self._executor(max(len(todo), 2))
             else:
                 raise EnvironmentFault(
-                    f"{len(todo)} case(s) of {study!r} lost their worker twice ({lost}); the machine "
+                    f"{len(todo)} case(s) of {study!r} lost their worker twice ({why}); the machine "
                     "may be out of memory: run again with fewer --jobs")
         return [results[i] for i in range(len(cases))]
 
