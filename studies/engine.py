@@ -95,13 +95,16 @@ class CaseStore:
     """
 
     BUSY_TIMEOUT_S = 30.0
+    REMEDY = "free disk space, check the folder is writable, or wait for the other run on this --out"
     COLUMNS = ["key", "study", "record"]
 
     def __init__(self, path: Path, fresh: bool = False):
         self.path, self.moved_aside = path, ""
         try:
             self._db = self._open()
-        except sqlite3.DatabaseError as exc:
+        except sqlite3.OperationalError as exc:  # locked, disk full, unwritable: not the file's fault
+            raise EnvironmentFault(self._fault(exc, self.REMEDY)) from None
+        except sqlite3.DatabaseError as exc:  # not a database, malformed, foreign
             if not fresh or not path.is_file():
                 raise EnvironmentFault(self._fault(exc, "run again with --fresh to move it aside")) from None
             aside = path.with_name(f"{path.name}.corrupt-{datetime.now():%Y%m%dT%H%M%S}")
@@ -160,8 +163,7 @@ class CaseStore:
                              (key, study, json.dumps(json_ready(record, strict=False))))
             self._db.commit()
         except sqlite3.Error as exc:
-            raise EnvironmentFault(self._fault(
-                exc, "free disk space, or wait for the other run on this --out to finish")) from None
+            raise EnvironmentFault(self._fault(exc, self.REMEDY)) from None
 
     def close(self) -> None:
         """Close the database connection."""
