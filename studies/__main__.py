@@ -10,14 +10,22 @@ Exit status (every status but 0 prints one line on stderr, never a traceback;
   130  interrupted (Ctrl-C, SIGTERM): nothing unfinished is stored; ``run`` resumes.
 """
 
+# ruff: noqa: E402
 from __future__ import annotations
+
+import os
+import signal
+import sys
+
+if __name__ == "__main__":  # Ctrl-C while the slow imports below load: nothing has started, exit 130
+    for _sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_sig, lambda *_: (print("interrupted: nothing was started", file=sys.stderr),
+                                        os._exit(130)))
 
 import argparse
 import json
 import math
-import os
 import sqlite3
-import sys
 import threading
 import time
 import traceback

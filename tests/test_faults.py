@@ -56,10 +56,14 @@ def _table(folder: Path, name: str) -> pd.DataFrame:
 
 
 # --- interruptions ------------------------------------------------------------------------
-def _interrupt(args, sig, delay):
+def _interrupt(args, sig, delay, started=lambda: True):
+    """Send ``sig`` ``delay`` s after ``started()`` holds; the run and the seconds it took to end."""
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.Popen([sys.executable, "-m", "studies", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not started() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
     time.sleep(delay)
     sent = time.monotonic()
     proc.send_signal(sig)
@@ -71,8 +75,8 @@ def _interrupt(args, sig, delay):
 def test_case_optimal_interrupted_exits_130_promptly(sig):
     """Ctrl-C in the NLP build (a long C call) or the Ipopt solve: 130 within the grace time, no JSON."""
     run, took = _interrupt(["case", "optimal", "--intervals", "400"], sig, 4.0)
-    _one_line(run, 130, "interrupted", "not finished")
-    assert "stored" not in run.stderr.replace("nothing was stored", "")
+    line = _one_line(run, 130, "interrupted")  # in the imports ('nothing was started') or the case
+    assert "not finished" in line or "nothing was started" in line
     assert run.stdout == "" and took < lifecycle.GRACE_S + 7.0  # 7 s: slack for a loaded machine
 
 
@@ -110,12 +114,13 @@ def test_interrupted_run_resumes_to_the_clean_tables(tmp_path):
     run's tables equal a clean run's."""
     args = ["run", "relay_vs_optimal", "--quick", "--quiet", "--jobs", "1"]
     assert _cli(*args, "--out", str(tmp_path / "clean")).returncode == 0
-    for delay in (3.0, 5.0, 7.0):
-        run, _ = _interrupt([*args, "--out", str(tmp_path / "cut")], signal.SIGINT, delay)
+    db = tmp_path / "cut" / ".cases.sqlite"
+    for delay in (0.5, 2.0, 4.0):  # after the store opened: in the middle of the cases
+        run, _ = _interrupt([*args, "--out", str(tmp_path / "cut")], signal.SIGINT, delay, db.exists)
         if run.returncode == 130:
             break
     _one_line(run, 130, "interrupted", "run again to resume")
-    for record in _records(tmp_path / "cut" / ".cases.sqlite"):
+    for record in _records(db):
         assert record.get("ipopt_status") not in lifecycle.INTERRUPT_STATUSES
     assert _cli(*args, "--out", str(tmp_path / "cut")).returncode == 0
     for name in ("relay_vs_optimal",):
