@@ -37,6 +37,7 @@ from models.scenario import Scenario
 from studies import load_all
 from studies.engine import CaseEngine, CaseStore, EnvironmentFault, code_version, json_ready
 from studies.lifecycle import (
+    case_running,
     check_interrupt,
     install_interrupt_handlers,
     report_interrupt,
@@ -247,7 +248,9 @@ def _dispatch(argv: list[str]) -> int:
         return 0
     if args.command in ("run", "all"):
         return _run_studies(args.names if args.command == "run" else list(STUDIES), args)
-    record = CASE_COMMANDS[args.case_name].run(args, _scenario(args))
+    scenario = _scenario(args)
+    with case_running():
+        record = CASE_COMMANDS[args.case_name].run(args, scenario)
     check_interrupt(record)
     print(json.dumps(json_ready(record), indent=2, allow_nan=False))
     if record.get("status") != "converged":

@@ -43,7 +43,7 @@ from typing import Callable
 import numpy as np
 
 from models.scenario import Scenario
-from studies.lifecycle import check_interrupt, worker_init
+from studies.lifecycle import case_running, check_interrupt, worker_init
 
 
 def code_version() -> str:
@@ -74,7 +74,8 @@ def _run_case(fn: Callable[[dict, dict], dict], scenario: dict, case: dict) -> d
     """
     start = time.perf_counter()
     try:
-        record = dict(fn(scenario, case))
+        with case_running():
+            record = dict(fn(scenario, case))
     except Exception as exc:  # a failed case is data, not a crash of the sweep
         check_interrupt(None)
         record = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}",

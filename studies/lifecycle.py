@@ -14,6 +14,7 @@ import signal
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 INTERRUPT_STATUSES = ("NonIpopt_Exception_Thrown", "User_Requested_Stop")
 """Ipopt return statuses of a solve stopped from outside (CasADi turns a Ctrl-C into the first)."""
@@ -22,7 +23,7 @@ GRACE_S = 3.0
 """Seconds an interrupted run has to unwind before it exits 130 at once (a C call may not return)."""
 
 _signal_state = {"signal": 0, "reported": False, "active": False, "message": "", "watcher": False,
-                 "generation": 0}
+                 "generation": 0, "in_case": False}
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -35,17 +36,20 @@ def install_interrupt_handlers(message: str) -> dict:
     """SIGINT and SIGTERM: remember the signal and raise ``KeyboardInterrupt``; the previous
     handlers are returned for :func:`restore_interrupt_handlers`.  Main thread only.
 
-    CasADi may swallow the exception inside a solve (the solve then ends with a status
-    of :data:`INTERRUPT_STATUSES`), so the engine checks :func:`interrupted` after every
-    case.  Python runs handlers only between bytecodes of the main thread, which a long
-    C call (an NLP build) may not reach for many seconds; so the signal also wakes a
-    watcher thread (``signal.set_wakeup_fd``): if the run has not ended ``GRACE_S`` s
-    later, it prints ``message`` (unless :func:`report_interrupt` did) and exits 130 at
-    once.  Everything stored so far is committed, and workers die with the runner.
+    While a case runs in this process (:func:`case_running`) the handler only remembers
+    the signal: an exception raised inside a solve is swallowed by CasADi, which prints
+    a warning line and ends the solve with a status of :data:`INTERRUPT_STATUSES`.  The
+    engine checks :func:`interrupted` after every case.  Python runs handlers only
+    between bytecodes of the main thread, which a long C call (an NLP build) may not
+    reach for many seconds; so the signal also wakes a watcher thread
+    (``signal.set_wakeup_fd``): if the run has not ended ``GRACE_S`` s later, it prints
+    ``message`` (unless :func:`report_interrupt` did) and exits 130 at once.  Everything
+    stored so far is committed, and workers die with the runner.
     """
     def handler(signum, frame):
         _signal_state["signal"] = signum
-        raise KeyboardInterrupt
+        if not _signal_state["in_case"]:
+            raise KeyboardInterrupt
 
     previous = {sig: signal.signal(sig, handler) for sig in SIGNALS}
     _signal_state.update(signal=0, reported=False, active=True, message=message,
@@ -57,6 +61,19 @@ def install_interrupt_handlers(message: str) -> dict:
         threading.Thread(target=_watch, args=(read,), daemon=True, name="interrupt-watcher").start()
         _signal_state["watcher"] = True
     return previous
+
+
+@contextmanager
+def case_running():
+    """While a case computes in this process a signal is only remembered (see
+    :func:`install_interrupt_handlers`); on leaving, a remembered signal raises ``KeyboardInterrupt``."""
+    _signal_state["in_case"] = True
+    try:
+        yield
+    finally:
+        _signal_state["in_case"] = False
+    if interrupted():
+        raise KeyboardInterrupt
 
 
 def restore_interrupt_handlers(previous: dict) -> None:
