@@ -85,6 +85,22 @@ def _run_case(fn: Callable[[dict, dict], dict], scenario: dict, case: dict) -> d
     return record
 
 
+def _run_batch(fn: Callable[[dict, dict], dict], scenario: dict, cases: list[dict]) -> list[dict]:
+    """Run several cases in one task (:func:`_run_case` each): fewer scheduler round trips."""
+    return [_run_case(fn, scenario, case) for case in cases]
+
+
+TASK_S = 0.5
+"""Target duration of one executor task, s: cases shorter than this are batched so that a
+scheduler's round trip (milliseconds for Dask) is a small part of each task."""
+
+
+def batches(todo: list[int], case_time_s: float, workers: int) -> list[list[int]]:
+    """``todo`` in consecutive batches of about :data:`TASK_S` of work, at least four per worker."""
+    size = min(max(1, round(TASK_S / max(case_time_s, 1e-6))), max(1, len(todo) // (4 * workers)))
+    return [todo[k:k + size] for k in range(0, len(todo), size)]
+
+
 class CaseStore:
     """SQLite table of finished cases: key -> JSON record.
 
@@ -313,24 +329,49 @@ class CaseEngine:
                     "may be out of memory: run again with fewer --jobs")
         return [results[i] for i in range(len(cases))]
 
-    @staticmethod
-    def _submit(executor, fn, scen, cases, todo, finish) -> tuple[list[int], str]:
-        """Run ``todo`` on ``executor``; the indices whose executor (not case) failed, and why."""
-        futures = {executor.submit(_run_case, fn, scen, cases[i]): i for i in todo}
-        lost, reason = [], ""
-        try:
-            for fut in as_completed(futures):
-                try:
-                    record = fut.result()
-                except Exception as exc:  # the executor, not the case, failed: never stored
-                    lost.append(futures[fut])
-                    reason = f"{type(exc).__name__}: {exc}"
-                    continue
-                finish(futures[fut], record)
-        finally:
-            for fut in futures:
-                fut.cancel()
+    def _submit(self, executor, fn, scen, cases, todo, finish) -> tuple[list[int], str]:
+        """Run ``todo`` on ``executor``; the indices whose executor (not case) failed, and why.
+
+        The first case of each worker runs alone; its time sizes the batches of the rest
+        (:func:`batches`), so short cases go to the executor a batch per task.
+        """
+        workers = self._workers(executor)
+        lost, reason, times = [], "", []
+
+        def run(groups):
+            nonlocal reason
+            futures = {executor.submit(_run_batch, fn, scen, [cases[i] for i in g]): g for g in groups}
+            try:
+                for fut in as_completed(futures):
+                    try:
+                        records = fut.result()
+                    except Exception as exc:  # the executor, not the case, failed: never stored
+                        lost.extend(futures[fut])
+                        reason = f"{type(exc).__name__}: {exc}"
+                        continue
+                    for i, record in zip(futures[fut], records):
+                        times.append(float(record.get("case_wall_time_s", TASK_S)))
+                        finish(i, record)
+            finally:
+                for fut in futures:
+                    fut.cancel()
+
+        run([[i] for i in todo[:workers]])
+        if lost:  # the pool is broken: the rest go to a fresh one with the lost cases
+            return sorted(lost + todo[workers:]), reason
+        if todo[workers:]:
+            run(batches(todo[workers:], float(np.median(times)) if times else TASK_S, workers))
         return sorted(lost), reason
+
+    def _workers(self, executor) -> int:
+        """Workers of ``executor``: the engine's own pool, or a Dask client's threads (else 2)."""
+        if executor is self._pool and self._pool is not None:
+            return self._pool._max_workers
+        client = getattr(executor, "_client", None)
+        try:
+            return max(1, sum(client.nthreads().values()))
+        except (AttributeError, TypeError, ValueError):
+            return 2
 
     def _progress(self, study: str, desc: str, total: int, initial: int):
         """The study's bar, opened on its first ``map`` and extended by the later ones."""

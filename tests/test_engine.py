@@ -253,3 +253,17 @@ def test_dask_local_cluster_gives_the_local_tables(tmp_path):
     assert tables.keys() == reference.keys()
     for name, frame in tables.items():
         pd.testing.assert_frame_equal(frame, reference[name], check_exact=True, obj=name)
+
+
+def test_batches_are_sized_from_the_case_time_and_keep_every_worker_busy():
+    """Short cases go a batch of about TASK_S per task, long ones alone, never fewer than
+    four tasks per worker, every index once and in order."""
+    from studies.engine import TASK_S, batches
+
+    todo = list(range(1000))
+    short = batches(todo, TASK_S / 10, workers=2)
+    assert [i for b in short for i in b] == todo
+    assert {len(b) for b in short[:-1]} == {10}
+    assert len(batches(todo, 10 * TASK_S, workers=2)) == 1000
+    few = batches(list(range(16)), TASK_S / 100, workers=2)
+    assert len(few) >= 8 and [i for b in few for i in b] == list(range(16))
