@@ -25,7 +25,7 @@ from ocp.problems import closed_loop as cl
 from ocp.problems.controllers import CONTROLLERS, Actuator, Sensors
 from ocp.problems.dispersion import Dispersions, sample
 from ocp.problems.relay import design_length, solve_relay
-from studies.plotting import FAILED_STYLE, figure
+from studies.plotting import FAILED_STYLE, figure, legend_outside
 from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 CORRIDOR_DEG = (-1.8, -1.3)
@@ -183,7 +183,7 @@ def _history_figure(records: dict):
     ax_r.set(xlabel="time from the start of deployment, s", ylabel="true tether length, km (to the lock)")
     for ax in (ax_t, ax_r):
         ax.grid(alpha=0.3)
-    ax_t.legend(fontsize=8, loc="upper left")
+    legend_outside(ax_t)
     return fig
 
 
@@ -216,7 +216,14 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
     table = pd.DataFrame(rows)
     manifest = [{k: v for k, v in {**c, **r}.items() if not isinstance(v, list) or k in ("control_step_s",)}
                 for c, r in zip(cases, results)]
-    return StudyOutput(tables={"closed_loop": table},
+    ok = table[table.status != "failed"]
+    targets = _targets(ok)[0]
+    verdict = targets.removeprefix("Targets: ").rstrip(".")
+    nominal = ok[ok.group == "nominal"].set_index(["controller", "altitude_km"])
+    key_numbers = [(f"entry-angle 1-sigma at 400 km, {name.replace('_', ' ')}",
+                    f"{nominal.entry_angle_std_deg[(name, 400.0)]:.4f} deg", "not studied")
+                   for name in CONTROLLERS if (name, 400.0) in nominal.index]
+    return StudyOutput(tables={"closed_loop": table}, verdict=verdict, key_numbers=key_numbers,
                        figures={"closed_loop_histogram": _histogram_figure(records, table),
                                 "closed_loop_histories": _history_figure(records)},
                        cases=manifest, summary=_summary(table, n_symbolic, n_nmpc))

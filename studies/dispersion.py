@@ -31,7 +31,7 @@ from ocp.problems.dispersion import (
     sample,
 )
 from ocp.problems.relay import RelayOptions, design_length, solve_relay
-from studies.plotting import FAILED_STYLE, figure
+from studies.plotting import ALTITUDE_COLORS, FAILED_STYLE, figure, legend_outside
 from studies.registry import StudyContext, StudyOutput, converged, study
 
 CORRIDOR_DEG = (-1.8, -1.3)
@@ -152,11 +152,13 @@ def _histogram_figure(cases, stats, n, lengths="paper"):
     for case, st in zip(cases, stats):
         if "histogram" not in st:
             continue
-        line = ax.step(centres, st["histogram"], where="mid",
-                       label=f"{case['altitude_km']:.0f} km"
-                       + (f", {st['no_entry']} no entry" if st["no_entry"] else ""))[0]
+        color = ALTITUDE_COLORS(case["altitude_km"])
+        ax.step(centres, st["histogram"], where="mid", color=color, label=f"{case['altitude_km']:.0f} km"
+                + (f", {st['no_entry']} no entry" if st["no_entry"] else ""))
         if st["no_entry"]:  # no angle: drawn beyond the shallow edge, height = count
-            ax.plot([HIST_EDGES_DEG[-1]], [st["no_entry"]], marker=">", color=line.get_color(), clip_on=False)
+            ax.plot([HIST_EDGES_DEG[-1]], [st["no_entry"]], marker=">", color=color, clip_on=False)
+    if any(st.get("no_entry") for st in stats):
+        ax.plot([], [], ">", color="k", label="no-entry samples (count,\nbeyond the shallow edge)")
     failed = [(case, st) for case, st in zip(cases, stats) if "histogram" not in st]
     if failed:
         ax.plot([c["nominal_entry_angle_deg"] for c, _ in failed], [0] * len(failed), clip_on=False,
@@ -173,7 +175,7 @@ def _histogram_figure(cases, stats, n, lengths="paper"):
            title=f"Entry-angle dispersion at the {lengths} lengths, {n} samples per case "
                  f"(corridor dashed){note}")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    legend_outside(ax)
     return fig
 
 
@@ -194,7 +196,7 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
                             "altitude_km": case["altitude_km"], "first": ch["first"]}
                            for ch, r in zip(group, chunks)]
         base = {"lengths": case["lengths"], "altitude_km": case["altitude_km"],
-                "L_m": chunks[0].get("length_m", case["length_m"])}
+                "length_m": chunks[0].get("length_m", case["length_m"])}
         bad = [r for r in chunks if not converged(r)]
         if bad:
             rows.append({**base, "status": bad[0].get("status", "failed"), "reason": bad[0].get("reason",
@@ -204,7 +206,7 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
         st = case_statistics(chunks)
         stats.append(st)
         rows.append({**base, **{k: st[k] for k in _STAT_KEYS}, "status": "converged", "reason": "converged"})
-        sens.append({**base, **st["effects_deg"]})
+        sens.append({**base, **{f"{k}_effect_deg": v for k, v in st["effects_deg"].items()}})
     stats_table = pd.DataFrame(rows)
     sensitivity = pd.DataFrame(sens)
     figures = {f"dispersion_histogram{'' if ls == 'paper' else '_' + ls}": _histogram_figure(
@@ -219,20 +221,31 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
              f"Table 1 entry angle). Samples without entry (perigee above the interface): {no_entry} "
              "(outside the corridor; triangles beyond the shallow edge). Samples beyond the histogram's "
              f"{HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg: {outside} (counted in the edge bins)."]
+    verdict, key_numbers = f"{failed} of {len(stats_table)} cases failed; no statistics", []
     if len(sensitivity):
-        cols = list(SOURCES)
+        cols = [f"{k}_effect_deg" for k in SOURCES]
         dominant = sensitivity[cols].mean().idxmax()
         ok = stats_table[converged(stats_table)]
         lines += [f"Corridor ({CORRIDOR_DEG[0]} to {CORRIDOR_DEG[1]} deg) fraction per case, "
                   f"{ls} lengths: " + ", ".join(
                       f"{a:.0f} km (L = {L:.0f} m, mean {m:.3f} deg, std {sd:.3f}) {f:.3f}"
-                      for a, L, m, sd, f in zip(g.altitude_km, g.L_m, g.entry_angle_mean_deg,
+                      for a, L, m, sd, f in zip(g.altitude_km, g.length_m, g.entry_angle_mean_deg,
                                                 g.entry_angle_std_deg, g.corridor_fraction)) + "."
                   for ls, g in ok.groupby("lengths", sort=False)]
+        worst = ok.groupby("lengths", sort=False).corridor_fraction.min()
+        verdict = (f"{len(ok)}/{len(stats_table)} cases; smallest corridor fraction "
+                   + ", ".join(f"{f:.3f} ({ls} lengths)" for ls, f in worst.items())
+                   + f"; entry-angle 1-sigma at most {ok.entry_angle_std_deg.max():.3f} deg; dominant source "
+                   f"{dominant.removesuffix('_effect_deg')}")
+        key_numbers = [(f"smallest corridor fraction, {ls} lengths", f"{f:.3f}", "not studied")
+                       for ls, f in worst.items()]
+        key_numbers.append(("largest entry-angle 1-sigma", f"{ok.entry_angle_std_deg.max():.3f} deg",
+                            "not studied"))
         lines += [f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
                   f"({sensitivity[dominant].mean():.3f} deg).",
                   "Realisation: switch on the length counter (r_n + error), lock at the nominal clock time, "
                   "cut at the nominal time + error; tension noise piecewise constant on "
                   f"{NOISE_SEGMENTS} segments per phase."]
     return StudyOutput(tables={"dispersion_stats": stats_table, "dispersion_sensitivity": sensitivity},
+                       verdict=verdict, key_numbers=key_numbers,
                        figures=figures, cases=manifest_cases, summary="\n".join(lines))

@@ -17,9 +17,12 @@ from models.elastic import frequency, locked_tension, tension
 from models.ishkov2009 import CALIBRATION_ROW, TABLE1
 from models.scenario import Scenario
 from ocp.problems.relay import ELASTIC_STEPS_PER_PHASE, RelayOptions, options_for, solve_relay
-from studies.plotting import figure
+from studies.plotting import ALTITUDE_COLORS, figure, legend_outside
 from studies.registry import StudyContext, StudyOutput, converged, study
 
+DIFF_COLUMNS = {"d_theta_K_deg": "d_theta_K_elastic_deg", "d_entry_angle_deg": "d_entry_angle_elastic_deg",
+                "d_entry_speed_m_s": "d_entry_speed_elastic_m_s", "d_T2_N": "d_T2_elastic_N"}
+"""Written names of the elastic-minus-rigid columns (d_entry_angle_deg elsewhere is minus Table 1's)."""
 PLOT_EVERY = 4
 """Keep every 4th trajectory sample for the figure (the slack intervals use all of them)."""
 
@@ -40,7 +43,8 @@ def _tether_state(problem, sol, rigid_sol) -> dict:
     slack = stretch <= 0
     edges = np.flatnonzero(np.diff(np.concatenate([[0], slack.astype(int), [0]])))
     intervals = [{"start_s": float(t[a]), "end_s": float(t[min(b, len(t) - 1)]),
-                  "duration_s": float(t[min(b, len(t) - 1)] - t[a]), "samples": int(b - a),
+                  "duration_s": float(t[min(b, len(t) - 1)] - t[a]),
+                  "slack_samples": int(b - a),
                   "phase": "swing" if a >= lock else "deployment"} for a, b in zip(edges[::2], edges[1::2])]
     k = slice(None, None, PLOT_EVERY)
     return {"min_stretch_m": float(stretch.min()), "stretch_at_cut_m": float(stretch[-1]),
@@ -117,8 +121,8 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
     spacing = max(r.get("sample_spacing_max_s", 0) for r in records)
     slack = pd.DataFrame([{"altitude_km": c["altitude_km"], "length_m": c["length_m"], **iv}
                           for c, rec in zip(cases, records) for iv in rec.get("slack_intervals", [])],
-                         columns=["altitude_km", "length_m", "start_s", "end_s", "duration_s", "samples",
-                                  "phase"])
+                         columns=["altitude_km", "length_m", "start_s", "end_s", "duration_s",
+                                  "slack_samples", "phase"])
     summary = "\n".join([
         f"Elastic tether: E S = {s.tether_axial_stiffness_N:g} N, zeta = {s.tether_damping_ratio:g}; "
         f"{ELASTIC_STEPS_PER_PHASE} RK4 steps per phase (step_check_*: the change at half of them).",
@@ -141,7 +145,19 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
         _rigid_verdict(ok),
     ]) if len(ok) else "No case converged."
     figures = {"elastic_stretch_tension": _figure(cases, records)}
-    return StudyOutput(tables={"elastic_effect": table, "elastic_slack": slack}, figures=figures,
+    verdict, key_numbers = f"no case converged ({len(table)} run)", []
+    if len(ok):
+        gap = (ok.entry_angle_rigid_deg - ok.altitude_km.map(TABLE1.set_index("altitude_km").entry_angle_deg))
+        d_angle = ok.d_entry_angle_deg.abs().max()
+        verdict = (f"{len(ok)}/{len(table)} cases converged; elastic minus rigid at most {d_angle:.1e} "
+                   f"deg in the entry angle, {d_angle / gap.abs().min():.1%} of the rigid model's smallest "
+                   "gap to Table 1")
+        stretch = ok.stretch_at_cut_m
+        key_numbers = [("max |elastic - rigid| entry angle", f"{d_angle:.1e} deg", "rigid tether (paper)"),
+                       ("stretch at the cut", f"{stretch.min():.2f}-{stretch.max():.2f} m", "-")]
+    return StudyOutput(tables={"elastic_effect": table.rename(columns=DIFF_COLUMNS), "elastic_slack": slack},
+                       figures=figures,
+                       verdict=verdict, key_numbers=key_numbers,
                        cases=[{k: v for k, v in r.items() if k != "series"} for r in records],
                        summary=summary)
 
@@ -149,19 +165,23 @@ def elastic_effect(ctx: StudyContext) -> StudyOutput:
 def _figure(cases, records):
     """Stretch and tension against time, elastic (own tension) against rigid (commanded, then locked)."""
     fig, (ax1, ax2) = figure(2, 1, width=9, height=3.2)
-    for j, (c, rec) in enumerate(zip(cases, records)):
+    for c, rec in zip(cases, records):
         ser = rec.get("series")
         if ser is None:
             continue
-        color, label = f"C{j}", f"{c['altitude_km']:.0f} km, L = {c['length_m'] / 1e3:.1f} km"
+        color = ALTITUDE_COLORS(c["altitude_km"])
+        label = f"{c['altitude_km']:.0f} km, L = {c['length_m'] / 1e3:.1f} km"
         ax1.plot(ser["t"], ser["stretch"], color=color, lw=0.8, label=label)
-        ax2.plot(ser["t"], ser["F"], color=color, lw=0.6, alpha=0.7, label=f"elastic, {label}")
+        ax2.plot(ser["t"], ser["F"], color=color, lw=0.6, alpha=0.7)
         ax2.plot(ser["t_rigid"], ser["T_rigid"], color=color, lw=1.5, ls="--")
+    ax2.plot([], [], color="k", lw=0.6, label="elastic (own tension)")
+    ax2.plot([], [], color="k", lw=1.5, ls="--", label="rigid")
     ax1.axhline(0, color="k", lw=0.8)
     ax1.set(ylabel="stretch rs - r, m", title="Elastic tether: stretch (below 0: slack; rigid: 0)")
     ax2.set(xlabel="time from the start of deployment, s", ylabel="tension, N",
             title="Tension: elastic tether's own (solid) against the rigid one's (dashed)")
-    ax1.legend(fontsize=7, ncol=3)
+    legend_outside(ax1)
+    legend_outside(ax2)
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
     return fig

@@ -29,12 +29,13 @@ from models.scenario import Scenario
 from ocp.continuation import Refused, solve_path
 from ocp.fitting import least_squares
 from ocp.problems.relay import base_at_lock_and_cut, options_for, solve_relay
-from studies.plotting import figure, mark_failed
+from studies.plotting import LENGTH_COLORS, figure, legend_outside, mark_failed
 from studies.registry import StudyContext, StudyOutput, converged, study
 
 SMA_ECCENTRICITIES = (0.13, 0.23, 0.30)
 SMA_READINGS = {"as printed": 1.0, "percent": 0.01}
-"""Readings of fig. 8's caption 'e = 0.13, 0.23 and 0.3': the factor applied to the printed e."""
+"""Readings of fig. 8's caption 'e = 0.13, 0.23 and 0.3': the factor applied to the printed e
+(``elliptic_sma(ctx, readings=("percent",))`` runs one reading only; the study runs both)."""
 SMA_ANOMALIES_DEG = (150.0, 330.0)
 SMA_LENGTH_M = 30000.0
 SMA_ALTITUDES_KM = tuple(float(h) for h in range(250, 3501, 50))
@@ -142,25 +143,37 @@ def _converged_only(part: pd.DataFrame, column) -> pd.Series:
 
 @study("elliptic_sma", "Entry angle vs semi-major-axis altitude on elliptic orbits (fig. 8)",
        "Ishkov & Sheynikov 2009, section 2, fig. 8")
-def elliptic_sma(ctx: StudyContext) -> StudyOutput:
+def elliptic_sma(ctx: StudyContext, readings=None) -> StudyOutput:
+    """Fig. 8 under each reading of its e named in ``readings`` (keys of SMA_READINGS; default: all)."""
+    readings = tuple(SMA_READINGS) if readings is None else tuple(readings)
+    unknown = sorted(set(readings) - set(SMA_READINGS))
+    if unknown or not readings:
+        raise ValueError(f"readings must be a non-empty subset of {list(SMA_READINGS)}, got {list(readings)}")
     grid = QUICK_SMA if ctx.quick else {"eccentricities": SMA_ECCENTRICITIES,
                                         "altitudes_km": SMA_ALTITUDES_KM}
     heights = list(grid["altitudes_km"])
     cases = [{"e_reading": name, "eccentricity": round(e * scale, 6), "nu0_deg": nu0, "altitudes_km": heights}
-             for name, scale in SMA_READINGS.items() for e in grid["eccentricities"]
+             for name, scale in SMA_READINGS.items() if name in readings for e in grid["eccentricities"]
              for nu0 in (*SMA_ANOMALIES_DEG, None)]
     records = ctx.map(_sma_case, cases, desc="elliptic_sma")
     rows = [row for c, rec in zip(cases, records)
             for row in _rows(rec, {k: c[k] for k in ("e_reading", "eccentricity", "nu0_deg")})]
     table = _table(rows, _SMA_COLUMNS)
     table["orbit"] = np.where(table.nu0_deg.isna(), "circular, radius b", "elliptic")
-    fig, axes = figure(ncols=len(SMA_READINGS), width=6.5 * len(SMA_READINGS), height=4.5)
+    fig, axes = figure(ncols=len(readings), width=8.0 * len(readings), height=4.5)
     lines = []
-    for ax, (reading, sub) in zip(axes, table.groupby("e_reading", sort=False)):
+    for ax, (reading, sub) in zip(np.atleast_1d(axes), table.groupby("e_reading", sort=False)):
         lines += _sma_panel(ax, reading, sub, ctx.scenario)
-    lines.append(_sma_verdict(table))
-    return StudyOutput(tables={"elliptic_sma": table}, figures={"elliptic_sma": fig},
-                       cases=rows, summary="\n".join(lines))
+    text, like, stats = _sma_verdict(table)
+    key_numbers = [(f"elliptic curves reaching the interface, e {r}", f"{n} of {m}", "every curve (fig. 8)")
+                   for r, (n, m, *_rest) in stats.items()]
+    return StudyOutput(tables={"elliptic_sma": table}, figures={"elliptic_sma": fig}, verdict=like,
+                       key_numbers=key_numbers, cases=rows, summary="\n".join(lines + [text, _ONE_READING]))
+
+
+_ONE_READING = ("One reading alone, from Python: `elliptic_sma(ctx, readings=(\"percent\",))` "
+                f"(readings: {', '.join(repr(r) for r in SMA_READINGS)}; e multiplied by "
+                f"{', '.join(f'{v:g}' for v in SMA_READINGS.values())}).")
 
 
 def _sma_panel(ax, reading: str, table: pd.DataFrame, s: Scenario) -> list[str]:
@@ -178,7 +191,7 @@ def _sma_panel(ax, reading: str, table: pd.DataFrame, s: Scenario) -> list[str]:
     ax.set(xlabel="semi-major-axis altitude, km", ylabel="entry angle, deg",
            title=f"e {reading}: L = {SMA_LENGTH_M / 1e3:.0f} km (missing: refused or no entry)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6)
+    legend_outside(ax)
     lines = [f"e {reading} ({', '.join(f'{e:g}' for e in sorted(table.eccentricity.unique()))}): rows "
              f"{len(table)}; orbit refused (perigee inside the interface or the Earth): "
              f"{int(table.status.eq('refused').sum())}; solved: {len(valid)}, "
@@ -196,8 +209,9 @@ def _sma_panel(ax, reading: str, table: pd.DataFrame, s: Scenario) -> list[str]:
     return lines
 
 
-def _sma_verdict(table: pd.DataFrame) -> str:
-    """Which reading of the caption's e gives a figure like fig. 8: every curve entering over one range."""
+def _sma_verdict(table: pd.DataFrame) -> tuple[str, str, dict]:
+    """Which reading of the caption's e gives a figure like fig. 8: every curve entering over one range;
+    (summary text, one-line verdict, per-reading counts)."""
     stats = {}
     for reading, sub in table.groupby("e_reading", sort=False):
         ok = sub[converged(sub) & sub.entry_reached.astype(bool) & sub.nu0_deg.notna()]
@@ -216,7 +230,7 @@ def _sma_verdict(table: pd.DataFrame) -> str:
             "draws them" if len(full) == 1 else "no reading gives every curve" if not full
             else "both readings give every curve")
     return (f"Fig. 8's caption reads 'eccentricity 0.13, 0.23 and 0.3', and 'dashed: circular orbits of "
-            f"radius equal to the semi-minor axis' (drawn so). {text}: {like}.")
+            f"radius equal to the semi-minor axis' (drawn so). {text}: {like}.", like, stats)
 
 
 # --- elliptic_anomaly (fig. 9) ----------------------------------------------------------
@@ -250,7 +264,7 @@ def dip_explanation(table: pd.DataFrame) -> dict:
     y = ok.entry_angle_deg.to_numpy(float)
     a = np.column_stack([np.ones_like(y), ok.base_flight_path_angle_at_cut_deg.to_numpy(float),
                          ok.base_altitude_at_cut_km.to_numpy(float)])
-    fit = least_squares(a, y, ("constant_deg", "d_entry_per_fpa", "d_entry_per_km"))
+    fit = least_squares(a, y, ("constant_deg", "d_entry_deg_per_fpa_deg", "d_entry_deg_per_km"))
     coef = fit.coefficients
     r2 = 1 - np.sum(fit.residuals**2) / np.sum((y - y.mean()) ** 2)
     dip = ok.loc[ok.entry_angle_deg.idxmax()]
@@ -260,7 +274,7 @@ def dip_explanation(table: pd.DataFrame) -> dict:
             "deployment_over_half_period": float(dip.deployment_time_s / dip.half_period_s),
             "deployment_and_swing_over_half_period": float((dip.deployment_time_s + dip.swing_time_s)
                                                            / dip.half_period_s),
-            "r2": float(r2), "d_entry_per_fpa": float(coef[1]), "d_entry_per_km": float(coef[2]),
+            "r2": float(r2), "d_entry_deg_per_fpa_deg": float(coef[1]), "d_entry_deg_per_km": float(coef[2]),
             "spread_deg": float(y.max() - y.min())}
 
 
@@ -285,9 +299,9 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
     ratio = table.deployment_time_s / table.half_period_s
     for L, part in table.groupby("length_m"):
         ax1.plot(part.nu0_deg, _converged_only(part, "entry_angle_deg"), "o-", ms=3,
-                 label=f"L = {L / 1e3:g} km")
+                 color=LENGTH_COLORS(L / 1e3), label=f"L = {L / 1e3:g} km")
         ax2.plot(part.nu0_deg, _converged_only(part, ratio[part.index]), "o-", ms=3,
-                 label=f"L = {L / 1e3:g} km")
+                 color=LENGTH_COLORS(L / 1e3), label=f"L = {L / 1e3:g} km")
         if converged(part).sum() >= 4:
             explain.append({"length_m": L, **dip_explanation(part)})
     ax2.axhline(1.0, color="k", lw=0.8)
@@ -299,7 +313,7 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
             ylabel="deployment time / half orbital period", title="the paper's explanation: ratio near 1?")
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    legend_outside(ax2)
     dips = pd.DataFrame(explain)
     lines = [f"Cases: {len(table)}, not converged: {int((~converged(table)).sum())}; "
              "each L is one path continued from neighbour to neighbour (0 and 360 deg solve the same "
@@ -320,8 +334,9 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
         closer = "deployment plus swing" if abs(total - 1) < abs(alone - 1) else "the deployment alone"
         lines.append(
             f"Reading (L = {d['length_m'] / 1e3:g} km): per km of base altitude at the cut the entry "
-            f"angle changes by {d['d_entry_per_km']:+.4f} deg, per deg of the base's flight-path angle "
-            f"by {d['d_entry_per_fpa']:+.3f} deg. The shallowest entry (nu0 = {d['dip_nu0_deg']:.0f} deg) "
+            f"angle changes by {d['d_entry_deg_per_km']:+.4f} deg, per deg of the base's flight-path angle "
+            f"by {d['d_entry_deg_per_fpa_deg']:+.3f} deg. The shallowest entry "
+            f"(nu0 = {d['dip_nu0_deg']:.0f} deg) "
             f"has its cut {from_perigee:.0f} deg of anomaly from perigee "
             f"(closer to {'perigee than to apogee' if from_perigee < 90 else 'apogee than to perigee'}). "
             f"There the deployment alone lasts {alone:.2f} half orbits and deployment plus swing "
@@ -329,6 +344,18 @@ def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
             f"{closer} is the nearer to the paper's 'deployment about half an orbit'. "
             "Expected from the paper, not checked here: the dip near nu0 = 180 deg.")
     tables = {"elliptic_anomaly": table}
+    done = f"{int(converged(table).sum())}/{len(table)} cases converged"
+    verdict, key_numbers = f"{done}; too few to find the dip", []
     if len(dips):
         tables["elliptic_anomaly_dip"] = dips
-    return StudyOutput(tables=tables, figures={"elliptic_anomaly": fig}, cases=rows, summary="\n".join(lines))
+        d = explain[0]
+        verdict = (f"{done}; shallowest entry at nu0 = "
+                   f"{d['dip_nu0_deg']:.0f} deg (L = {d['length_m'] / 1e3:g} km), deployment / half period "
+                   f"{d['deployment_over_half_period']:.2f} there; the base's state at the cut explains "
+                   f"R^2 = {d['r2']:.3f} of the variation")
+        key_numbers = [(f"shallowest entry, L = {d['length_m'] / 1e3:g} km",
+                        f"nu0 = {d['dip_nu0_deg']:.0f} deg", "near 180 deg (fig. 9)"),
+                       ("deployment / half period there", f"{d['deployment_over_half_period']:.2f}",
+                        "about 1 ('half an orbit')")]
+    return StudyOutput(tables=tables, figures={"elliptic_anomaly": fig}, cases=rows, verdict=verdict,
+                       key_numbers=key_numbers, summary="\n".join(lines))

@@ -21,7 +21,7 @@ from models.ishkov2009 import TABLE1, paper_entry
 from models.scenario import Scenario
 from ocp.fitting import least_squares
 from ocp.problems.relay import solve_relay
-from studies.plotting import figure
+from studies.plotting import figure, legend_outside
 from studies.registry import StudyContext, StudyOutput, study
 
 SIGMA_ANGLE_DEG = 0.01
@@ -175,7 +175,8 @@ def _fit_case(scenario: dict, case: dict) -> dict:
     ok = ok and pred[2] and bool(np.all(np.isfinite(res)))
     return {"hypothesis": case["hypothesis"], "what": what, "status": "converged" if ok else "not_converged",
             "reason": "converged" if ok else "fit or a row's solve did not converge",
-            "unknowns": ", ".join(f"{n} = {t:.4g} +- {e:.2g}" for n, t, e in zip(names, theta, se)) or "none",
+            "unknown_names": list(names), "unknown_values": [float(v) for v in theta],
+            "unknown_std_errors": [float(v) for v in se],
             "at_bound": at_bound, "iterations": iterations, "chi2": float(res @ res),
             "angles_deg": pred[0].tolist(), "speeds_m_s": pred[1].tolist()}
 
@@ -193,8 +194,9 @@ def entry_hypotheses(ctx: StudyContext) -> StudyOutput:
                   "status": rec["status"]}
                  for alt, a, da, v, dv in zip(TABLE1.altitude_km, rec["angles_deg"], d_a,
                                               rec["speeds_m_s"], d_v)]
-        fits.append({k: rec[k] for k in ("hypothesis", "unknowns", "at_bound", "chi2", "iterations",
-                                          "status", "what")}
+        fits.append({k: rec[k] for k in ("hypothesis", "unknown_names", "unknown_values",
+                                          "unknown_std_errors", "at_bound", "chi2", "iterations", "status",
+                                          "what")}
                     | {"max_abs_d_angle_deg": np.abs(d_a).max(), "max_abs_d_speed_m_s": np.abs(d_v).max()})
     per_row, table = pd.DataFrame(rows), pd.DataFrame(fits)
     fig, (ax1, ax2) = figure(ncols=2, width=11)
@@ -209,13 +211,24 @@ def entry_hypotheses(ctx: StudyContext) -> StudyOutput:
     for ax in (ax1, ax2):
         ax.axhline(0, color="k", lw=0.8)
         ax.grid(alpha=0.3)
-    ax2.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    legend_outside(ax2)
+    summary, verdict = _verdict(table)
+    t = table.set_index("hypothesis")
+    key_numbers = [(f"chi2 over 10 printed numbers, {h}", f"{t.chi2[h]:.1f}", "-")
+                   for h in ("inertial", "angle_offset", "paper_chain")]
     return StudyOutput(tables={"entry_hypotheses_fits": table, "entry_hypotheses_rows": per_row},
-                       figures={"entry_hypotheses": fig}, cases=records, summary=_verdict(table))
+                       figures={"entry_hypotheses": fig}, cases=records, summary=summary, verdict=verdict,
+                       key_numbers=key_numbers)
 
 
-def _verdict(table: pd.DataFrame) -> str:
-    """Which reading the fits support, read off the fit table."""
+def _unknowns(r) -> str:
+    """A fit's unknowns as text: 'name = value +- standard error, ...' ('none' without unknowns)."""
+    return ", ".join(f"{n} = {v:.4g} +- {e:.2g}" for n, v, e in zip(r.unknown_names, r.unknown_values,
+                                                                    r.unknown_std_errors)) or "none"
+
+
+def _verdict(table: pd.DataFrame) -> tuple[str, str]:
+    """Which reading the fits support, read off the fit table: (summary text, one-line verdict)."""
     t = table.set_index("hypothesis")
     ok = t[(t.status == "converged") & ~t.at_bound.astype(bool)].sort_values("chi2")
     base = t.loc["inertial"]
@@ -224,20 +237,21 @@ def _verdict(table: pd.DataFrame) -> str:
              "speed V_ex and the entry angle theta_ex', eqs. (7)-(8), which are inertial two-body integrals.",
              f"Weights: {SIGMA_ANGLE_DEG} deg per angle, {SIGMA_SPEED_M_S} m/s per speed; chi2 over 10 "
              f"printed numbers (5 angles, 5 speeds)."]
-    lines += [f"- {h}: {r.unknowns}; chi2 {r.chi2:.1f}; max |d angle| {r.max_abs_d_angle_deg:.3f} deg, "
+    lines += [f"- {h}: {_unknowns(r)}; chi2 {r.chi2:.1f}; max |d angle| {r.max_abs_d_angle_deg:.3f} deg, "
               f"max |d speed| {r.max_abs_d_speed_m_s:.1f} m/s{' (at a bound)' if r.at_bound else ''}"
               for h, r in t.iterrows()]
     ok = ok.drop(index=["angle_offset", "inertial"], errors="ignore")
     off = t.loc["angle_offset"]
     if not len(ok):
-        return "\n".join(lines + ["No reading's fit converged inside its bounds: nothing is supported."])
+        none = "No reading's fit converged inside its bounds: nothing is supported."
+        return "\n".join(lines + [none]), none
     best, b = ok.index[0], ok.iloc[0]
     runner = (ok.index[1], ok.iloc[1].chi2) if len(ok) > 1 else ("none", np.inf)
     decisive = b.chi2 < 0.1 * base.chi2 and runner[1] > 3 * b.chi2
     lines.append(
-        f"The miss is a near-constant steepening: one free offset of {off.unknowns.split('= ')[1]} deg "
+        f"The miss is a near-constant steepening: one free offset of {_unknowns(off).split('= ')[1]} deg "
         f"leaves at most {off.max_abs_d_angle_deg:.3f} deg (chi2 {off.chi2:.1f} against {base.chi2:.1f} "
-        f"inertial). Best physical reading: {best} (chi2 {b.chi2:.1f}, {b.unknowns}); next: {runner[0]} "
+        f"inertial). Best physical reading: {best} (chi2 {b.chi2:.1f}, {_unknowns(b)}); next: {runner[0]} "
         f"(chi2 {runner[1]:.1f}). Readings that move the speeds too (all-relative rotation, interface "
         "altitude, Earth radius, capsule position, the paper's chain) stay near the inertial chi2: the "
         "printed speeds are inertial. "
@@ -245,4 +259,7 @@ def _verdict(table: pd.DataFrame) -> str:
            if decisive else
            "Each fitting reading spends one free unknown on what a constant offset does as well, and they "
            "fit about equally: the evidence is not decisive, and the default stays the inertial angle."))
-    return "\n".join(lines)
+    verdict = (f"best physical reading {best} (chi2 {b.chi2:.1f} against {base.chi2:.1f} inertial, next "
+               f"{runner[0]} {runner[1]:.1f}): " + ("decisive" if decisive else "not decisive; the default "
+                                                     "stays the inertial angle"))
+    return "\n".join(lines), verdict

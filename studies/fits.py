@@ -14,7 +14,7 @@ import pandas as pd
 from models.ishkov2009 import CLAIMED_ACCURACY, PRINTED_FITS, tension_fit_N, theta_max_fit_deg
 from ocp.fitting import LinearFit, least_squares
 from studies import sweep as grid
-from studies.plotting import figure, mark_failed_at_floor
+from studies.plotting import ALTITUDE_COLORS, figure, legend_outside, mark_failed_at_floor
 from studies.registry import StudyContext, StudyOutput, converged, study
 
 
@@ -40,19 +40,29 @@ def _side_by_side(coef_table: pd.DataFrame, families) -> pd.DataFrame:
     out = coef_table.drop_duplicates(["fit", "term"])[["fit", "term", "printed"]].reset_index(drop=True)
     for key in families:
         part = coef_table[coef_table.family == key].set_index(["fit", "term"])
-        out[f"fitted_{key}"] = [f"{part.fitted[(f, t)]:.4g} +- {part.std_error[(f, t)]:.2g}"
-                                if (f, t) in part.index else "" for f, t in zip(out.fit, out.term)]
+        out[f"fitted_{key.split('_')[0]}_family"] = [
+            f"{part.fitted[(f, t)]:.4g} +- {part.std_error[(f, t)]:.2g}" if (f, t) in part.index else ""
+            for f, t in zip(out.fit, out.term)]
     return out[out.fit != "7"].reset_index(drop=True)
 
 
+FIT_UNIT = {"7": "deg", "12": "N", "13": "N"}
+"""Unit of each fit's fitted quantity (theta_max, T2): its deviation columns carry it."""
+ACCURACY_COLUMNS = ["fit", "family", "n_points", "n_failed_excluded",
+                    *(f"{who}_max_dev_{side}_{unit}" for unit in ("deg", "N") for who in ("refit", "printed")
+                      for side in ("plus", "minus")),
+                    "refit_max_rel_dev_pct", "printed_max_rel_dev_pct", "claimed"]
+"""fit_accuracy's columns: one unit per column (a row fills those of its fit's unit, NaN in the others)."""
+
+
 def _accuracy_row(fit_name, family, fit: LinearFit, y, printed_pred, n_failed):
-    dev_printed = y - printed_pred
+    dev_printed, unit = y - printed_pred, FIT_UNIT[fit_name]
     return {"fit": fit_name, "family": family, "n_points": len(y), "n_failed_excluded": n_failed,
-            "refit_max_dev_plus": float(fit.residuals.max()),
-            "refit_max_dev_minus": float(fit.residuals.min()),
+            f"refit_max_dev_plus_{unit}": float(fit.residuals.max()),
+            f"refit_max_dev_minus_{unit}": float(fit.residuals.min()),
             "refit_max_rel_dev_pct": float(100 * np.max(np.abs(fit.residuals / y))),
-            "printed_max_dev_plus": float(dev_printed.max()),
-            "printed_max_dev_minus": float(dev_printed.min()),
+            f"printed_max_dev_plus_{unit}": float(dev_printed.max()),
+            f"printed_max_dev_minus_{unit}": float(dev_printed.min()),
             "printed_max_rel_dev_pct": float(100 * np.max(np.abs(dev_printed / y))),
             "claimed": CLAIMED_ACCURACY[fit_name]}
 
@@ -80,7 +90,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
         acc += [_accuracy_row("12", key, fit12, T12, tension_fit_N(k12), n_failed),
                 _accuracy_row("13", key, fit13, T13, tension_fit_N(k13, h13), n_failed)]
         fig_data[key] = (k12, T12, fit12, k13, fit13)
-    coef_table, acc_table = pd.DataFrame(coef), pd.DataFrame(acc)
+    coef_table, acc_table = pd.DataFrame(coef), pd.DataFrame(acc, columns=ACCURACY_COLUMNS)
 
     side = _side_by_side(coef_table, families)
     fig, axes = figure(ncols=len(families) + 2, width=5 * (len(families) + 2), height=4.5)
@@ -88,7 +98,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     for h, group in ok.groupby("altitude_km"):
         axes[0].plot(group["length_m"] / 1e3,
                      100 * (theta_max_fit_deg(group["length_m"]) / group["theta_K_deg"] - 1),
-                     marker=".", label=f"printed (7), {h:.0f} km")
+                     marker=".", color=ALTITUDE_COLORS(h), label=f"printed (7), {h:.0f} km")
     axes[0].plot(L7 / 1e3, -100 * fit7.residuals / th7, "k.", ms=3, label="refit")
     axes[0].axhspan(-0.5, 0.5, color="0.9", zorder=0, label="claimed 0.5 %")
     mark_failed_at_floor(axes[0], sweep.loc[~converged(sweep), "length_m"] / 1e3)
@@ -97,7 +107,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     for j, (key, (k12, T12, fit12, k13, fit13)) in enumerate(fig_data.items()):
         ax = axes[1 + j]
         k = np.linspace(k12.min(), k12.max(), 60) if len(k12) else k12  # drawn only over its data
-        c = side[side.fit == "12"].set_index("term")[f"fitted_{key}"]
+        c = side[side.fit == "12"].set_index("term")[f"fitted_{key.split('_')[0]}_family"]
         ax.plot(k12, T12, ".", color=f"C{j}", label=f"BVP, vary {key}")
         ax.plot(k, _design_k(k) @ fit12.coefficients, color=f"C{j}",
                 label=f"refit: c2 = {c['c2_N']}")
@@ -109,7 +119,7 @@ def fits(ctx: StudyContext) -> StudyOutput:
     axes[-1].axhspan(-0.06, 0.04, color="0.9", zorder=0, label="claimed +0.04/-0.06 N")
     axes[-1].set(xlabel="k", ylabel="BVP - refit, N", title="(13) residuals, all altitudes")
     for ax in axes:
-        ax.legend(fontsize=6)
+        legend_outside(ax)
 
     c7 = fit7.as_dict()
     a7 = acc_table.iloc[0]
@@ -135,7 +145,8 @@ def fits(ctx: StudyContext) -> StudyOutput:
             + f" (printed 72.451, -113.23, 45.217: {'all' if within else 'not all'} within 2 standard "
             f"errors); (13) cR = {c13.loc['cR_N_per_km', 'fitted']:.2e} "
             f"+/- {c13.loc['cR_N_per_km', 'std_error']:.1e} N/km (printed -6.23e-04), max deviation "
-            f"+{r13['refit_max_dev_plus']:.3f} / {r13['refit_max_dev_minus']:.3f} N (claimed +0.04/-0.06 N).")
+            f"+{r13['refit_max_dev_plus_N']:.3f} / {r13['refit_max_dev_minus_N']:.3f} N "
+            "(claimed +0.04/-0.06 N).")
     c2 = coef_table[(coef_table.fit == "12") & (coef_table.term == "c2_N")].set_index("family")
     if len(c2) >= 2:
         (ka, a), (kb, b) = list(c2.iterrows())[:2]
@@ -152,7 +163,21 @@ def fits(ctx: StudyContext) -> StudyOutput:
         f"{45.45 - 0.000623 * (ctx.scenario.earth_radius_km + 400):.2f}).  The refitted slope cR is per km "
         "as well; it is the same whether altitude or radius is used, only c0 shifts.",
     ]
+    c2_fit = coef_table[(coef_table.fit == "12") & (coef_table.term == "c2_N")]
+    verdict = (f"(7) refit a = {c7['a_deg_per_m']:.4e} deg/m against the printed "
+               f"{PRINTED_FITS['7']['a_deg_per_m']:.4e}, the printed (7) within "
+               f"{a7['printed_max_rel_dev_pct']:.2f} % of the BVP (claimed {CLAIMED_ACCURACY['7']}); "
+               "(12)'s c2 depends on how k is varied: " + ", ".join(
+                   f"{r.fitted:.1f} +/- {r.std_error:.1f} N (vary {r.family})" for r in c2_fit.itertuples())
+               + f" against the printed {PRINTED_FITS['12']['c2_N']}")
+    key_numbers = [("(7) slope a", f"{c7['a_deg_per_m']:.4e} deg/m",
+                    f"{PRINTED_FITS['7']['a_deg_per_m']:.4e} deg/m"),
+                   ("(7) printed vs BVP, max", f"{a7['printed_max_rel_dev_pct']:.2f} %",
+                    CLAIMED_ACCURACY["7"])]
+    key_numbers += [(f"(12) c2, vary {r.family}", f"{r.fitted:.1f} N", f"{r.printed:g} N")
+                    for r in c2_fit.itertuples()]
     return StudyOutput(
+        verdict=verdict, key_numbers=key_numbers,
         tables={"fit_coefficients": coef_table, "fit_accuracy": acc_table,
                 "fit_12_13_by_family": side,
                 "k_families": family[grid.FAMILY_COLUMNS]},

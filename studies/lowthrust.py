@@ -19,24 +19,28 @@ from models import avdeev2009 as av
 from models import lowthrust as lt
 from models.constants import R_EARTH, R_GEO
 from ocp.problems import orbit_raising
-from studies.plotting import figure, mark_failed
+from studies.lowthrust_claims import (
+    CASE_KEYS,
+    ERROR_COLUMNS,
+    ESTIMATES,
+    STEP_COLUMNS,
+    STEP_QUANTITY,
+    claims_table,
+    contributions_table,
+    error_sources,
+    errors_table,
+    restated,
+    step_halving,
+)
+from studies.plotting import ValueColors, figure, legend_outside, mark_failed
 from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 FORCES = {"full": (True, True), "no_j2": (False, True), "no_drag": (True, False),
           "central": (False, False)}
 """Force sets of the accuracy grid: name -> (J2 on, drag on); thrust is always on."""
 
-ESTIMATES = {  # error column -> (estimate field of lt.Estimates, numeric record key, scale)
-    "duration_5": ("duration", "t_days", 1 / 86400.0),
-    "revolutions_max_8": ("revolutions_max", "revolutions", 1.0),
-    "revolutions_9": ("revolutions", "revolutions", 1.0),
-    "propellant_fraction_10": ("propellant_fraction", "propellant_fraction", 1.0),
-    "delta_v_6": ("delta_v", "delta_v_km_s", 1e-3),
-}
-
-
-CASE_KEYS = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
-"""The columns that name one case of the accuracy grid."""
+H1_COLORS = ValueColors(600.0, 2000.0, "cividis")
+"""Mean initial altitude h1 (km) -> colour, the same in figs. 1 and 3."""
 
 
 def _problem(case: dict) -> lt.OrbitRaise:
@@ -68,13 +72,12 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
     fig1 = pd.DataFrame({"h1_km": h, "isp_s": i, "thrust_to_weight": n,
                          "t_days": av.duration(n, i, R_EARTH + h * 1e3, R_GEO) / 86400.0})
     fig, ax = figure()
-    styles = ["-", "--", ":"]
     for (hk, ik), part in fig1.groupby(["h1_km", "isp_s"]):
-        ax.loglog(part.thrust_to_weight, part.t_days, styles[h1s.index(hk)],
-                  color=f"C{isps.index(ik)}", label=f"h1 = {hk:.0f} km, I = {ik:.0f} s")
+        ax.loglog(part.thrust_to_weight, part.t_days, ["-", "--", ":", "-."][isps.index(ik)],
+                  color=H1_COLORS(hk), label=f"h1 = {hk:.0f} km, I = {ik:.0f} s")
     ax.set(xlabel="thrust-to-weight n", ylabel="duration to GEO radius, days (5)",
            title="Fig. 1: duration of the raise to the geostationary radius")
-    ax.legend(fontsize=6, ncol=2)
+    legend_outside(ax)
 
     # fig. 2: revolutions, n = 1e-4, h1 = 600 km, with numerical spirals of mean altitude (a0) 600 km
     r1 = R_EARTH + 600e3
@@ -97,17 +100,17 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
         mark_failed(ax2, part.isp_s, part.revolutions, converged(part))
     ax2.set(xlabel="specific impulse I, s", ylabel="revolutions to GEO radius",
             title="Fig. 2: revolutions (n = 1e-4, h1 = 600 km; spirals: a0 = R + 600 km, i = 51.6 deg)")
-    ax2.legend(fontsize=7)
+    legend_outside(ax2)
 
     h, i = (a.ravel() for a in np.meshgrid(h1s, isp_axis, indexing="ij"))
     fig3 = pd.DataFrame({"h1_km": h, "isp_s": i,
                          "propellant_fraction": av.propellant_fraction(i, R_EARTH + h * 1e3, R_GEO)})
     fig3b, ax3 = figure()
-    for j, (hk, part) in enumerate(fig3.groupby("h1_km")):
-        ax3.plot(part.isp_s, part.propellant_fraction, color=f"C{j}", label=f"h1 = {hk:.0f} km")
+    for hk, part in fig3.groupby("h1_km"):
+        ax3.plot(part.isp_s, part.propellant_fraction, color=H1_COLORS(hk), label=f"h1 = {hk:.0f} km")
     ax3.set(xlabel="specific impulse I, s", ylabel="propellant fraction G_f/G0 (10)",
             title="Fig. 3: propellant to the geostationary radius (independent of n)")
-    ax3.legend(fontsize=7)
+    legend_outside(ax3)
 
     numeric_cols = ["e0", "isp_s", "revolutions", "t_days", "propellant_fraction", "status", "reason",
                     "wall_time_s"]
@@ -127,7 +130,13 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
         f"perigee lower by a0 e0): {int(converged(numeric).sum())}/{len(numeric)} reached "
         "the target. " + trend
     )
+    n_ok = int(converged(numeric).sum())
+    worst9 = f"{rel9.abs().max():.2%}" if len(rel9) else "-"
+    verdict = (f"figs. 1-3 redrawn from (5), (9), (10); {n_ok}/{len(numeric)} spirals reach GEO, their "
+               f"mean revolutions within {worst9} of (9) with r1 = a0")
+    key_numbers = [("spiral revolutions / (9) - 1, max over e0", worst9, "tenths of a percent at e0 = 0.001")]
     return StudyOutput(
+        verdict=verdict, key_numbers=key_numbers,
         tables={"fig1_duration": fig1, "fig2_revolutions": fig2,
                 "fig2_integration": numeric[numeric_cols], "fig3_propellant": fig3},
         figures={"fig1_duration": fig, "fig2_revolutions": fig2b, "fig3_propellant": fig3b},
@@ -135,139 +144,6 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
 
 
 # --- lowthrust_accuracy --------------------------------------------------------------
-def _errors(full: pd.DataFrame) -> pd.DataFrame:
-    """Relative errors (estimate / integration - 1) of every estimate, both readings."""
-    rows = []
-    for reading in lt.R1_READINGS:
-        rt = full.get("target_radius_km", pd.Series(R_GEO / 1e3, index=full.index)).to_numpy() * 1e3
-        est = lt.estimates(reading, R_EARTH + full.altitude_km.to_numpy() * 1e3, full.e0.to_numpy(),
-                           full.thrust_to_weight.to_numpy(), full.isp_s.to_numpy(), rt)
-        frame = full[CASE_KEYS + ["status"]].copy()
-        frame.insert(4, "r1_reading", reading)
-        for col, (field, key, scale) in ESTIMATES.items():
-            numeric = full[key].to_numpy(dtype=float)
-            frame[col] = np.where(converged(full), getattr(est, field) * scale / numeric - 1, np.nan)
-        rows.append(frame)
-    return pd.concat(rows, ignore_index=True)
-
-
-STEP_QUANTITY = {"(5)": "t_days", "(8)": "revolutions", "(9)": "revolutions",
-                 "(10)": "propellant_fraction", "(6)": "delta_v_km_s"}
-"""The integrated quantity each claim judges (by the claim's equation number)."""
-
-
-def _step_halving(coarse: pd.DataFrame, fine: pd.DataFrame) -> pd.DataFrame:
-    """Relative change of each judged quantity from 32 to 64 RK4 steps per revolution, per case."""
-    a, b = coarse.set_index(CASE_KEYS), fine.set_index(CASE_KEYS)
-    out = pd.DataFrame({q: (a[q] / b[q] - 1).abs() for q in dict.fromkeys(STEP_QUANTITY.values())})
-    out["status"] = a.status.where(converged(b), b.status)
-    return out.reset_index()
-
-
-def _restated(errors: pd.DataFrame) -> str:
-    """The paper's accuracy claims restated under each reading of r1, from the errors table."""
-    ok = errors[converged(errors)]
-    worst = {r: part[list(ESTIMATES)].abs().max() for r, part in ok.groupby("r1_reading", sort=False)}
-    four = ["duration_5", "revolutions_9", "propellant_fraction_10", "delta_v_6"]
-    m, t, p = (worst[r] for r in ("semi_major_axis", "time_mean_radius", "perigee"))
-    e8 = {r: ok[ok.r1_reading == r].revolutions_max_8.abs() for r in ("semi_major_axis", "perigee")}
-    grows = ok[ok.r1_reading == "semi_major_axis"].groupby("e0").revolutions_max_8.apply(
-        lambda x: x.abs().mean()).is_monotonic_increasing
-    return (
-        "Restated verdicts. Avdeev defines r1 as 'the mean radius of the initial orbit' and Fig. 1's h1 as "
-        "'the mean altitude of the initial orbit'; read so (r1 = a0, the default), estimates (5), (6), (9) "
-        f"and (10) are within {m[four].max():.2%} of the integration (time-mean radius a0 (1 + e0^2/2): "
-        f"{t[four].max():.2%}), far better than the printed 'error of (5) at most 10 %, growing with e0' "
-        f"and (9)'s 25 %; (8)'s error ({e8['semi_major_axis'].min():.1%} to "
-        f"{e8['semi_major_axis'].max():.1%}) is the mass decrease it leaves out, and its mean "
-        f"{'grows' if grows else 'does not grow'} with e0. The printed sizes come out only with r1 read as "
-        f"the perigee radius: (5) up to {p.duration_5:.2%}, (8) {e8['perigee'].min():.1%} to "
-        f"{e8['perigee'].max():.1%}, (9) up to {p.revolutions_9:.2%}.")
-
-
-def _verdict(ok: bool, partly: bool = False) -> str:
-    return "holds" if ok else ("partly" if partly else "fails")
-
-
-def _claims(errors: pd.DataFrame, full: pd.DataFrame, contributions: pd.DataFrame) -> pd.DataFrame:
-    """One row per accuracy claim of the paper and reading of r1: measured value, verdict."""
-    rows, ok = [], full[converged(full)]
-    drag_dv, j2_dv = (contributions[f"{k}_d_delta_v_m_s"].abs().max() for k in ("drag", "j2"))
-    spread = ok.groupby(["isp_s", "e0", "inclination_deg"]).propellant_fraction.agg(
-        lambda s: (s.max() - s.min()) / s.mean() if len(s) > 1 else np.nan)
-    for reading, err in errors[converged(errors)].groupby("r1_reading", sort=False):
-        by_e0 = err.groupby("e0")
-        t_max = by_e0.duration_5.apply(lambda s: s.abs().max())
-        rows.append({"claim": "(5) duration: error <= 10 %, growing with e0", "r1_reading": reading,
-                     "measured": "max |err| by e0: " + ", ".join(f"{e:g}: {v:.2%}" for e, v in t_max.items()),
-                     "verdict": _verdict(t_max.max() <= 0.10 and t_max.is_monotonic_increasing,
-                                         t_max.max() <= 0.10)})
-        e8 = err.revolutions_max_8.abs()
-        m8 = by_e0.revolutions_max_8.apply(lambda s: s.abs().mean())
-        rows.append({"claim": "(8) revolutions without mass decrease: error 15-45 %, growing with e0",
-                     "r1_reading": reading,
-                     "measured": f"|err| {e8.min():.1%} to {e8.max():.1%}; mean by e0: "
-                                 + ", ".join(f"{e:g}: {v:.1%}" for e, v in m8.items()),
-                     "verdict": _verdict(e8.min() >= 0.145 and e8.max() <= 0.455
-                                         and m8.is_monotonic_increasing, m8.is_monotonic_increasing)})
-        e9_small = err[err.e0 <= 0.001].revolutions_9.abs().max()
-        rows.append({"claim": "(9) revolutions: tenths of a percent at e0 = 0.001",
-                     "r1_reading": reading, "measured": f"max |err| {e9_small:.3%}",
-                     "verdict": _verdict(e9_small < 0.01)})
-        e9_big = err[err.e0 > 0.001].revolutions_9.abs().max()
-        rows.append({"claim": "(9) revolutions: error <= 25 % for larger e0", "r1_reading": reading,
-                     "measured": f"max |err| {e9_big:.2%}", "verdict": _verdict(e9_big <= 0.25)})
-        e10 = err.propellant_fraction_10.abs().max()
-        rows.append({"claim": "(10) propellant fraction independent of n", "r1_reading": reading,
-                     "measured": f"integration: max spread over n {spread.max():.3%}; "
-                                 f"estimate max |err| {e10:.2%}",
-                     "verdict": _verdict(spread.max() < 0.01)})
-        below = (err.delta_v_6 <= 0).mean()
-        losses = f"; drag adds at most {drag_dv:.2f} m/s, J2 changes it by at most {j2_dv:.2f} m/s"
-        rows.append({"claim": "(6) delta-V is a lower bound (drag losses left out)",
-                     "r1_reading": reading,
-                     "measured": f"estimate <= integration in {below:.0%} of cases; "
-                                 f"err {err.delta_v_6.min():.3%} to {err.delta_v_6.max():.3%}"
-                                 + losses,
-                     "verdict": _verdict(below == 1.0, below > 0)})
-    return pd.DataFrame(rows)
-
-
-def _error_sources(errors: pd.DataFrame, central_err: pd.DataFrame) -> str:
-    """Which matters more for the full-force errors, case by case: the reading of r1 (perigee
-    minus a0, full forces) or J2 and drag (full minus central field, r1 = a0)."""
-    cols = [c for c in ESTIMATES if c != "revolutions_max_8"]
-    by = {r: part.set_index(CASE_KEYS) for r, part in errors.groupby("r1_reading")}
-    central = central_err[central_err.r1_reading == "semi_major_axis"].set_index(CASE_KEYS)
-    reading = (by["perigee"][cols] - by["semi_major_axis"][cols]).abs().max()
-    forces = (by["semi_major_axis"][cols] - central[cols]).abs().max()
-    if reading.isna().all() or forces.isna().all():
-        return "Too few converged cases to separate the reading of r1 from J2 and drag."
-    dominant = [c for c in cols if reading[c] > forces[c]]
-    verdict = ("the reading of r1 matters more than J2 and drag for every estimate"
-               if len(dominant) == len(cols)
-               else "J2 and drag matter more than the reading of r1 for every estimate" if not dominant
-               else f"the reading of r1 matters more for {', '.join(dominant)} only")
-    return ("Full-force errors, largest change by the reading of r1 (perigee vs a0) / by J2 and drag "
-            "(full vs central field, r1 = a0): "
-            + ", ".join(f"{c} {reading[c]:.2%} / {forces[c]:.2%}" for c in cols) + f": {verdict}.")
-
-
-def _contributions(records: pd.DataFrame) -> pd.DataFrame:
-    """What J2 and drag change: full run minus the run with each switched off."""
-    runs = {name: part.set_index(CASE_KEYS) for name, part in records.groupby("forces")}
-    full = runs["full"]
-    out = full[["status"]].copy()
-    for name, label in (("no_j2", "j2"), ("no_drag", "drag")):
-        other = runs[name]
-        out["status"] = out.status.where(converged(other), other.status)
-        out[f"{label}_d_t_rel"] = full.t_days / other.t_days - 1
-        out[f"{label}_d_revolutions"] = full.revolutions - other.revolutions
-        out[f"{label}_d_delta_v_m_s"] = (full.delta_v_km_s - other.delta_v_km_s) * 1e3
-        out[f"{label}_d_propellant_rel"] = full.propellant_fraction / other.propellant_fraction - 1
-    return out.reset_index()
-
-
 @study("lowthrust_accuracy", "Accuracy of the estimates (5), (6), (8), (9), (10) against the Gauss equations",
        "Avdeev 2009, accuracy statements after eqs. (5), (6), (8), (9), (10)")
 def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
@@ -283,13 +159,14 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
     halved = everything.get("steps_per_revolution", pd.Series(32, index=everything.index)).fillna(32) == 64
     records, fine = everything[~halved].reset_index(drop=True), everything[halved].reset_index(drop=True)
     full = records[records.forces == "full"].reset_index(drop=True)
-    steps = _step_halving(full, fine)
-    errors = _errors(full)
-    contributions = _contributions(records)
-    claims = _claims(errors, full, contributions)
-    claims["step_halving"] = [f"{steps[STEP_QUANTITY[c.split()[0]]].max():.1e}" for c in claims.claim]
+    steps = step_halving(full, fine)
+    errors = errors_table(full)
+    contributions = contributions_table(records)
+    claims = claims_table(errors, full, contributions)
+    claims["step_halving_change_frac"] = [float(steps[STEP_QUANTITY[c.split()[0]]].max())
+                                          for c in claims.claim]
     central = records[records.forces == "central"].reset_index(drop=True)
-    central_err = _errors(central)
+    central_err = errors_table(central)
     central_check = central_err[central_err.r1_reading == "semi_major_axis"]
 
     fig, axes = figure(len(ESTIMATES), 1, width=6.5, height=2.4)
@@ -301,8 +178,8 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
                         label=f"r1 = {reading.replace('_', ' ')}")
             mark_failed(ax, part.e0, 100 * part[col], converged(part))
         ax.axhline(0, color="k", lw=0.5)
-        ax.set_ylabel(f"{col}\nerror, %", fontsize=7)
-    axes[0].legend(fontsize=7)
+        ax.set_ylabel(f"{col}\nerror, %", fontsize=8)
+    legend_outside(axes[0])
     axes[0].set_title("Estimate / integration - 1 (J2 and drag on), all n, I, i\n"
                       "(points left of each e0: I <= 1500 s, right: I >= 3000 s)", fontsize=9)
     axes[-1].set_xlabel("initial eccentricity e0")
@@ -320,30 +197,41 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
         + ", ".join(f"{k} {v:.1e}" for k, v in steps[judged].max().items())
         + f" (relative): far below the smallest error judged ({smallest:.1e}, r1 = a0).",
         "",
-        _restated(errors),
+        restated(errors),
         "",
         "Verdicts (claims table): " + "; ".join(
             f"{r.claim} [{r.r1_reading}]: {r.verdict}" for r in claims.itertuples()),
         "",
         "Central field (no J2, no drag) against the estimates with r1 = a0: max |err| "
         + ", ".join(f"{k} {v:.2%}" for k, v in worst_central.items())
-        + f" ((8) leaves out the mass decrease). {_error_sources(errors, central_err)}",
+        + f" ((8) leaves out the mass decrease). {error_sources(errors, central_err)}",
         "",
         "Claims that hold: " + ", ".join(f"r1 = {r}: {int((part.verdict == 'holds').sum())} of {len(part)}"
                                          for r, part in claims.groupby("r1_reading", sort=False)) + ".",
         "",
-        f"J2 changes the duration by at most {contributions.j2_d_t_rel.abs().max():.3%} and the "
+        f"J2 changes the duration by at most {contributions.j2_d_t_frac.abs().max():.3%} and the "
         f"delta-V by at most {contributions.j2_d_delta_v_m_s.abs().max():.2f} m/s; drag by at most "
-        f"{contributions.drag_d_t_rel.abs().max():.3%} and "
+        f"{contributions.drag_d_t_frac.abs().max():.3%} and "
         f"{contributions.drag_d_delta_v_m_s.abs().max():.2f} m/s (ballistic coefficient "
         "0.01 m^2/kg, Vallado exponential atmosphere).",
     ])
     numeric_cols = ["forces", *CASE_KEYS, "status", "reason", "t_days", "revolutions", "propellant_fraction",
                     "delta_v_km_s", "final_eccentricity", "min_perigee_altitude_km", "steps",
                     "event_residual", "wall_time_s"]
+    verdict = "accuracy claims that hold: " + ", ".join(
+        f"r1 = {r.replace('_', ' ')}: {int((part.verdict == 'holds').sum())} of {len(part)}"
+        for r, part in claims.groupby("r1_reading", sort=False))
+    worst = {r: part[list(ESTIMATES)].abs().max()
+             for r, part in errors[converged(errors)].groupby("r1_reading")}
+    key_numbers = [(f"max |error| of ({eq}), r1 = a0 / perigee",
+                    " / ".join(f"{worst[r][col]:.2%}" for r in ("semi_major_axis", "perigee")), claim)
+                   for eq, col, claim in (("5", "duration_5", "<= 10 %"), ("9", "revolutions_9", "<= 25 %"),
+                                          ("8", "revolutions_max_8", "15-45 %"))]
     return StudyOutput(
-        tables={"errors": errors, "claims": claims, "contributions": contributions, "step_halving": steps,
-                "central_field_check": central_check.reset_index(drop=True),
+        verdict=verdict, key_numbers=key_numbers,
+        tables={"errors": errors.rename(columns=ERROR_COLUMNS), "claims": claims,
+                "contributions": contributions, "step_halving": steps.rename(columns=STEP_COLUMNS),
+                "central_field_check": central_check.reset_index(drop=True).rename(columns=ERROR_COLUMNS),
                 "integration": records[numeric_cols]},
         figures={"errors_vs_e0": fig}, cases=everything.to_dict("records"), summary=summary)
 

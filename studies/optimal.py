@@ -21,7 +21,7 @@ from ocp.problems.relay import solve_relay
 from ocp.problems.tether_ocp import GUESSES, TetherOCPOptions, solve_optimal, tether_problem
 from ocp.refine import refine
 from ocp.shooting import multiple_shooting
-from studies.plotting import figure, mark_failed
+from studies.plotting import figure, legend_outside, mark_failed
 from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
 ALTITUDE_KM = 400.0
@@ -109,9 +109,6 @@ def _table(records: list[dict], columns) -> pd.DataFrame:
     rows = []
     for r in records:
         row = {c: r.get(c) for c in columns}
-        for key in ("switch_lengths_m", "switch_times_s"):
-            if key in row and isinstance(row[key], list):
-                row[key] = _fmt_list(row[key])
         row["status"] = r.get("status", "failed")
         rows.append(row)
     return pd.DataFrame(rows, columns=list(columns))
@@ -204,7 +201,7 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     table = _table(records, _COLUMNS)
     guesses = _table(main, ["tmax_N", "theta_K_deg_optimal", "naive_minus_relay_guess_deg", "status"])
     arcs = pd.DataFrame([{"tmax_N": r["tmax_N"], "guess": r["guess"], "arc": i, **a,
-                          "state_bounds": ",".join(a["state_bounds"]), "status": r["status"]}
+                          "state_bounds": list(a["state_bounds"]), "status": r["status"]}
                          for r in records if "arcs" in r for i, a in enumerate(r["arcs"])])
     rel = _relay_curves(ctx.scenario.to_dict(), ALTITUDE_KM, LENGTH_M)
     fig, axes = figure(4, 1, width=7.0, height=2.4)
@@ -225,7 +222,7 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     for ax, lab in zip(axes, ("T, N", "r, km", "theta, deg", "sigma / max|sigma|")):
         ax.set_ylabel(lab)
     axes[3].set_xlabel("t, s")
-    axes[0].legend(fontsize=7)
+    legend_outside(axes[0])
     axes[3].set_title("switching function -M2 psi_Vr (T = T1 where > 0, Tmax where < 0)", fontsize=8)
     gain_fig, ax = figure(1, 1)
     x = [r.get("tmax_N", np.nan) for r in main]
@@ -235,7 +232,7 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     mark_failed(ax, x, y, good)
     ax.set_xlabel("Tmax, N")
     ax.set_ylabel("|theta_K| gain over the relay law, deg")
-    ax.legend(fontsize=7) if ax.get_legend_handles_labels()[0] else None
+    legend_outside(ax)
     summary = ("Free optimum of the tension program by direct multiple shooting "
                f"(N = {intervals}, h ~ {main[0].get('deployment_time_s_optimal', 0) / intervals:.0f} s) at "
                f"{ALTITUDE_KM:.0f} km, L = {LENGTH_M:.0f} m, from the relay solution and from a naive "
@@ -249,8 +246,15 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     figures = {"relay_vs_optimal_curves": fig, "gain_vs_tmax": gain_fig}
     if proven:
         figures.update(_proof_figures(proven, main))
+    done = [r for r in main if converged(r) and "gain_deg" in r]
+    verdict = (f"{len(done)}/{len(main)} free optima converged; bang-bang with one switch in "
+               f"{sum(bool(r['relay_structure']) for r in done)}; gain over the relay law up to "
+               f"{max((r['gain_deg'] for r in done), default=np.nan):.3f} deg in theta_K "
+               "(the paper: the relay law is the optimum)")
+    key_numbers = [(f"theta_K gain, Tmax = {r['tmax_over_T2']:.2f} T2", f"{r['gain_deg']:.3f} deg",
+                    "0 (relay)") for r in done]
     return StudyOutput(tables={"relay_vs_optimal": table, "guess_agreement": guesses, "arcs": arcs},
-                       figures=figures,
+                       verdict=verdict, key_numbers=key_numbers, figures=figures,
                        cases=[{k: v for k, v in r.items() if k not in _CURVES} for r in records],
                        summary=summary)
 
@@ -277,7 +281,8 @@ def _proof_figures(proven: list[dict], main: list[dict]) -> dict:
     axes[0].set_ylabel("T, N")
     axes[1].set_ylabel("sigma (Tmax - T1) / |H|local")
     axes[1].set_xlabel("t, s")
-    axes[0].legend(fontsize=6, loc="center right")
+    legend_outside(axes[0])
+    legend_outside(axes[1])
     axes[1].set_title("T = T1 where > 0, Tmax where < 0 (refined costates)", fontsize=8)
     co, axes = figure(2, 1, width=7.0, height=2.6)
     r = proven[-1]
@@ -286,8 +291,7 @@ def _proof_figures(proven: list[dict], main: list[dict]) -> dict:
         axes[0].plot(p["t"], lam, label=f"lambda_{name} / max")
     axes[1].semilogy(p["t"], np.maximum(np.abs(p["H_local"]), 1e-18), "k-")
     axes[0].set_ylabel("costate / max|costate|")
-    axes[0].set_ylim(-1.15, 1.6)  # room for the legend above the curves
-    axes[0].legend(fontsize=7, ncol=4, loc="upper center")
+    legend_outside(axes[0])
     axes[0].set_title(f"refined optimum, Tmax = {r['tmax_N']:.3f} N, certificate {r['certificate']}",
                       fontsize=8)
     axes[1].set_ylabel("|H| / sum |lambda_i f_i|")
@@ -322,7 +326,7 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     axes[0].set_ylabel("T, N")
     axes[1].set_ylabel("sigma / max|sigma|")
     axes[1].set_xlabel("t, s")
-    axes[0].legend(fontsize=7)
+    legend_outside(axes[0])
     ok = [r for r in records if converged(r)]
     error_fig, orders = _error_figure(ok)
     theta = [r["theta_K_deg_grid"] for r in ok]
@@ -338,7 +342,13 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     figures = {"mesh_convergence": fig}
     if error_fig is not None:
         figures["theta_K_error"] = error_fig
-    return StudyOutput(tables={"mesh_convergence": table}, figures=figures,
+    verdict = (f"{len(ok)}/{len(records)} grids converged; theta_K varies by {spread:.1e} deg over N = "
+               f"{', '.join(str(r['intervals']) for r in ok)}; the arc sequence is "
+               f"{'the same' if same else 'not the same'} on every grid")
+    key_numbers = [("theta_K spread over the grids", f"{spread:.1e} deg", "-"), ("arc sequences", "; ".join(
+        sorted({r["sequence"] for r in ok})) or "-", "lower-upper (the relay law)")]
+    return StudyOutput(tables={"mesh_convergence": table}, figures=figures, verdict=verdict,
+                       key_numbers=key_numbers,
                        cases=[{k: v for k, v in r.items() if k not in _CURVES} for r in records],
                        summary=summary)
 
@@ -361,7 +371,7 @@ def _error_figure(ok: list[dict]):
     ax.loglog(steps[:-1], ref_err, "s-", label=f"refined, RK4 steps (order {p_ref:.2f})")
     ax.set_xlabel("N (grid intervals) or RK4 steps (refined)")
     ax.set_ylabel(f"|theta_K - theta_K(refined, {steps[-1]} steps)|, deg")
-    ax.legend(fontsize=7)
+    legend_outside(ax)
     return fig, (f"Against the refined theta_K ({ref:.9f} deg, {steps[-1]} RK4 steps) the grid's error "
                  f"falls with order {p_grid:.2f} in N, the refined one with order {p_ref:.2f} in the step "
                  "count (RK4: 4).")

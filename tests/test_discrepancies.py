@@ -80,7 +80,7 @@ def test_gauss_newton_recovers_a_known_nonlinear_model():
 def test_table1_fits(name, lo, hi):
     """The constant-offset yardstick finds the 0.07-0.09 deg steepening; the interface stays near 120 km."""
     rec = _fit_case(Scenario().to_dict(), {"hypothesis": name})
-    value = float(rec["unknowns"].split("= ")[1].split()[0])
+    value = rec["unknown_values"][0]
     assert rec["status"] == "converged" and lo < value < hi
 
 
@@ -124,13 +124,13 @@ def test_vectorised_estimates_match_the_case_object():
 def test_step_halving_table():
     import pandas as pd
 
-    from studies.lowthrust import _step_halving
+    from studies.lowthrust_claims import step_halving
 
     keys = {"thrust_to_weight": [1e-4], "isp_s": [3000.0], "e0": [0.001], "inclination_deg": [0.0]}
     coarse = pd.DataFrame({**keys, "t_days": [101.0], "revolutions": [300.0], "propellant_fraction": [0.2],
                            "delta_v_km_s": [4.0], "status": ["converged"]})
     fine = coarse.assign(t_days=[100.0])
-    out = _step_halving(coarse, fine)
+    out = step_halving(coarse, fine)
     assert out.t_days[0] == pytest.approx(0.01) and out.revolutions[0] == 0.0
 
 
@@ -182,7 +182,7 @@ def test_fits_side_by_side_pairs_families():
     coef = pd.DataFrame({"fit": ["12", "12"], "family": ["T1_N", "r0_m"], "term": ["c2_N", "c2_N"],
                          "printed": [72.451, 72.451], "fitted": [77.7, -11.0], "std_error": [11.0, 6.2]})
     side = _side_by_side(coef, ["T1_N", "r0_m"])
-    assert side.fitted_T1_N[0] == "77.7 +- 11" and side.fitted_r0_m[0] == "-11 +- 6.2"
+    assert side.fitted_T1_family[0] == "77.7 +- 11" and side.fitted_r0_family[0] == "-11 +- 6.2"
 
 
 def test_sma_verdict_names_the_reading_with_every_curve():
@@ -197,7 +197,7 @@ def test_sma_verdict_names_the_reading_with_every_curve():
                          "status": "converged", "entry_reached": ok, "entry_angle_deg": -1.5})
         rows.append({"e_reading": reading, "eccentricity": 0.13, "nu0_deg": np.nan, "sma_altitude_km": 300.0,
                      "status": "converged", "entry_reached": True, "entry_angle_deg": -1.5})
-    assert "only the 'percent' reading" in _sma_verdict(pd.DataFrame(rows))
+    assert "only the 'percent' reading" in _sma_verdict(pd.DataFrame(rows))[0]
 
 
 def test_dispersion_around_the_design_length_is_centred_on_the_target():
@@ -234,12 +234,13 @@ def test_entry_verdict_is_decisive_only_for_a_clear_winner():
     from studies.entry_hypotheses import _verdict
 
     def table(chi2_best, chi2_next):
-        rows = [("inertial", "none", 300.0), ("angle_offset", "offset_deg = -0.079 +- 0.003", 4.0),
-                ("rotating_angle_only", "inclination_deg = 30 +- 4", chi2_best),
-                ("wgs84_geodetic", "latitude_deg = 12 +- 1", chi2_next)]
-        return pd.DataFrame([{"hypothesis": h, "unknowns": u, "chi2": c, "at_bound": False,
+        rows = [("inertial", (), 300.0), ("angle_offset", ("offset_deg", -0.079, 0.003), 4.0),
+                ("rotating_angle_only", ("inclination_deg", 30, 4), chi2_best),
+                ("wgs84_geodetic", ("latitude_deg", 12, 1), chi2_next)]
+        return pd.DataFrame([{"hypothesis": h, "unknown_names": list(u[:1]), "unknown_values": list(u[1:2]),
+                              "unknown_std_errors": list(u[2:]), "chi2": c, "at_bound": False,
                               "status": "converged", "max_abs_d_angle_deg": 0.01, "max_abs_d_speed_m_s": 2.0}
                              for h, u, c in rows])
 
-    assert "not decisive" in _verdict(table(5.0, 10.5))
-    assert "rotating_angle_only is decisive" in _verdict(table(1.0, 50.0))
+    assert "not decisive" in _verdict(table(5.0, 10.5))[0] and "not decisive" in _verdict(table(5.0, 10.5))[1]
+    assert "rotating_angle_only is decisive" in _verdict(table(1.0, 50.0))[0]

@@ -255,7 +255,7 @@ def test_anomaly_sweep_dip_follows_the_base_at_the_cut(scenario):
     assert 120.0 <= d["dip_nu0_deg"] <= 210.0  # the paper: low angles near 180 deg (here 140-150)
     # the base's state at the cut explains the variation; a cut lower (nearer perigee, where the base
     # is faster than circular) gives a shallower entry, so the dip is where the cut falls near perigee
-    assert d["r2"] > 0.99 and d["d_entry_per_km"] < 0
+    assert d["r2"] > 0.99 and d["d_entry_deg_per_km"] < 0
     assert min(d["dip_nu_cut_deg"], 360 - d["dip_nu_cut_deg"]) < 60.0
     assert d["deployment_over_half_period"] < 0.9  # the deployment alone is shorter than half an orbit
     dip = table.loc[table.entry_angle_deg.idxmax()]
@@ -301,3 +301,18 @@ def test_scenario_refuses_bad_tether_keys():
         Scenario(tether_axial_stiffness_N=0.0)
     with pytest.raises(ValueError, match="tether_damping_ratio"):
         Scenario(tether_damping_ratio=-0.1)
+
+
+def test_elliptic_sma_runs_one_reading_of_fig8_e_when_asked():
+    """The readings of fig. 8's e are selectable; an unknown reading is refused, naming the valid ones."""
+    from studies.elliptic import elliptic_sma
+    from studies.engine import CaseEngine
+    from studies.registry import StudyContext
+
+    ctx = StudyContext(Scenario(), True, CaseEngine(None, quiet=True), "elliptic_sma")
+    with pytest.raises(ValueError, match="percent"):
+        elliptic_sma(ctx, readings=("per mille",))
+    out = elliptic_sma(ctx, readings=("percent",))
+    table = out.tables["elliptic_sma"]
+    assert set(table.e_reading) == {"percent"} and set(table.eccentricity) == {0.0013}
+    assert "percent" in out.verdict and len(out.key_numbers) == 1

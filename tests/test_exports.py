@@ -96,8 +96,27 @@ def test_index_html_renders_in_a_headless_browser_with_figures_inline(results, t
     assert shot.exists() and shot.stat().st_size > 10_000  # a rendered page, not a blank one
 
 
-def test_every_column_of_the_table1_circular_and_analytic_studies_is_declared(results):
-    for name in ("table1", "calibration", "circular_sweep", "analytic_chain"):
+def test_every_column_of_every_study_is_declared(results):
+    """Every CSV column of every study has a declaration (glossary and README agree with the CSV)."""
+    from studies.registry import COLUMNS
+
+    load_all()
+    for name in STUDIES:
         glossary = (results / name / "README.md").read_text().split("## Columns", 1)[1]
         undeclared = [line.split("`")[1] for line in glossary.splitlines() if "not declared" in line]
         assert not undeclared, f"{name}: columns without a declaration in studies/columns.py: {undeclared}"
+        for csv in (results / name).glob("*.csv"):
+            header = csv.read_text().splitlines()[0].split(",")
+            assert set(header) <= set(COLUMNS), f"{csv.name}: {sorted(set(header) - set(COLUMNS))}"
+
+
+def test_a_column_with_a_unit_says_it_in_its_name():
+    """A declared column with a unit ends in a unit suffix; a '%' column in _pct (not a fraction)."""
+    import studies.columns  # noqa: F401
+    from studies.registry import COLUMNS
+
+    for col in COLUMNS.values():
+        if col.unit == "%":
+            assert col.name.endswith("_pct"), col.name
+        elif col.unit:
+            assert "_" + col.unit.replace("/", "_").split("_")[-1] in col.name, col.name

@@ -280,7 +280,7 @@ def test_studies_quick_smoke(name):
         # the summary's statement on the error sources is computed from the errors table
         err = out.tables["errors"]
         keys = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
-        by = {r: part.set_index(keys).duration_5 for r, part in err.groupby("r1_reading")}
+        by = {r: part.set_index(keys).duration_5_error_frac for r, part in err.groupby("r1_reading")}
         reading = (by["perigee"] - by["semi_major_axis"]).abs().max()
         assert reading > 0.01  # e0 = 0.1: perigee and a0 differ by 10 %, so (5) changes by percents
         assert f"duration_5 {reading:.2%} / " in out.summary
