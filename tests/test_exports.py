@@ -98,6 +98,7 @@ def test_index_html_renders_in_a_headless_browser_with_figures_inline(results, t
 
 def test_every_column_of_every_study_is_declared(results):
     """Every CSV column of every study has a declaration (glossary and README agree with the CSV)."""
+    import studies.columns  # noqa: F401  (the declarations)
     from studies.registry import COLUMNS
 
     load_all()
