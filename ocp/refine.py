@@ -174,6 +174,36 @@ def step_counts(phases, steps: int) -> tuple:
     return tuple(max(2, int(round(steps * p.duration / total))) for p in phases)
 
 
+BLOCK_STEPS = 25
+"""RK4 steps unrolled into one SX block of a phase's march (fewer, heavier virtual-machine calls)."""
+
+
+@lru_cache(maxsize=None)
+def _march(f: ca.Function, count: int) -> ca.Function:
+    """(x0, u, p, h) -> X (nx, count): ``count`` RK4 steps of size h, a mapaccum of blocks of
+    :data:`BLOCK_STEPS` unrolled steps and the remainder unrolled; the steps' arithmetic is that of
+    ``rk4(f, 1)`` applied ``count`` times."""
+    one = rk4(f, 1)
+    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
+
+    def unrolled(m: int) -> ca.Function:
+        path = [x]
+        for _ in range(m):
+            path.append(one(path[-1], u, p, h)[0])
+        return ca.Function(f"rk4_block_{f.name()}_{m}", [x, u, p, h], [path[-1], ca.horzcat(*path[1:])])
+
+    blocks, rest = divmod(count, BLOCK_STEPS)
+    xm, um, pm, hm = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
+    parts, end = [], xm
+    if blocks:
+        steps = unrolled(BLOCK_STEPS).mapaccum(blocks)
+        parts.append(steps(xm, *(ca.repmat(v, 1, blocks) for v in (um, pm, hm)))[1])
+        end = parts[-1][:, -1]
+    if rest:
+        parts.append(unrolled(rest)(end, um, pm, hm)[1])
+    return ca.Function(f"march_{f.name()}_{count}", [xm, um, pm, hm], [ca.horzcat(*parts)])
+
+
 @lru_cache(maxsize=32)
 def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal: tuple, tol: float):
     """(solver, trajectory function) for one phase sequence, built once."""
@@ -193,10 +223,7 @@ def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal:
         k_free += int(free_value)
         if kind == "boundary" and not (k > 0 and signature[k - 1][:2] == (kind, state)):
             g.append((x[state] - bounds[k]) / xscale[state])  # entry condition
-        step = rk4(phase_dynamics(f, kind, state), 1)
-        args = step.sx_in()
-        one = ca.Function("one", args, [step(*args)[0]])
-        traj = one.mapaccum(counts[k])(x, u, p, d / counts[k])
+        traj = _march(phase_dynamics(f, kind, state), counts[k])(x, u, p, d / counts[k])
         xs.append(traj)
         x = traj[:, -1]
         durations.append(d)

@@ -43,11 +43,14 @@ import casadi as ca
 import numpy as np
 
 from ocp.integrators import rk4
+from ocp.jit import compiled
 from ocp.problem import Guess, OptimalControlProblem, ProblemData
 
 INTEGRATORS = ("rk4", "cvodes")
 _FAILED_ACCEPTABLE = "Solved_To_Acceptable_Level"
 _RESTORATION = ("Restoration_Failed", "Error_In_Step_Computation")
+_DERIVATIVES = (("nlp_grad_f", "grad_f"), ("nlp_jac_g", "jac_g"), ("nlp_hess_l", "hess_lag"))
+"""Ipopt's generated functions and the nlpsol options that take them (``native``)."""
 
 
 @dataclass(frozen=True)
@@ -59,9 +62,11 @@ class ShootingOptions:
     intervals : int
         Number N of control intervals (>= 2).
     integrator : {"rk4", "cvodes"}
-        ``rk4``: :func:`ocp.integrators.rk4` with ``substeps`` steps per interval,
-        expanded to SX with an exact Hessian.  ``cvodes``: CasADi's CVODES with
-        ``cvodes_tol``; the Hessian defaults to limited-memory (L-BFGS).
+        ``rk4``: :func:`ocp.integrators.rk4` with ``substeps`` steps per interval
+        (SX), mapped over the intervals in an MX graph with an exact Hessian; not
+        expanded, which builds 40x faster at N = 200 (0.04 s against 1.9 s) and
+        solves as fast.  ``cvodes``: CasADi's CVODES with ``cvodes_tol``; the
+        Hessian defaults to limited-memory (L-BFGS).
     substeps : int
         RK4 steps per interval (>= 1).
     cvodes_tol : float
@@ -69,6 +74,11 @@ class ShootingOptions:
     ipopt : dict or tuple of pairs
         Extra Ipopt options without the ``ipopt.`` prefix; they override the
         defaults (tol 1e-8, max_iter 500, silent).
+    native : bool
+        Compile the NLP's gradient, constraint Jacobian and Lagrangian Hessian to C
+        (:func:`ocp.jit.compiled`, cached on disk across processes): solves about 3x
+        faster; the first build on a machine pays the compilation (seconds), later
+        ones only the code generation (0.1 s at N = 200).  Same numbers to rounding.
     """
 
     intervals: int = 100
@@ -76,6 +86,7 @@ class ShootingOptions:
     substeps: int = 2
     cvodes_tol: float = 1e-10
     ipopt: tuple = field(default=())
+    native: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.intervals, (int, np.integer)) and self.intervals >= 2):
@@ -86,6 +97,8 @@ class ShootingOptions:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps}")
         if not 0 < self.cvodes_tol < 1e-3:
             raise ValueError(f"cvodes_tol must be in (0, 1e-3), got {self.cvodes_tol}")
+        if self.native and self.integrator != "rk4":
+            raise ValueError("native needs integrator='rk4' (CVODES has no C code to compile)")
         items = self.ipopt.items() if isinstance(self.ipopt, dict) else self.ipopt
         object.__setattr__(self, "ipopt", tuple(sorted((str(k), v) for k, v in items)))
 
@@ -101,8 +114,7 @@ class ShootingOptions:
                           "warm_start_mult_bound_push": 1e-9})
         ipopt.update(dict(self.ipopt))
         opts = {f"ipopt.{k}": v for k, v in ipopt.items()}
-        opts.update({"print_time": False, "error_on_fail": False,
-                     "expand": self.integrator == "rk4"})
+        opts.update({"print_time": False, "error_on_fail": False, "expand": False})
         return opts
 
 
@@ -217,6 +229,11 @@ class MultipleShooting:
         nlp = {"x": w, "p": par, "f": pr.objective(xf, tf, q) / os_, "g": ca.vertcat(*g)}
         self._nlp = nlp
         self._solvers = {False: ca.nlpsol("multiple_shooting", "ipopt", nlp, options.nlpsol_options(False))}
+        self._derivatives = {}  # compiled derivative functions, shared by the cold and warm solver
+        if options.native:
+            self._derivatives = {opt: compiled(self._solvers[False].get_function(name)).function
+                                 for name, opt in _DERIVATIVES}
+            self._solvers[False] = self._nlpsol(False)
         xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
         interval = _interval_map(pr.dynamics, options)
         self._adjoint0 = ca.Function("interval_jacobian", [xk, uk, pk, hk],
@@ -224,10 +241,13 @@ class MultipleShooting:
         self.n_g = nlp["g"].size1()
         self.build_time_s = time.perf_counter() - start
 
+    def _nlpsol(self, warm: bool) -> ca.Function:
+        return ca.nlpsol("multiple_shooting_warm" if warm else "multiple_shooting", "ipopt", self._nlp,
+                         {**self.options.nlpsol_options(warm), **self._derivatives})
+
     def _solver(self, warm: bool) -> ca.Function:
         if warm not in self._solvers:
-            self._solvers[warm] = ca.nlpsol("multiple_shooting_warm", "ipopt", self._nlp,
-                                            self.options.nlpsol_options(True))
+            self._solvers[warm] = self._nlpsol(warm)
         return self._solvers[warm]
 
     # --- packing ---------------------------------------------------------------------

@@ -70,6 +70,8 @@ class TetherOCPOptions:
     prove : bool
         Solve the min-max bound first and refine and certify the optimum
         (:mod:`ocp.problems.tether_proof`).
+    native : bool
+        Compiled derivatives (:class:`~ocp.shooting.ShootingOptions`): for many warm solves.
     """
 
     intervals: int = 200
@@ -79,6 +81,7 @@ class TetherOCPOptions:
     max_duration_orbits: float = 1.0
     ipopt: tuple = field(default=())
     prove: bool = True
+    native: bool = False
 
     def __post_init__(self) -> None:
         if not 0 < self.max_duration_orbits <= 5:
@@ -88,7 +91,7 @@ class TetherOCPOptions:
     def shooting(self) -> ShootingOptions:
         """The method options (validated there)."""
         return ShootingOptions(intervals=self.intervals, integrator=self.integrator,
-                               substeps=self.substeps, ipopt=self.ipopt)
+                               substeps=self.substeps, ipopt=self.ipopt, native=self.native)
 
 
 @lru_cache(maxsize=None)

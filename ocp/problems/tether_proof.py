@@ -102,8 +102,22 @@ def _refined_bound(data, phases, direct=None, direct_N=float("nan")) -> MinMax:
 
 def relay_bound(data, relay) -> MinMax:
     """The min-max bound of the relay law's family (T1, then T = s; refined, no grid): the
-    smallest Tmax near the relay law for which the terminal conditions can be reached."""
-    return _refined_bound(data, relay_phases(relay))
+    smallest Tmax near the relay law for which the terminal conditions can be reached.
+
+    Remembered by the numbers it depends on (cases that differ only in their grid or guess
+    share it)."""
+    phases = relay_phases(relay)
+    arrays = [getattr(data, f.name) for f in dataclasses.fields(data) if f.name != "problem"]
+    key = (data.problem, phases, tuple(a if isinstance(a, str) else np.asarray(a, dtype=float).tobytes()
+                                       for a in arrays))
+    if key not in _RELAY_BOUNDS:
+        if len(_RELAY_BOUNDS) >= 64:
+            _RELAY_BOUNDS.pop(next(iter(_RELAY_BOUNDS)))
+        _RELAY_BOUNDS[key] = _refined_bound(data, phases)
+    return _RELAY_BOUNDS[key]
+
+
+_RELAY_BOUNDS: dict = {}
 
 
 def min_max_tension(data, guess, intervals: int = 200) -> MinMax:
