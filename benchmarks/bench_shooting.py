@@ -1,58 +1,55 @@
-"""Benchmark: the N = 200 tether OCP, ocp.shooting vs the same transcription written with casadi.Opti.
+"""Benchmark: the N = 200 tether OCP, ocp.shooting vs the same NLP written with casadi.Opti.
 
-Same run, same machine, same NLP: variables scaled alike, one RK4 step per interval
-(ocp.integrators.rk4), the same bounds and Ipopt tolerance, the relay guess.  The
-baseline is the most direct Opti code: a Python loop of ``subject_to`` over the
-intervals, MX graph, no expansion.  Printed: build time, cold solve, warm solve
-(same case, primal + dual) and a sweep step (Tmax 2.5 -> 2.4 N, warm), with ratios.
+Same run, same machine, same NLP: variables scaled alike (x / x_scale, u / Tmax,
+t_f w), one RK4 step per interval (ocp.integrators.rk4), the continuity constraints
+divided by x_scale, the same bounds (Opti's bound constraints become variable bounds
+with ``detect_simple_bounds``, as ocp.shooting poses them), Ipopt tol 1e-8, the relay
+guess.  The baseline is the most direct Opti code: a Python loop of ``subject_to``
+over the intervals, MX graph, not expanded.
 
-    /tmp/venv/bin/python benchmarks/bench_shooting.py
+Each variant runs in its own fresh process (imports and the relay BVP not timed):
+build, first (cold) solve, and the fastest of ``REPEATS`` warm solves (primal and
+dual of the cold solution, Ipopt's warm start; the warm instance built before).
+``ocp.shooting native`` compiles the NLP's derivatives (ocp.jit.compiled) and runs
+twice: the first run may compile (reported apart), the second loads the cache.
+Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15 ms.
+
+    python benchmarks/bench_shooting.py
 """
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
-
-import casadi as ca
-import numpy as np
-
-from models import tether
-from models.deorbit import DeorbitProblem
-from models.scenario import Scenario
-from ocp.integrators import rk4
-from ocp.problems.relay import solve_relay
-from ocp.problems.tether_ocp import TetherOCPOptions, relay_guess, tether_data, tether_problem
-from ocp.shooting import multiple_shooting
 
 N = 200
 L = 31200.0
-REPEATS = 3
+TMAX = 2.5
+REPEATS = 5
+VARIANTS = ("opti", "shooting", "native", "native")
 
 
-def best(fn, repeats=REPEATS):
-    times, out = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return min(times), out
-
-
-def opti_transcription(problem, tmax, guess_x, guess_u, guess_tf, warm=False):
+def opti_transcription(problem, guess, warm=False):
     """The direct Opti version of the same NLP (scaled variables, RK4, bounds)."""
-    d = tether_data(problem, L, tmax)
+    import casadi as ca
+    import numpy as np
+
+    from models import tether
+    from ocp.integrators import rk4
+    from ocp.problems.tether_ocp import tether_data
+
+    d = tether_data(problem, L, TMAX)
     xs, us, ts = d.state_scale, d.control_scale[0], d.time_scale
     step = rk4(tether.deployment_dynamics(), 1)
     opti = ca.Opti()
-    X = opti.variable(5, N + 1)
-    U = opti.variable(1, N)
-    tf = opti.variable()
+    X, U, tf = opti.variable(5, N + 1), opti.variable(1, N), opti.variable()
     p = opti.parameter(4)
     opti.set_value(p, d.params)
     opti.minimize(X[0, N])
     for k in range(N):
-        xk = X[:, k] * xs
-        xn = step(xk, U[0, k] * us, p, tf * ts / N)[0]
+        xn = step(X[:, k] * xs, U[0, k] * us, p, tf * ts / N)[0]
         opti.subject_to((xn - X[:, k + 1] * xs) / xs == 0)
         opti.subject_to(opti.bounded(d.control_lower[0] / us, U[0, k], d.control_upper[0] / us))
     opti.subject_to(X[:, 0] == d.initial_state / xs)
@@ -68,61 +65,104 @@ def opti_transcription(problem, tmax, guess_x, guess_u, guess_tf, warm=False):
                 if np.isfinite(hi[i]):
                     opti.subject_to(X[i, k] <= hi[i] / xs[i])
     opti.subject_to(opti.bounded(d.tf_lower / ts, tf, d.tf_upper / ts))
-    opti.set_initial(X, (guess_x / xs).T)
-    opti.set_initial(U, guess_u.T / us)
-    opti.set_initial(tf, guess_tf / ts)
+    x_g, u_g = guess.on_grid(N)
+    opti.set_initial(X, (x_g / xs).T)
+    opti.set_initial(U, u_g.T / us)
+    opti.set_initial(tf, guess.tf / ts)
     ipopt = {"tol": 1e-8, "max_iter": 500, "print_level": 0, "sb": "yes"}
     if warm:
         ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
-                      "warm_start_mult_bound_push": 1e-9})
-    opti.solver("ipopt", {"print_time": False, "error_on_fail": False}, ipopt)
-    return opti, X, U, tf
+                      "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
+                      "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9})
+    opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True}, ipopt)
+    return opti, X
 
 
-def main() -> None:
-    problem = DeorbitProblem.circular(Scenario(), 400.0)
-    rel = solve_relay(problem, L)
-    options = TetherOCPOptions(intervals=N)
-    data = tether_data(problem, L, 2.5, options)
-    guess = relay_guess(rel)
+def _opti(problem, guess) -> dict:
+    import numpy as np
 
+    start = time.perf_counter()
+    opti, X = opti_transcription(problem, guess)
+    build = time.perf_counter() - start
+    start = time.perf_counter()
+    sol = opti.solve_limited()
+    cold = time.perf_counter() - start
+    stats = opti.stats()
+    opti_w, _ = opti_transcription(problem, guess, warm=True)  # the warm instance, built once
+    warm = []
+    for _ in range(REPEATS):
+        opti_w.set_initial(sol.value_variables())
+        opti_w.set_initial(opti_w.lam_g, sol.value(opti.lam_g))
+        start = time.perf_counter()
+        opti_w.solve_limited()
+        warm.append(time.perf_counter() - start)
+    return {"build": build, "cold": cold, "warm": min(warm), "iterations": stats["iter_count"],
+            "warm_iterations": opti_w.stats()["iter_count"], "status": stats["return_status"],
+            "theta_deg": float(np.degrees(sol.value(X[0, N]))), "compile": 0.0}
+
+
+def _shooting(problem, guess, native: bool) -> dict:
+    import numpy as np
+
+    from ocp.problems.tether_ocp import TetherOCPOptions, tether_data, tether_problem
+    from ocp.shooting import multiple_shooting
+
+    options = TetherOCPOptions(intervals=N, native=native)
+    data = tether_data(problem, L, TMAX, options)
     start = time.perf_counter()
     ms = multiple_shooting(tether_problem(problem.model), options.shooting())
     build = time.perf_counter() - start
-    cold_t, cold = best(lambda: ms.solve(data, guess))
-    ms.solve(data, cold)  # builds the warm instance once
-    warm_t, warm = best(lambda: ms.solve(data, cold))
-    data_next = tether_data(problem, L, 2.4, options)
-    sweep_t, sweep = best(lambda: ms.solve(data_next, cold))
+    start = time.perf_counter()
+    cold = ms.solve(data, guess)
+    cold_t = time.perf_counter() - start
+    ms.solve(data, cold)  # builds the warm instance
+    warm = []
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        w = ms.solve(data, cold)
+        warm.append(time.perf_counter() - start)
+    return {"build": build - ms.compile_time_s, "cold": cold_t, "warm": min(warm),
+            "iterations": cold.iterations, "warm_iterations": w.iterations, "status": cold.status,
+            "theta_deg": float(np.degrees(cold.objective)), "compile": ms.compile_time_s}
 
-    x_g, u_g = guess.on_grid(N)
-    start = time.perf_counter()
-    opti, X, U, tf = opti_transcription(problem, 2.5, x_g, u_g, guess.tf)
-    obuild = time.perf_counter() - start
-    start = time.perf_counter()
-    sol = opti.solve_limited()
-    ocold = time.perf_counter() - start
-    ostats = opti.stats()
-    otheta = float(sol.value(X[0, N]))
-    # warm: an Opti built with warm-start options, primal and dual from the cold solution
-    opti_w, Xw, Uw, tfw = opti_transcription(problem, 2.5, x_g, u_g, guess.tf, warm=True)
-    opti_w.set_initial(sol.value_variables())
-    opti_w.set_initial(opti_w.lam_g, sol.value(opti.lam_g))
-    start = time.perf_counter()
-    opti_w.solve_limited()
-    owarm = time.perf_counter() - start
 
-    print(f"N = {N} tether OCP (400 km, L = {L:.0f} m, Tmax = 2.5 N), best of {REPEATS} for ocp.shooting")
-    print(f"  ocp.shooting: build {build:.3f} s, cold {cold_t:.3f} s ({cold.iterations} it, {cold.status}), "
-          f"warm {warm_t:.3f} s ({warm.iterations} it), sweep step Tmax 2.4 N warm {sweep_t:.3f} s "
-          f"({sweep.iterations} it, {sweep.status}); theta_K {np.degrees(cold.objective):.6f} deg")
-    print(f"  casadi.Opti : build {obuild:.3f} s, cold {ocold:.3f} s ({ostats['iter_count']} it, "
-          f"{ostats['return_status']}), warm {owarm:.3f} s; theta_K {np.degrees(otheta):.6f} deg")
-    print(f"  ratios Opti / ocp.shooting: build {obuild / build:.2f}, cold solve {ocold / cold_t:.2f}, "
-          f"warm solve {owarm / warm_t:.2f}, build+cold {(obuild + ocold) / (build + cold_t):.2f}")
-    print(f"  targets: cold < 0.5 s: {'met' if cold_t < 0.5 else 'missed'}; "
-          f"warm < 0.1 s: {'met' if warm_t < 0.1 else 'missed'} (sweep step {sweep_t:.3f} s)")
+def child(variant: str) -> None:
+    from models.deorbit import DeorbitProblem
+    from models.scenario import Scenario
+    from ocp.problems.relay import solve_relay
+    from ocp.problems.tether_ocp import relay_guess
+
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    guess = relay_guess(solve_relay(problem, L))
+    out = _opti(problem, guess) if variant == "opti" else _shooting(problem, guess, variant == "native")
+    print(json.dumps(out))
+
+
+def main() -> None:
+    runs = []
+    for variant in VARIANTS:
+        proc = subprocess.run([sys.executable, __file__, "--child", variant], capture_output=True, text=True,
+                              check=True)
+        runs.append((variant, json.loads(proc.stdout.strip().splitlines()[-1])))
+    peer = runs[0][1]
+    print(f"N = {N} tether OCP (400 km, L = {L:.0f} m, Tmax = {TMAX} N), one fresh process each, "
+          f"warm: fastest of {REPEATS}")
+    for name, r in runs:
+        first = r["build"] + r["cold"]
+        extra = f", compiled in {r['compile']:.2f} s (not counted)" if r["compile"] > 0 else ""
+        print(f"  {name:9s} build {r['build']:.3f} s + first solve {r['cold']:.3f} s = {first:.3f} s "
+              f"({r['iterations']} it, {r['status']}), warm {1e3 * r['warm']:.1f} ms ({r['warm_iterations']} "
+              f"it); theta_K {r['theta_deg']:.9f} deg{extra}")
+        if name != "opti":
+            peer_first = peer["build"] + peer["cold"]
+            met = ("met" if ok else "missed" for ok in (first <= min(1.0, peer_first), r["warm"] <= 0.015))
+            print(f"            Opti / this: build + first solve {peer_first / first:.2f}x, warm "
+                  f"{peer['warm'] / r['warm']:.2f}x; targets: first <= 1.0 s and <= Opti: {next(met)}, "
+                  f"warm <= 15 ms: {next(met)}")
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) == 3 and sys.argv[1] == "--child":
+        child(sys.argv[2])
+    else:
+        main()

@@ -51,6 +51,9 @@ _FAILED_ACCEPTABLE = "Solved_To_Acceptable_Level"
 _RESTORATION = ("Restoration_Failed", "Error_In_Step_Computation")
 _DERIVATIVES = (("nlp_grad_f", "grad_f"), ("nlp_jac_g", "jac_g"), ("nlp_hess_l", "hess_lag"))
 """Ipopt's generated functions and the nlpsol options that take them (``native``)."""
+EXPAND_STEPS = 40
+"""Largest RK4 step count (intervals x substeps) expanded by default: measured, the 12 x 3-step NMPC solves
+1.6x faster expanded for a 0.2 s build; at N = 50 the expanded build (0.45 s) outweighs a one-off solve."""
 
 
 @dataclass(frozen=True)
@@ -63,10 +66,9 @@ class ShootingOptions:
         Number N of control intervals (>= 2).
     integrator : {"rk4", "cvodes"}
         ``rk4``: :func:`ocp.integrators.rk4` with ``substeps`` steps per interval
-        (SX), mapped over the intervals in an MX graph with an exact Hessian; not
-        expanded, which builds 40x faster at N = 200 (0.04 s against 1.9 s) and
-        solves as fast.  ``cvodes``: CasADi's CVODES with ``cvodes_tol``; the
-        Hessian defaults to limited-memory (L-BFGS).
+        (SX), mapped over the intervals in an MX graph with an exact Hessian (see
+        ``expand``).  ``cvodes``: CasADi's CVODES with ``cvodes_tol``; the Hessian
+        defaults to limited-memory (L-BFGS).
     substeps : int
         RK4 steps per interval (>= 1).
     cvodes_tol : float
@@ -74,6 +76,11 @@ class ShootingOptions:
     ipopt : dict or tuple of pairs
         Extra Ipopt options without the ``ipopt.`` prefix; they override the
         defaults (tol 1e-8, max_iter 500, silent).
+    expand : bool or None
+        Expand the rk4 NLP to one SX graph: solves 1.2-1.6x faster, but its build
+        grows faster than N (0.2 s at 12 x 3 steps, 1.9 s at N = 200 against 0.04 s
+        unexpanded).  None (default): expand when ``intervals * substeps`` <=
+        :data:`EXPAND_STEPS`, where the build pays back within a dozen solves (NMPC).
     native : bool
         Compile the NLP's gradient, constraint Jacobian and Lagrangian Hessian to C
         (:func:`ocp.jit.compiled`, cached on disk across processes): solves about 3x
@@ -86,6 +93,7 @@ class ShootingOptions:
     substeps: int = 2
     cvodes_tol: float = 1e-10
     ipopt: tuple = field(default=())
+    expand: bool | None = None
     native: bool = False
 
     def __post_init__(self) -> None:
@@ -97,8 +105,11 @@ class ShootingOptions:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps}")
         if not 0 < self.cvodes_tol < 1e-3:
             raise ValueError(f"cvodes_tol must be in (0, 1e-3), got {self.cvodes_tol}")
-        if self.native and self.integrator != "rk4":
-            raise ValueError("native needs integrator='rk4' (CVODES has no C code to compile)")
+        if self.expand not in (None, True, False):
+            raise ValueError(f"expand must be None, True or False, got {self.expand!r}")
+        for name in ("expand", "native"):
+            if getattr(self, name) and self.integrator != "rk4":
+                raise ValueError(f"{name} needs integrator='rk4' (CVODES has no SX graph or C code)")
         items = self.ipopt.items() if isinstance(self.ipopt, dict) else self.ipopt
         object.__setattr__(self, "ipopt", tuple(sorted((str(k), v) for k, v in items)))
 
@@ -114,8 +125,15 @@ class ShootingOptions:
                           "warm_start_mult_bound_push": 1e-9})
         ipopt.update(dict(self.ipopt))
         opts = {f"ipopt.{k}": v for k, v in ipopt.items()}
-        opts.update({"print_time": False, "error_on_fail": False, "expand": False})
+        opts.update({"print_time": False, "error_on_fail": False, "expand": self.expanded})
         return opts
+
+    @property
+    def expanded(self) -> bool:
+        """Whether the NLP is expanded to SX (``expand``, resolved)."""
+        if self.integrator != "rk4":
+            return False
+        return self.intervals * self.substeps <= EXPAND_STEPS if self.expand is None else bool(self.expand)
 
 
 @dataclass(frozen=True)
@@ -230,9 +248,11 @@ class MultipleShooting:
         self._nlp = nlp
         self._solvers = {False: ca.nlpsol("multiple_shooting", "ipopt", nlp, options.nlpsol_options(False))}
         self._derivatives = {}  # compiled derivative functions, shared by the cold and warm solver
+        self.compile_time_s = 0.0  # of these, in this build (0 when loaded from the cache)
         if options.native:
-            self._derivatives = {opt: compiled(self._solvers[False].get_function(name)).function
-                                 for name, opt in _DERIVATIVES}
+            native = {opt: compiled(self._solvers[False].get_function(name)) for name, opt in _DERIVATIVES}
+            self._derivatives = {opt: c.function for opt, c in native.items()}
+            self.compile_time_s = sum(c.compile_time_s for c in native.values())
             self._solvers[False] = self._nlpsol(False)
         xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
         interval = _interval_map(pr.dynamics, options)

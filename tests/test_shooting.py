@@ -10,6 +10,7 @@
    v = -1/2 (t = 0.5), coast, brake from t = 2: t_f = 2.5.
 """
 
+import shutil
 from functools import lru_cache
 
 import casadi as ca
@@ -132,7 +133,8 @@ def test_failures_are_flagged_not_reported_optimal():
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"intervals": 1}, "intervals"), ({"integrator": "euler"}, "integrator"),
-    ({"substeps": 0}, "substeps"), ({"cvodes_tol": 1.0}, "cvodes_tol")])
+    ({"substeps": 0}, "substeps"), ({"cvodes_tol": 1.0}, "cvodes_tol"), ({"expand": 1.5}, "expand"),
+    ({"native": True, "integrator": "cvodes"}, "native")])
 def test_bad_options_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ShootingOptions(**kwargs)
@@ -160,19 +162,43 @@ def min_max_problem() -> OptimalControlProblem:
     return OptimalControlProblem(f, ca.Function("s", [xf, tf, q], [q[0]]), path=c, n_static=1)
 
 
+MIN_MAX_DATA = ProblemData(min_max_problem(), [3.0], [0.0, 0.0], -10.0, 10.0, 2.0, 2.0, q=[0.0],
+                           final_lower=[1, 0], final_upper=[1, 0], path_lower=[-np.inf, 0],
+                           path_upper=[0, np.inf], static_lower=[0.0], static_upper=[10.0])
+MIN_MAX_GUESS = Guess([0.0, 2.0], [[0.0, 0.0], [1.0, 0.0]], [[0.0]])
+
+
 def test_min_max_with_a_static_parameter():
     """Rest to rest over x = 1 in t_f = 2 with the least peak |u|: u = s on [0, 1), -s on [1, 2],
     so x(2) = s = 1 (Bryson & Ho 1975, the min-max problem as a Mayer problem in s)."""
-    data = ProblemData(min_max_problem(), [3.0], [0.0, 0.0], -10.0, 10.0, 2.0, 2.0, q=[0.0],
-                       final_lower=[1, 0], final_upper=[1, 0], path_lower=[-np.inf, 0],
-                       path_upper=[0, np.inf], static_lower=[0.0], static_upper=[10.0])
-    sol = multiple_shooting(min_max_problem(), ShootingOptions(intervals=40)).solve(
-        data, Guess([0.0, 2.0], [[0.0, 0.0], [1.0, 0.0]], [[0.0]]))
+    ms = multiple_shooting(min_max_problem(), ShootingOptions(intervals=40))
+    sol = ms.solve(MIN_MAX_DATA, MIN_MAX_GUESS)
     assert sol.success, sol.status
     # RK4 is exact here and the switch at t = 1 falls on a node: Ipopt's tolerance
     assert sol.static == pytest.approx([1.0], abs=1e-6)
     assert sol.objective == pytest.approx(1.0, abs=1e-6)
     np.testing.assert_allclose(sol.u[:20, 0], 1.0, atol=1e-5)
+
+
+def test_expanded_unexpanded_and_compiled_nlps_agree(tmp_path, monkeypatch):
+    """The same NLP as one MX graph over a map, expanded to SX, and with compiled derivatives
+    (path constraints and a static parameter included): the same iterates, so the same answer
+    to rounding and the same iteration count; the warm instance reuses the compiled functions."""
+    monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path))
+    assert ShootingOptions(intervals=12, substeps=3).expanded and not ShootingOptions(intervals=50).expanded
+    sols = [multiple_shooting(min_max_problem(), ShootingOptions(intervals=10, **kw)).solve(
+        MIN_MAX_DATA, MIN_MAX_GUESS) for kw in ({"expand": False}, {"expand": True}, {"native": True})]
+    for sol in sols:
+        assert sol.success, sol.status
+        assert sol.iterations == sols[0].iterations
+        np.testing.assert_allclose(sol.w, sols[0].w, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(sol.costates, sols[0].costates, rtol=0, atol=1e-8)
+    native = multiple_shooting(min_max_problem(), ShootingOptions(intervals=10, native=True))
+    assert sorted(native._derivatives) == ["grad_f", "hess_lag", "jac_g"]
+    if shutil.which("gcc"):  # without a compiler the same functions run in the virtual machine
+        assert all(f.is_a("External") for f in native._derivatives.values())
+    warm = native.solve(MIN_MAX_DATA, sols[2])
+    assert warm.warm and warm.success and warm.iterations <= 2
 
 
 @lru_cache(maxsize=None)
