@@ -12,7 +12,9 @@ build, first (cold) solve, and the fastest of ``REPEATS`` warm solves (primal an
 dual of the cold solution, Ipopt's warm start; the warm instance built before).
 ``ocp.shooting native`` compiles the NLP's derivatives (ocp.jit.compiled) and runs
 twice: the first run may compile (reported apart), the second loads the cache.
-Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15 ms.
+Opti's warm start takes the primal and the constraint multipliers but not the bound
+multipliers (Opti has no initial value for lam_x), so it restarts them: its warm ratio is
+not like for like.  Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15 ms.
 
     python benchmarks/bench_shooting.py
 """
@@ -20,9 +22,11 @@ Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 N = 200
 L = 31200.0
@@ -140,9 +144,10 @@ def child(variant: str) -> None:
 
 def main() -> None:
     runs = []
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}  # this tree's code
     for variant in VARIANTS:
         proc = subprocess.run([sys.executable, __file__, "--child", variant], capture_output=True, text=True,
-                              check=True)
+                              check=True, env=env)
         runs.append((variant, json.loads(proc.stdout.strip().splitlines()[-1])))
     peer = runs[0][1]
     print(f"N = {N} tether OCP (400 km, L = {L:.0f} m, Tmax = {TMAX} N), one fresh process each, "
@@ -157,8 +162,8 @@ def main() -> None:
             peer_first = peer["build"] + peer["cold"]
             met = ("met" if ok else "missed" for ok in (first <= min(1.0, peer_first), r["warm"] <= 0.015))
             print(f"            Opti / this: build + first solve {peer_first / first:.2f}x, warm "
-                  f"{peer['warm'] / r['warm']:.2f}x; targets: first <= 1.0 s and <= Opti: {next(met)}, "
-                  f"warm <= 15 ms: {next(met)}")
+                  f"{peer['warm'] / r['warm']:.2f}x (Opti restarts lam_x); targets: first <= 1.0 s and "
+                  f"<= Opti: {next(met)}, warm <= 15 ms: {next(met)}")
 
 
 if __name__ == "__main__":
