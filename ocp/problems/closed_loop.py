@@ -40,7 +40,7 @@ import numpy as np
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.integrators import rk4
 from ocp.problems.controllers import CONTROLLERS, NMPC, Actuator, OpenLoop, Sensors, Tracking, lqr_gains
-from ocp.problems.dispersion import _NEWTON_STEPS, N_PERTURBATION, NOISE_SEGMENTS, SOURCES, nominal_vector
+from ocp.problems.dispersion import NEWTON_STEPS, N_PERTURBATION, NOISE_SEGMENTS, SOURCES, nominal_vector
 from ocp.problems.release import cut_entry
 from ocp.problems.tether_ocp import relay_guess
 
@@ -153,7 +153,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             out["r"].append(x[R])
             t, set_prev = t + h, u
         if phase == 0 and not controller.feedback:  # the relay: switch when the counter reads r_n
-            newton, t = rk4(model.deployment, _NEWTON_STEPS), t1
+            newton, t = rk4(model.deployment, NEWTON_STEPS), t1
             for _ in range(2):
                 dt = (r_n + d[_IDX["switch_length"]] - x[R]) / x[V_R]
                 x, t = newton(x, true_tension, p, dt)[0], t + dt

@@ -40,7 +40,7 @@ from ocp.problems.release import cut_entry
 
 NOISE_SEGMENTS = 4
 """Piecewise-constant tension-noise segments per deployment phase."""
-_NEWTON_STEPS = 4  # RK4 steps of each switch-time correction (|dt| is seconds)
+NEWTON_STEPS = 4  # RK4 steps of each switch-time correction (|dt| is seconds)
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,7 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int) -> ca.Function:
     p = ca.vertcat(mu, ecc, p_orbit, 1 / mass + 1 / base_mass)
     fraction = base_mass / (base_mass + mass)
     seg = rk4(model.deployment, steps_per_phase // NOISE_SEGMENTS)
-    newton = rk4(model.deployment, _NEWTON_STEPS)
+    newton = rk4(model.deployment, NEWTON_STEPS)
     swing = rk4(model.locked, steps_per_phase)
     tension1 = [T1 * (1 + d[idx["T1_bias"]] + d[i]) for i in SOURCES["T1_noise"]]
     tension2 = [T2 * (1 + d[idx["T2_bias"]] + d[i]) for i in SOURCES["T2_noise"]]
