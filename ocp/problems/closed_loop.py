@@ -39,8 +39,18 @@ import numpy as np
 
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.integrators import rk4
-from ocp.problems.controllers import CONTROLLERS, NMPC, Actuator, OpenLoop, Sensors, Tracking, lqr_gains
-from ocp.problems.dispersion import NEWTON_STEPS, N_PERTURBATION, NOISE_SEGMENTS, SOURCES, nominal_vector
+from ocp.problems.controllers import (
+    CONTROLLERS,
+    NMPC,
+    Actuator,
+    OpenLoop,
+    Sensors,
+    Tracking,
+    biased,
+    cut_time,
+    lqr_gains,
+)
+from ocp.problems.dispersion import N_PERTURBATION, NEWTON_STEPS, NOISE_SEGMENTS, SOURCES, nominal_vector
 from ocp.problems.release import cut_entry
 from ocp.problems.tether_ocp import relay_guess
 
@@ -88,6 +98,12 @@ def nominal(problem, solution, period_s: float = 10.0, steps: int | None = None)
                    steps, (t1 / steps, t2 / steps), xs, x)
 
 
+BIAS_PRIOR, BIAS_WALK = 0.1, 0.01
+"""The T2 stage's tension-bias estimate: prior 1-sigma and random walk per control step (relative)."""
+RATE_NOISE = Sensors().rate_noise_m_s
+"""The rate noise the bias filter assumes (the innovation is the difference of two samples), m/s."""
+
+
 def sensor_noise(n: int, seed: int, case_index: int, sensors: Sensors, steps: int) -> np.ndarray:
     """n x (1 + 2 ((1 + MAX_STRETCH) K + 1)) sensor errors: rate bias, length and rate noise per sample.
 
@@ -122,8 +138,9 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                           x_true[V_R] + bias_v + noise_v[j], x_est[4])
 
     x = ca.vertcat(0, 0, r0 + d[_IDX["r0"]], vr0 + d[_IDX["Vr0"]], nu0)
-    x_hat = measured(x, ca.DM(nom.problem.x0), 0)
-    tension = set_prev = T1
+    x_hat, b_hat, P = measured(x, ca.DM(nom.problem.x0), 0), 0, BIAS_PRIOR**2
+    tension = set_prev = mean = T1
+    h_prev = nom.h[0]
     out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "t": [], "T": [],
            "r": [x[R]]}
     t, h = 0.0, nom.h[0]
@@ -136,14 +153,22 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                 if h < 1e-6:
                     break
             if controller.feedback and (phase or k):
+                v_predicted = x_hat[V_R]
                 x_hat = measured(x, x_hat, phase * K + k)
-            demand = controller.command(phase, k, t, x_hat)
+                if phase and k:  # the T2 stage's bias, a scalar Kalman filter on the rate innovation
+                    H = p_hat[3] * mean * h_prev  # -dV_r / db over the last step, m/s
+                    P = P + BIAS_WALK**2
+                    gain = P * H / (H**2 * P + 2 * RATE_NOISE**2)
+                    b_hat, P = b_hat + gain * (v_predicted - x_hat[V_R]), (1 - gain * H) * P
+            demand = controller.command(phase, k, t, ca.vertcat(x_hat, b_hat))
+            if controller.feedback:  # a mean tension over the step: the set point that gives it
+                demand = actuator.lead(demand, tension, h)
             u = actuator.set_point(demand, set_prev, h, T1, tmax)
             tension, mean = actuator.respond(tension, u, h)
             true_tension = mean * (1 + bias + noise[min(k * NOISE_SEGMENTS // K, NOISE_SEGMENTS - 1)])
             x = step(x, true_tension, p, h)[0]
             if controller.feedback:  # the open loop needs no estimate
-                x_hat = step(x_hat, mean, p_hat, h)[0]
+                x_hat, h_prev = step(x_hat, mean, biased(p_hat, b_hat), h)[0], h
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
             out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
             out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
@@ -161,15 +186,12 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
         elif phase == 0:
             h = nom.h[1]
     x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])  # the brake stops the reel at once
-    swing = rk4(model.locked, K)
-    cut_time = ts
+    cut = ts
     if controller.feedback:  # cut when the estimated swing returns to the vertical
         x_hat = measured(x, x_hat, phase * K + k + 1)
         x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
-        for _ in range(2):
-            xs = swing(x_hat, 0, p_hat, cut_time)[0]
-            cut_time = cut_time - xs[THETA] / xs[V_THETA]
-    x = swing(x, 0, p, cut_time + d[_IDX["cut_time"]])[0]
+        cut = cut_time(model, x_hat, p_hat, cut, K)
+    x = rk4(model.locked, K)(x, 0, p, cut + d[_IDX["cut_time"]])[0]
     _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, base_mass / (base_mass + mass), r_e)
     out["t"], out["T"], out["r"] = (ca.vertcat(*out[k]) for k in ("t", "T", "r"))
     return out
@@ -226,7 +248,8 @@ def controller(name: str, nom: Nominal, period_s: float = 10.0):
                           nom.tmax_N)
         return Tracking(nom.x, tensions, gains)
     if name == "nmpc":
-        return NMPC(problem, sol.length_m, nom.tmax_N, sol.theta_K, sol.deployment_time_s, relay_guess(sol),
+        return NMPC(problem, sol.length_m, nom.tmax_N, np.radians(sol.entry.flight_path_angle_deg),
+                    sol.swing_time_s, sol.deployment_time_s, relay_guess(sol),
                     period_s=period_s)
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 

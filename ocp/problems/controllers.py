@@ -31,14 +31,20 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from models.tether import THETA, TetherModel
+from models.tether import THETA, V_THETA, R, TetherModel
 from ocp.integrators import rk4
 from ocp.problem import Guess, OptimalControlProblem
 from ocp.problems.relay import LENGTH_SCALE
+from ocp.problems.release import STEPS, cut_entry
 from ocp.problems.tether_ocp import TetherOCPOptions, tether_data
 from ocp.shooting import ShootingResult, multiple_shooting
 
 CONTROLLERS = ("open_loop", "tracking", "nmpc")
+
+
+def biased(p, b):
+    """The model's parameters with the tension scaled by 1 + b: the inverse reduced mass p[3] carries it."""
+    return ca.vertcat(p[0], p[1], p[2], p[3] * (1 + b))
 
 
 @dataclass(frozen=True)
@@ -65,6 +71,19 @@ class Actuator:
             step = self.rate_limit_N_s * h
             demand = ca.fmin(ca.fmax(demand, previous - step), previous + step)
         return ca.fmin(ca.fmax(demand, lower), upper)
+
+    def _mean_weight(self, h):
+        """a in mean = a T(0) + (1 - a) u: the weight of the brake's start tension in its mean over h s."""
+        if self.lag_s == 0:
+            return 0.0
+        decay = np.exp(-h / self.lag_s) if isinstance(h, float) else ca.exp(-h / self.lag_s)
+        return self.lag_s / h * (1 - decay)
+
+    def lead(self, mean_tension, tension, h):
+        """The set point whose mean tension over h s is ``mean_tension`` from the brake's tension now, N
+        (the lag's inverse: a controller knowing the brake asks for a mean tension)."""
+        a = self._mean_weight(h)
+        return (mean_tension - a * tension) / (1 - a)
 
     def respond(self, tension, set_point, h):
         """(tension at the step's end, mean tension over the step) for a constant set point, N."""
@@ -132,7 +151,7 @@ class Tracking:
 
     def command(self, phase, k, t, x_hat):
         err = x_hat[:4] - ca.DM(self.nominal_x[phase, k, :4])
-        return self.nominal_T[phase] + ca.dot(ca.DM(self.gains[phase, k]), err)
+        return self.nominal_T[phase] / (1 + x_hat[5]) + ca.dot(ca.DM(self.gains[phase, k]), err)
 
 
 @lru_cache(maxsize=None)
@@ -168,28 +187,56 @@ def lqr_gains(model: TetherModel, p, nominal_x, nominal_T, steps_h, w: float, tm
 
 TIME_WEIGHT = 1e-6
 """Weight of the lock-time term of the NMPC objective (rad^2 per (w dt)^2): a regulariser only."""
+SPIN_WEIGHT = 1e-4
+"""Weight of V_theta at the lock in the NMPC objective (rad^2 per (V_theta / w)^2): a regulariser only."""
+N_TARGET = 7 + 4
+"""Length of the NMPC's q: cos and sin of the nominal entry angle, swing time s, nominal remaining time s,
+w rad/s, capsule fraction s, interface radius m, then the model's four parameters."""
+
+
+def cut_time(model: TetherModel, x_lock, p, swing_time_guess_s, steps: int = STEPS):
+    """The cut time on the locked swing from ``x_lock``: two Newton steps on theta(ts) = 0 from the
+    guess, s (symbolic or numeric)."""
+    swing, ts = rk4(model.locked, steps), swing_time_guess_s
+    for _ in range(2):
+        xs = swing(x_lock, 0, p, ts)[0]
+        ts = ts - xs[THETA] / xs[V_THETA]
+    return ts
 
 
 @lru_cache(maxsize=None)
 def nmpc_problem(model: TetherModel) -> OptimalControlProblem:
-    """The NMPC's OCP: the model's deployment dynamics and objective
-    ``(theta(t_f) - theta_K)^2 + TIME_WEIGHT (w (t_f - t_nom))^2``, ``q = (theta_K rad, t_nom s, w rad/s)``;
-    the terminal values r = L, V_r = V_theta = 0 are bounds of the data."""
-    xf, tf, q = ca.SX.sym("xf", model.nx), ca.SX.sym("tf"), ca.SX.sym("q", 3)
-    phi = (xf[THETA] - q[0]) ** 2 + TIME_WEIGHT * (q[2] * (tf - q[1])) ** 2
-    objective = ca.Function("theta_K_miss", [xf, tf, q], [phi], ["xf", "tf", "q"], ["phi"])
+    """The NMPC's OCP: the model's deployment dynamics and the objective
+    ``miss^2 + TIME_WEIGHT (w (t_f - t_nom))^2 + SPIN_WEIGHT (V_theta(t_f) / w)^2``, ``miss`` the entry
+    angle's error (rad, from cos gamma_e) after the lock at t_f (V_r := 0), the swing to the vertical
+    (:func:`cut_time`) and the cut (:func:`ocp.problems.release.cut_entry`); ``q``: :data:`N_TARGET`.
+    The terminal values r = L, V_r = 0 are bounds of the data."""
+    xf, tf, q = ca.SX.sym("xf", model.nx), ca.SX.sym("tf"), ca.SX.sym("q", N_TARGET)
+    p, w = q[7:], q[4]
+    x_lock = ca.vertcat(xf[THETA], xf[V_THETA], xf[R], 0, xf[4])
+    x_cut = rk4(model.locked, STEPS)(x_lock, 0, p, cut_time(model, x_lock, p, q[2]))[0]
+    miss = (cut_entry(model)(x_cut, p, q[5], q[6])[3] - q[0]) / q[1]
+    phi = miss**2 + TIME_WEIGHT * (w * (tf - q[3])) ** 2 + SPIN_WEIGHT * (xf[V_THETA] / w) ** 2
+    objective = ca.Function("entry_miss", [xf, tf, q], [phi], ["xf", "tf", "q"], ["phi"])
     return OptimalControlProblem(model.deployment, objective)
 
 
-def nmpc_data(problem, length_m: float, tmax_N: float, theta_K: float, x_hat, nominal_remaining_s: float,
-              options: TetherOCPOptions):
-    """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, terminal values, free
-    final time) for the NMPC: start at the estimate ``x_hat``, objective :func:`nmpc_problem` aiming at
-    theta_K (rad) and, weakly, at the nominal remaining time (s)."""
+def nmpc_data(problem, length_m: float, tmax_N: float, entry_angle: float, swing_time_s: float, x_hat,
+              params, nominal_remaining_s: float, options: TetherOCPOptions):
+    """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, r = L and V_r = 0 at the
+    free final time, V_theta free) for the NMPC: start at the estimate ``x_hat`` with the model's
+    ``params``, objective :func:`nmpc_problem` aiming at the nominal entry angle (rad) and, weakly, at
+    the nominal remaining time (s)."""
     base = tether_data(problem, length_m, tmax_N, options)
-    q = [theta_K, max(nominal_remaining_s, 0.0), problem.mean_motion]
-    return dataclasses.replace(base, problem=nmpc_problem(problem.model), q=q,
-                               initial_state=np.asarray(x_hat, dtype=float).ravel(), objective_scale=1e-4)
+    sc = problem.scenario
+    q = [np.cos(entry_angle), abs(np.sin(entry_angle)), swing_time_s, max(nominal_remaining_s, 0.0),
+         problem.mean_motion, sc.capsule_fraction, sc.interface_radius, *np.asarray(params).ravel()]
+    x0 = np.asarray(x_hat, dtype=float).ravel()
+    lower, upper = base.final_lower.copy(), base.final_upper.copy()
+    lower[V_THETA], upper[V_THETA] = -np.inf, np.inf
+    return dataclasses.replace(base, problem=nmpc_problem(problem.model), q=q, initial_state=x0,
+                               initial_lower=x0, initial_upper=x0, params=np.asarray(params).ravel(),
+                               final_lower=lower, final_upper=upper, objective_scale=1e-6)
 
 
 @dataclass
@@ -208,11 +255,12 @@ class NMPC:
     problem: object  # models.deorbit.DeorbitProblem
     length_m: float
     tmax_N: float
-    theta_K: float
+    entry_angle: float  # the nominal's, rad
+    swing_time_s: float  # the nominal's
     nominal_lock_s: float
     first_guess: Guess
     period_s: float = 10.0
-    min_horizon_s: float = 60.0
+    min_horizon_s: float = 20.0
     options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
     name: str = "nmpc"
     feedback: bool = True
@@ -225,9 +273,11 @@ class NMPC:
         self._last_solve = -np.inf
 
     def solve_from(self, x_hat, t: float) -> ShootingResult:
-        """One NMPC solve from the estimate at time t (s), warm-started from the previous one."""
-        data = nmpc_data(self.problem, self.length_m, self.tmax_N, self.theta_K, x_hat,
-                         self.nominal_lock_s - t, self.options)
+        """One NMPC solve from the estimate at time t (s) (state, then the tension bias), warm-started
+        from the previous one."""
+        params = np.asarray(biased(self.problem.params, x_hat[5])).ravel()
+        data = nmpc_data(self.problem, self.length_m, self.tmax_N, self.entry_angle, self.swing_time_s,
+                         x_hat[:5], params, self.nominal_lock_s - t, self.options)
         guess = self._plan if self._plan is not None else self.first_guess
         return multiple_shooting(data.problem, self.options.shooting()).solve(data, guess)
 
