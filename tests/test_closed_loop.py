@@ -3,7 +3,8 @@
 Reference answers: the open-loop chain of ocp.problems.dispersion (the same samples must
 give the same entry angles: both are the same RK4 arithmetic, so to rounding), the
 nominal relay solution (zero error must give its entry angle: only the grid's RK4
-differs, 2e-8 deg), and the free OCP posed directly (the NMPC's first solve).
+differs, 2e-8 deg; through the lagged brake the issue's 1e-4 deg), and the free OCP posed
+directly (the NMPC's first solve).
 """
 
 import dataclasses
@@ -13,8 +14,9 @@ import pytest
 
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.problems import closed_loop as cl
-from ocp.problems.controllers import Actuator, Sensors, nmpc_problem
+from ocp.problems.controllers import Actuator, Sensors, entry_sensitivity, nmpc_problem
 from ocp.problems.dispersion import N_PERTURBATION, SOURCES, Dispersions, evaluate, sample
+from ocp.problems.release import swing_to_vertical
 from ocp.problems.tether_ocp import relay_guess, tether_data
 from ocp.shooting import multiple_shooting
 
@@ -42,24 +44,38 @@ def test_open_loop_equals_the_dispersion_chain(nom):
 
 @pytest.mark.parametrize("name, actuator, tol_deg", [
     ("open_loop", Actuator.ideal(), 1e-6), ("tracking", Actuator.ideal(), 1e-6),
-    # the lagged, rate-limited brake rounds the T1 -> T2 step; the feedback removes most of it
-    ("tracking", Actuator(), 5e-4)])
+    # the issue's target: the lagged, rate-limited brake rounds the T1 -> T2 step (2.6e-4 deg with a
+    # terminal weight on the states alone); the lead and the entry-angle terminal cost remove it
+    ("tracking", Actuator(), 1e-5)])
 def test_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400, name, actuator, tol_deg):
     d, s = _zero(nom)
     out = cl.evaluate(nom, cl.controller(name, nom), actuator, d, s)
     assert abs(out["entry_angle_deg"][0] - relay_400.entry.flight_path_angle_deg) < tol_deg
+    assert out["bias_estimate"][0] == 0.0  # no innovation without errors
+
+
+def test_nmpc_with_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400):
+    """The issue's 1e-4 deg through the lagged brake; every solve converged."""
+    d, s = _zero(nom)
+    row = cl.run(nom, "nmpc", Actuator(), d, s)[0]
+    assert all(q["success"] for q in row["solves"]) and len(row["solves"]) > 100
+    assert abs(row["entry_angle_deg"] - relay_400.entry.flight_path_angle_deg) < 1e-4
+    assert row["violations"] == 0
 
 
 def test_a_tension_bias_step_is_recovered_by_feedback(nom, relay_400):
     """+10 % on the T2 stage: a step of the brake's tension at the switch.  Open loop it moves the entry
-    angle by 0.048 deg; the tracking law must bring it back to within a tenth of that."""
+    angle by 0.048 deg; the filter must recover the step and the tracking law bring the angle back to
+    within a hundredth of that."""
     d, s = _zero(nom)
     d[0, SOURCES["T2_bias"][0]] = 0.10
     nominal = relay_400.entry.flight_path_angle_deg
-    miss = {name: cl.evaluate(nom, cl.controller(name, nom), Actuator(), d, s)["entry_angle_deg"][0] - nominal
-            for name in ("open_loop", "tracking")}
+    out = {name: cl.evaluate(nom, cl.controller(name, nom), Actuator(), d, s)
+           for name in ("open_loop", "tracking")}
+    miss = {name: o["entry_angle_deg"][0] - nominal for name, o in out.items()}
     assert abs(miss["open_loop"]) > 0.04
-    assert abs(miss["tracking"]) < 0.1 * abs(miss["open_loop"])
+    assert abs(miss["tracking"]) < 0.01 * abs(miss["open_loop"])
+    assert out["tracking"]["bias_estimate"][0] == pytest.approx(0.10, abs=2e-3)
 
 
 def test_no_set_point_leaves_its_bounds_even_when_saturated(nom):
@@ -73,25 +89,49 @@ def test_no_set_point_leaves_its_bounds_even_when_saturated(nom):
 
 
 def test_nmpc_first_solve_equals_the_free_ocp_with_its_objective(nom, problem_400, relay_400):
-    """Zero error: the NMPC's first plan (from its own estimate, inside a control step) is the free OCP
-    with objective (theta_K - theta_K,nom)^2 and r = L, V_r = V_theta = 0, solved directly."""
+    """Zero error: the NMPC's first plan is the free OCP with r = L, V_r = 0 at a free lock, V_theta free,
+    objective the linearised entry miss about the nominal lock, solved directly; its lock state gives the
+    nominal's entry angle through the exact swing and flight (release.swing_to_vertical)."""
     ctrl = cl.controller("nmpc", nom)
-    d, s = _zero(nom)
-    x_hat = np.asarray(problem_400.x0, dtype=float)
+    x_hat = np.append(np.asarray(problem_400.x0, dtype=float), 0.0)  # the state, then the bias estimate
     first = ctrl.command(0, 0, 0.0, x_hat)
     plan = ctrl._plan
     options = ctrl.options
-    data = dataclasses.replace(tether_data(problem_400, 31200.0, nom.tmax_N, options),
-                               problem=nmpc_problem(problem_400.model), objective_scale=1e-4,
-                               q=[relay_400.theta_K, relay_400.deployment_time_s, problem_400.mean_motion])
+    base = tether_data(problem_400, 31200.0, nom.tmax_N, options)
+    free = np.array([0, 1, 0, 0, 0], dtype=bool)  # V_theta
+    g = entry_sensitivity(problem_400, nom.x_lock, relay_400.swing_time_s)
+    data = dataclasses.replace(base, problem=nmpc_problem(problem_400.model), objective_scale=1e-6,
+                               final_lower=np.where(free, -np.inf, base.final_lower),
+                               final_upper=np.where(free, np.inf, base.final_upper),
+                               q=[*g, *nom.x_lock, relay_400.deployment_time_s, problem_400.mean_motion])
     direct = multiple_shooting(data.problem, options.shooting()).solve(data, relay_guess(relay_400))
     assert direct.success and plan.success
     np.testing.assert_allclose(plan.u, direct.u, atol=1e-6 * nom.tmax_N)
     np.testing.assert_allclose(plan.x, direct.x, rtol=1e-6, atol=1e-6)
     assert first == pytest.approx(direct.u[0, 0])
     end = direct.x[-1]
-    assert end[R] == pytest.approx(31200.0) and abs(end[V_R]) < 1e-8 and abs(end[V_THETA]) < 1e-10
-    assert end[THETA] == pytest.approx(relay_400.theta_K, abs=1e-5)
+    assert end[R] == pytest.approx(31200.0) and abs(end[V_R]) < 1e-8
+    cut = swing_to_vertical(problem_400, end, relay_400.swing_time_s)
+    assert cut.converged
+    nominal = relay_400.entry.flight_path_angle_deg
+    assert cut.cut.entry.flight_path_angle_deg == pytest.approx(nominal, abs=1e-4)
+
+
+def test_entry_sensitivity_matches_finite_differences(nom, problem_400, relay_400):
+    """The gradient that the NMPC and the LQR aim with, against central differences of the exact
+    swing (root-solved cut) and flight."""
+    g = entry_sensitivity(problem_400, nom.x_lock, relay_400.swing_time_s)
+
+    def gamma(x):
+        cut = swing_to_vertical(problem_400, x, relay_400.swing_time_s)
+        return np.radians(cut.cut.entry.flight_path_angle_deg)
+
+    for i, step, rel in ((THETA, 1e-4, 1e-3), (V_THETA, 1e-5, 1e-2), (R, 1.0, 1e-3)):
+        dx = np.zeros(5)
+        dx[i] = step
+        fd = (gamma(nom.x_lock + dx) - gamma(nom.x_lock - dx)) / (2 * step)
+        assert g[i] == pytest.approx(fd, rel=rel), i
+    assert abs(g[THETA]) > 0 and g[V_R] == 0  # the lock zeroes V_r
 
 
 def test_bad_controller_name_is_refused(nom):

@@ -15,9 +15,16 @@ segments per phase), the length counter's error and the cut-time error.  One run
   V_theta are *estimated* by the model from them: predicted over each step with the
   nominal parameters and the mean brake tension, then r and V_r replaced by the new
   measurement (theta enters no measurement; its dynamics are driven by r and V_r).
-* **brake** (:class:`~ocp.problems.controllers.Actuator`): the controller's demand is
-  rate limited and clipped to [T1, Tmax] (the set point); the tension follows with a
-  first-order lag; the true tension is that mean times ``1 + bias + noise``.
+  On the T2 stage a scalar Kalman filter estimates the relative tension bias ``b``
+  from each step's rate innovation (measured minus predicted V_r; its sensitivity
+  ``-p3 T h``), prior 1-sigma :data:`BIAS_PRIOR`, random walk :data:`BIAS_WALK` per
+  step; the prediction uses the tension ``(1 + b) T``.  The controller gets
+  ``(x_hat, b)``.  On the T1 stage (T1 = 0.02 N) the bias is unobservable and not used.
+* **brake** (:class:`~ocp.problems.controllers.Actuator`): a feedback controller's demand is
+  the mean tension it wants over the step; the set point that gives it through the
+  lag is sent (:meth:`~ocp.problems.controllers.Actuator.lead`), rate
+  limited and clipped to [T1, Tmax]; the tension follows with a first-order lag;
+  the true tension is the step's mean times ``1 + bias + noise``.
 * **switch, lock and cut**: the open-loop relay switches on the counter (the chain's
   two Newton steps on ``r = r_n + dr``) and its phase 2 lasts to the nominal lock
   time; feedback controllers have no switch.  Every controller locks on the nominal
@@ -48,6 +55,7 @@ from ocp.problems.controllers import (
     Tracking,
     biased,
     cut_time,
+    entry_sensitivity,
     lqr_gains,
 )
 from ocp.problems.dispersion import N_PERTURBATION, NEWTON_STEPS, NOISE_SEGMENTS, SOURCES, nominal_vector
@@ -57,7 +65,8 @@ from ocp.problems.tether_ocp import relay_guess
 _IDX = {k: v[0] for k, v in SOURCES.items()}
 MAX_STRETCH = 3
 """A numeric controller's phase 1 may last up to this many times the nominal's (its lock time is free)."""
-OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "t", "T", "r")
+OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "bias_estimate",
+           "t", "T", "r")
 
 
 @dataclass(frozen=True)
@@ -121,7 +130,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
 
     Symbolic (SX) or numeric inputs.  Returns the entries of :data:`OUTPUTS`: entry
     cos(gamma) (> 1: no entry) and speed m/s, largest set point N, set points outside
-    [T1, Tmax], steps where the demand was clipped, largest true tension N, the set
+    [T1, Tmax], steps where the demand was clipped, largest true tension N, the final
+    tension-bias estimate, the set
     point's start time s and value N of every step, the true length at every step and the lock, m.
     """
     model = nom.problem.model
@@ -192,6 +202,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
         x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
         cut = cut_time(model, x_hat, p_hat, cut, K)
     x = rk4(model.locked, K)(x, 0, p, cut + d[_IDX["cut_time"]])[0]
+    out["bias_estimate"] = b_hat
     _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, base_mass / (base_mass + mass), r_e)
     out["t"], out["T"], out["r"] = (ca.vertcat(*out[k]) for k in ("t", "T", "r"))
     return out
@@ -215,7 +226,7 @@ def _results(values: dict) -> dict:
     out["entry_reached"] = reached
     out["entry_angle_deg"] = np.where(reached, -np.degrees(np.arccos(np.clip(cos_e, -1, 1))), np.nan)
     out["v_e"] = np.where(reached, out["v_e"].ravel(), np.nan)
-    for k in ("max_set_point", "violations", "saturated", "max_tension"):
+    for k in ("max_set_point", "violations", "saturated", "max_tension", "bias_estimate"):
         out[k] = out[k].ravel()
     return out
 
@@ -243,14 +254,14 @@ def controller(name: str, nom: Nominal, period_s: float = 10.0):
     tensions = (problem.scenario.T1_N, sol.T2_N)
     if name == "open_loop":
         return OpenLoop(*tensions)
+    gradient = entry_sensitivity(problem, nom.x_lock, sol.swing_time_s)
     if name == "tracking":
         gains = lqr_gains(problem.model, problem.params, nom.x, tensions, nom.h, problem.mean_motion,
-                          nom.tmax_N)
+                          nom.tmax_N, gradient)
         return Tracking(nom.x, tensions, gains)
     if name == "nmpc":
-        return NMPC(problem, sol.length_m, nom.tmax_N, np.radians(sol.entry.flight_path_angle_deg),
-                    sol.swing_time_s, sol.deployment_time_s, relay_guess(sol),
-                    period_s=period_s)
+        return NMPC(problem, sol.length_m, nom.tmax_N, gradient, nom.x_lock, sol.deployment_time_s,
+                    relay_guess(sol), period_s=period_s)
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 

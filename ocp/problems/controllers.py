@@ -1,21 +1,26 @@
 """Deployment controllers behind one interface, and the sensor and actuator models they work through.
 
-A controller maps the estimated state to a tension set point:
+A controller maps the estimate to a tension command:
 ``command(phase, k, t, x_hat) -> T`` (N), called at every control step ``k`` of
 deployment ``phase`` (0: the relay's T1 stage, 1: its T2 stage) at time ``t`` (s
-from the start).  ``x_hat`` is the estimate of :mod:`ocp.problems.closed_loop`:
-length and rate measured, the in-plane angle and its rate *estimated* by the model
-from them.  Three controllers:
+from the start).  ``x_hat`` is the estimate of :mod:`ocp.problems.closed_loop`: the
+five states (length and rate measured, the in-plane angle and its rate *estimated*
+by the model from them), then the T2 stage's relative tension bias.  The open loop
+commands a set point; a feedback controller the mean tension over the step (the
+simulation leads the brake's lag, :meth:`Actuator.lead`).  Three controllers:
 
 * :class:`OpenLoop`: the relay program (T1, then T2; the switch fires on the length
   counter) flown unchanged, the baseline of :mod:`ocp.problems.dispersion`;
 * :class:`Tracking`: time-varying LQR about the nominal relay trajectory, gains from
   the CasADi Jacobians of the RK4 step along it (finite-horizon discrete Riccati
-  recursion with a terminal weight on theta_K, V_theta, r - L and V_r);
+  recursion whose terminal cost is the linearised entry angle's error,
+  :func:`entry_sensitivity`), the nominal tension divided by ``1 + b`` (the
+  estimated bias) as feed-forward;
 * :class:`NMPC`: shrinking-horizon NMPC, re-solving at every ``period_s`` the
-  tension OCP from the estimate to the nominal lock time with
-  :func:`ocp.shooting.multiple_shooting`, warm-started from its previous solution:
-  terminal conditions r = L, V_r = V_theta = 0, objective (theta_K - theta_K,nom)^2
+  tension OCP from the estimate to a free lock time with
+  :func:`ocp.shooting.multiple_shooting`, warm-started from its previous solution,
+  the model's tension scaled by the estimated ``1 + b``: terminal conditions r = L,
+  V_r = 0, objective the linearised entry angle's error about the nominal lock
   (:func:`nmpc_problem`), i.e. the nominal's entry angle, not the largest theta_K.
 
 Documented choices (not from the papers): :class:`Actuator` (rate limit of the set
@@ -161,17 +166,20 @@ def _step_jacobians(model: TetherModel) -> ca.Function:
     return ca.Function("step_jacobians", [x, u, p, h], [ca.jacobian(xf, x), ca.jacobian(xf, u)])
 
 
-def lqr_gains(model: TetherModel, p, nominal_x, nominal_T, steps_h, w: float, tmax: float,
-              terminal_weight: float = 3e4, control_weight: float = 1.0) -> np.ndarray:
+def lqr_gains(model: TetherModel, p, nominal_x, nominal_T, steps_h, w: float, tmax: float, gradient,
+              entry_weight: float = 1e10, terminal_weight: float = 1.0,
+              control_weight: float = 1.0) -> np.ndarray:
     """Finite-horizon discrete LQR gains (2, K, 4) along the nominal's phase 1 (phase 0: zero), N per unit.
 
     Scaled states (theta, V_theta / w, r / 10 km, V_r / (10 km w)), tension / Tmax;
-    no running state cost, control weight ``control_weight`` and terminal weight
+    no running state cost, control weight ``control_weight``; terminal cost ``entry_weight`` times the
+    square of the entry angle's linearised error (``gradient``, :func:`entry_sensitivity`, rad) plus
     ``terminal_weight`` on (theta - theta_K, V_theta, r - L, V_r).
     """
     scale = np.array([1.0, 1 / w, 1 / LENGTH_SCALE, 1 / (LENGTH_SCALE * w)])
     jac = _step_jacobians(model)
-    S = np.eye(4) * terminal_weight
+    g = np.asarray(gradient)[:4] / scale
+    S = entry_weight * np.outer(g, g) + terminal_weight * np.eye(4)
     gains = np.zeros((2, nominal_x.shape[1], 4))
     for phase in (1,):  # phase 0 flies the floor T1 (see Tracking)
         for k in reversed(range(nominal_x.shape[1])):
@@ -189,9 +197,6 @@ TIME_WEIGHT = 1e-6
 """Weight of the lock-time term of the NMPC objective (rad^2 per (w dt)^2): a regulariser only."""
 SPIN_WEIGHT = 1e-4
 """Weight of V_theta at the lock in the NMPC objective (rad^2 per (V_theta / w)^2): a regulariser only."""
-N_TARGET = 7 + 4
-"""Length of the NMPC's q: cos and sin of the nominal entry angle, swing time s, nominal remaining time s,
-w rad/s, capsule fraction s, interface radius m, then the model's four parameters."""
 
 
 def cut_time(model: TetherModel, x_lock, p, swing_time_guess_s, steps: int = STEPS):
@@ -204,33 +209,42 @@ def cut_time(model: TetherModel, x_lock, p, swing_time_guess_s, steps: int = STE
     return ts
 
 
+def entry_sensitivity(problem, x_lock, swing_time_s: float) -> np.ndarray:
+    """d(entry angle)/d(x at the lock), rad per state unit (5,), at ``x_lock``: the lock (V_r := 0), the
+    swing to the vertical (:func:`cut_time`), the cut and the flight (:func:`ocp.problems.release.cut_entry`),
+    differentiated by CasADi."""
+    model, sc = problem.model, problem.scenario
+    x = ca.SX.sym("x", model.nx)
+    locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])
+    x_cut = rk4(model.locked, STEPS)(locked, 0, problem.params, cut_time(model, locked, problem.params,
+                                                                          swing_time_s))[0]
+    gamma = -ca.acos(cut_entry(model)(x_cut, problem.params, sc.capsule_fraction, sc.interface_radius)[3])
+    return np.asarray(ca.Function("entry_gradient", [x], [ca.gradient(gamma, x)])(x_lock)).ravel()
+
+
 @lru_cache(maxsize=None)
 def nmpc_problem(model: TetherModel) -> OptimalControlProblem:
     """The NMPC's OCP: the model's deployment dynamics and the objective
-    ``miss^2 + TIME_WEIGHT (w (t_f - t_nom))^2 + SPIN_WEIGHT (V_theta(t_f) / w)^2``, ``miss`` the entry
-    angle's error (rad, from cos gamma_e) after the lock at t_f (V_r := 0), the swing to the vertical
-    (:func:`cut_time`) and the cut (:func:`ocp.problems.release.cut_entry`); ``q``: :data:`N_TARGET`.
-    The terminal values r = L, V_r = 0 are bounds of the data."""
-    xf, tf, q = ca.SX.sym("xf", model.nx), ca.SX.sym("tf"), ca.SX.sym("q", N_TARGET)
-    p, w = q[7:], q[4]
-    x_lock = ca.vertcat(xf[THETA], xf[V_THETA], xf[R], 0, xf[4])
-    x_cut = rk4(model.locked, STEPS)(x_lock, 0, p, cut_time(model, x_lock, p, q[2]))[0]
-    miss = (cut_entry(model)(x_cut, p, q[5], q[6])[3] - q[0]) / q[1]
-    phi = miss**2 + TIME_WEIGHT * (w * (tf - q[3])) ** 2 + SPIN_WEIGHT * (xf[V_THETA] / w) ** 2
+    ``miss^2 + TIME_WEIGHT (w (t_f - t_nom))^2 + SPIN_WEIGHT (V_theta(t_f) / w)^2``, ``miss = g . (x(t_f) -
+    x_lock)`` the entry angle's error (rad) linearised about the nominal lock (:func:`entry_sensitivity`);
+    ``q = (g, x_lock, t_nom s, w rad/s)``.  The terminal values r = L, V_r = 0 are bounds of the data."""
+    nx = model.nx
+    xf, tf, q = ca.SX.sym("xf", nx), ca.SX.sym("tf"), ca.SX.sym("q", 2 * nx + 2)
+    w = q[-1]
+    miss = ca.dot(q[:nx], xf - q[nx:2 * nx])
+    phi = miss**2 + TIME_WEIGHT * (w * (tf - q[-2])) ** 2 + SPIN_WEIGHT * (xf[V_THETA] / w) ** 2
     objective = ca.Function("entry_miss", [xf, tf, q], [phi], ["xf", "tf", "q"], ["phi"])
     return OptimalControlProblem(model.deployment, objective)
 
 
-def nmpc_data(problem, length_m: float, tmax_N: float, entry_angle: float, swing_time_s: float, x_hat,
-              params, nominal_remaining_s: float, options: TetherOCPOptions):
+def nmpc_data(problem, length_m: float, tmax_N: float, gradient, x_lock, x_hat, params,
+              nominal_remaining_s: float, options: TetherOCPOptions):
     """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, r = L and V_r = 0 at the
     free final time, V_theta free) for the NMPC: start at the estimate ``x_hat`` with the model's
-    ``params``, objective :func:`nmpc_problem` aiming at the nominal entry angle (rad) and, weakly, at
-    the nominal remaining time (s)."""
+    ``params``, objective :func:`nmpc_problem` aiming at the nominal entry angle (its ``gradient`` at the
+    nominal ``x_lock``) and, weakly, at the nominal remaining time (s)."""
     base = tether_data(problem, length_m, tmax_N, options)
-    sc = problem.scenario
-    q = [np.cos(entry_angle), abs(np.sin(entry_angle)), swing_time_s, max(nominal_remaining_s, 0.0),
-         problem.mean_motion, sc.capsule_fraction, sc.interface_radius, *np.asarray(params).ravel()]
+    q = [*gradient, *x_lock, max(nominal_remaining_s, 0.0), problem.mean_motion]
     x0 = np.asarray(x_hat, dtype=float).ravel()
     lower, upper = base.final_lower.copy(), base.final_upper.copy()
     lower[V_THETA], upper[V_THETA] = -np.inf, np.inf
@@ -255,8 +269,8 @@ class NMPC:
     problem: object  # models.deorbit.DeorbitProblem
     length_m: float
     tmax_N: float
-    entry_angle: float  # the nominal's, rad
-    swing_time_s: float  # the nominal's
+    gradient: np.ndarray  # the nominal's entry sensitivity at its lock, rad per state unit
+    x_lock: np.ndarray  # the nominal's state at the lock
     nominal_lock_s: float
     first_guess: Guess
     period_s: float = 10.0
@@ -276,8 +290,8 @@ class NMPC:
         """One NMPC solve from the estimate at time t (s) (state, then the tension bias), warm-started
         from the previous one."""
         params = np.asarray(biased(self.problem.params, x_hat[5])).ravel()
-        data = nmpc_data(self.problem, self.length_m, self.tmax_N, self.entry_angle, self.swing_time_s,
-                         x_hat[:5], params, self.nominal_lock_s - t, self.options)
+        data = nmpc_data(self.problem, self.length_m, self.tmax_N, self.gradient, self.x_lock, x_hat[:5],
+                         params, self.nominal_lock_s - t, self.options)
         guess = self._plan if self._plan is not None else self.first_guess
         return multiple_shooting(data.problem, self.options.shooting()).solve(data, guess)
 
