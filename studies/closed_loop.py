@@ -193,10 +193,9 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
     disp = Dispersions()
     n_symbolic, n_nmpc = (2000, 2000) if ctx.fine else (50, 1) if ctx.quick else (500, 1)
     cases = _cases(n_symbolic, n_nmpc, disp)
-    if not ctx.fine:  # NMPC at default: the five Table 1 cases only (a march costs ~10 s)
-        cases = [c for c in cases if c["controller"] != "nmpc" or c["group"] == "nominal"]
-        if ctx.quick:
-            cases = [c for c in cases if c["controller"] != "nmpc" or c["altitude_km"] == 400.0]
+    if not ctx.fine:  # NMPC at default: one sample at 400 km (a march is ~230 solves, ~5 s of CPU)
+        cases = [c for c in cases if c["controller"] != "nmpc"
+                 or (c["group"] == "nominal" and c["altitude_km"] == 400.0)]
     results = ctx.map(_closed_loop_case, cases, desc="closed_loop")
     records: dict = {}
     for case, rec in zip(cases, results):

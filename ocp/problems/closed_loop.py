@@ -107,7 +107,7 @@ def nominal(problem, solution, period_s: float = 10.0, steps: int | None = None)
                    steps, (t1 / steps, t2 / steps), xs, x)
 
 
-BIAS_PRIOR, BIAS_WALK = 0.1, 0.01
+BIAS_PRIOR, BIAS_WALK = 0.1, 0.003
 """The T2 stage's tension-bias estimate: prior 1-sigma and random walk per control step (relative)."""
 RATE_NOISE = Sensors().rate_noise_m_s
 """The rate noise the bias filter assumes (the innovation is the difference of two samples), m/s."""
@@ -182,7 +182,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
             out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
             out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
-            out["saturated"] += (demand < T1) + (demand > tmax)
+            out["saturated"] += (demand < T1 * (1 - 1e-9)) + (demand > tmax * (1 + 1e-9))
             out["t"].append(t)
             out["T"].append(u)
             out["r"].append(x[R])

@@ -274,7 +274,7 @@ class NMPC:
     nominal_lock_s: float
     first_guess: Guess
     period_s: float = 10.0
-    min_horizon_s: float = 20.0
+    min_horizon_s: float = 45.0
     options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
     name: str = "nmpc"
     feedback: bool = True
