@@ -15,9 +15,16 @@ segments per phase), the length counter's error and the cut-time error.  One run
   V_theta are *estimated* by the model from them: predicted over each step with the
   nominal parameters and the mean brake tension, then r and V_r replaced by the new
   measurement (theta enters no measurement; its dynamics are driven by r and V_r).
-* **brake** (:class:`~ocp.problems.controllers.Actuator`): the controller's demand is
-  rate limited and clipped to [T1, Tmax] (the set point); the tension follows with a
-  first-order lag; the true tension is that mean times ``1 + bias + noise``.
+  On the T2 stage a scalar Kalman filter estimates the relative tension bias ``b``
+  from each step's rate innovation (measured minus predicted V_r; its sensitivity
+  ``-p3 T h``), prior 1-sigma :data:`BIAS_PRIOR`, random walk :data:`BIAS_WALK` per
+  step; the prediction uses the tension ``(1 + b) T``.  The controller gets
+  ``(x_hat, b)``.  On the T1 stage (T1 = 0.02 N) the bias is unobservable and not used.
+* **brake** (:class:`~ocp.problems.controllers.Actuator`): a feedback controller's demand is
+  the mean tension it wants over the step; the set point that gives it through the
+  lag is sent (:meth:`~ocp.problems.controllers.Actuator.lead`), rate
+  limited and clipped to [T1, Tmax]; the tension follows with a first-order lag;
+  the true tension is the step's mean times ``1 + bias + noise``.
 * **switch, lock and cut**: the open-loop relay switches on the counter (the chain's
   two Newton steps on ``r = r_n + dr``) and its phase 2 lasts to the nominal lock
   time; feedback controllers have no switch.  Every controller locks on the nominal
@@ -39,15 +46,27 @@ import numpy as np
 
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.integrators import rk4
-from ocp.problems.controllers import CONTROLLERS, NMPC, Actuator, OpenLoop, Sensors, Tracking, lqr_gains
-from ocp.problems.dispersion import _NEWTON_STEPS, N_PERTURBATION, NOISE_SEGMENTS, SOURCES, nominal_vector
+from ocp.problems.controllers import (
+    CONTROLLERS,
+    NMPC,
+    Actuator,
+    OpenLoop,
+    Sensors,
+    Tracking,
+    biased,
+    cut_time,
+    entry_sensitivity,
+    lqr_gains,
+)
+from ocp.problems.dispersion import N_PERTURBATION, NEWTON_STEPS, NOISE_SEGMENTS, SOURCES, nominal_vector
 from ocp.problems.release import cut_entry
 from ocp.problems.tether_ocp import relay_guess
 
 _IDX = {k: v[0] for k, v in SOURCES.items()}
 MAX_STRETCH = 3
 """A numeric controller's phase 1 may last up to this many times the nominal's (its lock time is free)."""
-OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "t", "T", "r")
+OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "bias_estimate",
+           "t", "T", "r")
 
 
 @dataclass(frozen=True)
@@ -88,6 +107,12 @@ def nominal(problem, solution, period_s: float = 10.0, steps: int | None = None)
                    steps, (t1 / steps, t2 / steps), xs, x)
 
 
+BIAS_PRIOR, BIAS_WALK = 0.1, 0.003
+"""The T2 stage's tension-bias estimate: prior 1-sigma and random walk per control step (relative)."""
+RATE_NOISE = Sensors().rate_noise_m_s
+"""The rate noise the bias filter assumes (the innovation is the difference of two samples), m/s."""
+
+
 def sensor_noise(n: int, seed: int, case_index: int, sensors: Sensors, steps: int) -> np.ndarray:
     """n x (1 + 2 ((1 + MAX_STRETCH) K + 1)) sensor errors: rate bias, length and rate noise per sample.
 
@@ -105,7 +130,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
 
     Symbolic (SX) or numeric inputs.  Returns the entries of :data:`OUTPUTS`: entry
     cos(gamma) (> 1: no entry) and speed m/s, largest set point N, set points outside
-    [T1, Tmax], steps where the demand was clipped, largest true tension N, the set
+    [T1, Tmax], steps where the demand was clipped, largest true tension N, the final
+    tension-bias estimate, the set
     point's start time s and value N of every step, the true length at every step and the lock, m.
     """
     model = nom.problem.model
@@ -122,8 +148,9 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                           x_true[V_R] + bias_v + noise_v[j], x_est[4])
 
     x = ca.vertcat(0, 0, r0 + d[_IDX["r0"]], vr0 + d[_IDX["Vr0"]], nu0)
-    x_hat = measured(x, ca.DM(nom.problem.x0), 0)
-    tension = set_prev = T1
+    x_hat, b_hat, P = measured(x, ca.DM(nom.problem.x0), 0), 0, BIAS_PRIOR**2
+    tension = set_prev = mean = T1
+    h_prev = nom.h[0]
     out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "t": [], "T": [],
            "r": [x[R]]}
     t, h = 0.0, nom.h[0]
@@ -136,24 +163,32 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                 if h < 1e-6:
                     break
             if controller.feedback and (phase or k):
+                v_predicted = x_hat[V_R]
                 x_hat = measured(x, x_hat, phase * K + k)
-            demand = controller.command(phase, k, t, x_hat)
+                if phase and k:  # the T2 stage's bias, a scalar Kalman filter on the rate innovation
+                    H = p_hat[3] * mean * h_prev  # -dV_r / db over the last step, m/s
+                    P = P + BIAS_WALK**2
+                    gain = P * H / (H**2 * P + 2 * RATE_NOISE**2)
+                    b_hat, P = b_hat + gain * (v_predicted - x_hat[V_R]), (1 - gain * H) * P
+            demand = controller.command(phase, k, t, ca.vertcat(x_hat, b_hat))
+            if controller.feedback:  # a mean tension over the step: the set point that gives it
+                demand = actuator.lead(demand, tension, h)
             u = actuator.set_point(demand, set_prev, h, T1, tmax)
             tension, mean = actuator.respond(tension, u, h)
             true_tension = mean * (1 + bias + noise[min(k * NOISE_SEGMENTS // K, NOISE_SEGMENTS - 1)])
             x = step(x, true_tension, p, h)[0]
             if controller.feedback:  # the open loop needs no estimate
-                x_hat = step(x_hat, mean, p_hat, h)[0]
+                x_hat, h_prev = step(x_hat, mean, biased(p_hat, b_hat), h)[0], h
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
             out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
             out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
-            out["saturated"] += (demand < T1) + (demand > tmax)
+            out["saturated"] += (demand < T1 * (1 - 1e-9)) + (demand > tmax * (1 + 1e-9))
             out["t"].append(t)
             out["T"].append(u)
             out["r"].append(x[R])
             t, set_prev = t + h, u
         if phase == 0 and not controller.feedback:  # the relay: switch when the counter reads r_n
-            newton, t = rk4(model.deployment, _NEWTON_STEPS), t1
+            newton, t = rk4(model.deployment, NEWTON_STEPS), t1
             for _ in range(2):
                 dt = (r_n + d[_IDX["switch_length"]] - x[R]) / x[V_R]
                 x, t = newton(x, true_tension, p, dt)[0], t + dt
@@ -161,15 +196,13 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
         elif phase == 0:
             h = nom.h[1]
     x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])  # the brake stops the reel at once
-    swing = rk4(model.locked, K)
-    cut_time = ts
+    cut = ts
     if controller.feedback:  # cut when the estimated swing returns to the vertical
         x_hat = measured(x, x_hat, phase * K + k + 1)
         x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
-        for _ in range(2):
-            xs = swing(x_hat, 0, p_hat, cut_time)[0]
-            cut_time = cut_time - xs[THETA] / xs[V_THETA]
-    x = swing(x, 0, p, cut_time + d[_IDX["cut_time"]])[0]
+        cut = cut_time(model, x_hat, p_hat, cut, K)
+    x = rk4(model.locked, K)(x, 0, p, cut + d[_IDX["cut_time"]])[0]
+    out["bias_estimate"] = b_hat
     _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, base_mass / (base_mass + mass), r_e)
     out["t"], out["T"], out["r"] = (ca.vertcat(*out[k]) for k in ("t", "T", "r"))
     return out
@@ -193,7 +226,7 @@ def _results(values: dict) -> dict:
     out["entry_reached"] = reached
     out["entry_angle_deg"] = np.where(reached, -np.degrees(np.arccos(np.clip(cos_e, -1, 1))), np.nan)
     out["v_e"] = np.where(reached, out["v_e"].ravel(), np.nan)
-    for k in ("max_set_point", "violations", "saturated", "max_tension"):
+    for k in ("max_set_point", "violations", "saturated", "max_tension", "bias_estimate"):
         out[k] = out[k].ravel()
     return out
 
@@ -221,13 +254,14 @@ def controller(name: str, nom: Nominal, period_s: float = 10.0):
     tensions = (problem.scenario.T1_N, sol.T2_N)
     if name == "open_loop":
         return OpenLoop(*tensions)
+    gradient = entry_sensitivity(problem, nom.x_lock, sol.swing_time_s)
     if name == "tracking":
         gains = lqr_gains(problem.model, problem.params, nom.x, tensions, nom.h, problem.mean_motion,
-                          nom.tmax_N)
+                          nom.tmax_N, gradient)
         return Tracking(nom.x, tensions, gains)
     if name == "nmpc":
-        return NMPC(problem, sol.length_m, nom.tmax_N, sol.theta_K, sol.deployment_time_s, relay_guess(sol),
-                    period_s=period_s)
+        return NMPC(problem, sol.length_m, nom.tmax_N, gradient, nom.x_lock, sol.deployment_time_s,
+                    relay_guess(sol), period_s=period_s)
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
