@@ -28,8 +28,8 @@ ALTITUDE_KM = 400.0
 LENGTH_M = 31200.0
 TMAX_OVER_T2 = (1.0, 1.01, 1.1, 1.33, 2.5 / 1.5037)
 MESH = (50, 100, 200, 400)
-REFINE_STEPS = (250, 500, 1000, 2000, 8000)
-"""RK4 step counts of the refined solution's convergence (the last is the reference)."""
+REFINE_STEPS = (250, 500, 1000, 4000)
+"""RK4 steps of the refined solution's convergence; the last is the reference (5e-11 deg from 8000)."""
 _CURVES = ("curves", "proof_curves")
 """Record keys that feed the figures only (not written to case files)."""
 
