@@ -78,33 +78,6 @@ def test_list_names_every_study():
         assert name in run.stdout
 
 
-def test_all_quick_smoke(tmp_path):
-    """Every registered study runs headless on its small grid and writes a complete folder."""
-    run = _cli("all", "--quick", "--quiet", "--out", str(tmp_path))
-    assert run.returncode == 0, run.stderr[-3000:]
-    load_all()
-    for name in STUDIES:
-        folder = tmp_path / name
-        manifest = json.loads((folder / "manifest.json").read_text())
-        assert manifest["study"] == name and manifest["scenario"] == Scenario().to_dict()
-        for f in manifest["files"]:
-            assert (folder / f).exists(), f"{name}: {f} listed but missing"
-        assert any(f.endswith(".csv") for f in manifest["files"]), f"{name} wrote no table"
-    assert (tmp_path / "index.md").exists()
-    # a second run reuses the stored cases: same records, no new rows in the store
-    import sqlite3
-
-    def stored():
-        with sqlite3.connect(tmp_path / ".cases.sqlite") as db:
-            return db.execute("SELECT COUNT(*) FROM cases").fetchone()[0]
-
-    before, first = stored(), json.loads((tmp_path / "table1" / "manifest.json").read_text())["cases"]
-    again = _cli("run", "table1", "--quick", "--quiet", "--out", str(tmp_path))
-    assert again.returncode == 0
-    assert stored() == before
-    assert json.loads((tmp_path / "table1" / "manifest.json").read_text())["cases"] == first
-
-
 def test_interrupted_write_keeps_previous_results(tmp_path):
     """A failure while writing a study leaves the earlier folder intact and no partial one."""
     load_all()

@@ -5,6 +5,7 @@ summary, every README has its column glossary."""
 import json
 import os
 import re
+import sqlite3
 import subprocess
 import sys
 from html.parser import HTMLParser
@@ -13,6 +14,7 @@ from pathlib import Path
 import pytest
 from tools import compile_tex, program
 
+from models.scenario import Scenario
 from studies import load_all
 from studies.registry import STUDIES
 
@@ -121,3 +123,29 @@ def test_a_column_with_a_unit_says_it_in_its_name():
             assert col.name.endswith("_pct"), col.name
         elif col.unit:
             assert "_" + col.unit.replace("/", "_").split("_")[-1] in col.name, col.name
+
+
+def test_every_study_writes_a_complete_folder_and_a_rerun_reuses_the_store(results):
+    """Every registered study runs headless on its small grid and writes a complete folder; a second
+    run reuses the stored cases (same records, no new rows in the store)."""
+    load_all()
+    for name in STUDIES:
+        folder = results / name
+        manifest = json.loads((folder / "manifest.json").read_text())
+        assert manifest["study"] == name and manifest["scenario"] == Scenario().to_dict()
+        for f in manifest["files"]:
+            assert (folder / f).exists(), f"{name}: {f} listed but missing"
+        assert any(f.endswith(".csv") for f in manifest["files"]), f"{name} wrote no table"
+    assert (results / "index.md").exists()
+
+    def stored():
+        with sqlite3.connect(results / ".cases.sqlite") as db:
+            return db.execute("SELECT COUNT(*) FROM cases").fetchone()[0]
+
+    before, first = stored(), json.loads((results / "table1" / "manifest.json").read_text())["cases"]
+    again = subprocess.run([sys.executable, "-m", "studies", "run", "table1", "--quick", "--quiet", "--out",
+                            str(results)], cwd=ROOT, capture_output=True, text=True, timeout=600,
+                           env={**os.environ, "MPLBACKEND": "Agg"})
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert stored() == before
+    assert json.loads((results / "table1" / "manifest.json").read_text())["cases"] == first
