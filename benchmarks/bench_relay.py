@@ -5,11 +5,15 @@ and scipy.optimize.fsolve on (T2, t1, t2) for the terminal conditions.  Accuracy
 both is measured against a reference (this package with 2000 RK4 steps a phase), and
 the baseline is timed at the loosest tolerance that is at least as accurate as the
 package's default (60 steps a phase).  Same cases, same run; medians of repeated
-solves, cold (from the Coriolis-free guess) and warm (from the solution at a
-neighbouring length, 100 m away).  Also times the whole ``table1`` study in process,
-and the elastic tether's relay (1200 RK4 steps a phase) in its first call (build of
-the functions and the solve) and warm, its phases folded (a mapaccum of one RK4 step,
-the package's way above ``UNROLLED_STEPS``) against unrolled into one SX expression.
+solves, cold (from the Coriolis-free guess), warm (both from the solution at a
+neighbouring length, 100 m away, moved along its tangent dz/dL) and "warm z" (from
+that solution's unknowns alone).  The package's Newton runs on one compiled function of
+residual, Jacobian and trajectories; its compile time is printed apart.  Also times the
+whole ``table1`` study in process, and the elastic tether's relay (1200 RK4 steps a
+phase) in its first call (build of the functions and the solve) and warm, its phases
+folded (a mapaccum of a block of RK4 steps, the package's way above ``UNROLLED_STEPS``)
+against unrolled into one SX expression, and compiled (a mapaccum of one RK4 step in C,
+the package's way up to ``NATIVE_STEPS``).
 
 Run: python benchmarks/bench_relay.py
 """
@@ -64,10 +68,11 @@ def median_time(fn, repeats=REPEATS):
     return statistics.median(times)
 
 
-def elastic_relay(unrolled_steps):
-    """(first call s, warm median s, T2) of the elastic relay with phases unrolled up to this many steps."""
-    relay.UNROLLED_STEPS = unrolled_steps
-    relay._chain_functions.cache_clear()
+def elastic_relay(unrolled_steps, native_steps):
+    """(first call s, warm median s, T2) of the elastic relay with phases unrolled up to this many steps
+    and Newton compiled up to that many (the first call then includes a compile on a disk-cache miss)."""
+    relay.UNROLLED_STEPS, relay.NATIVE_STEPS = unrolled_steps, native_steps
+    relay._residual.cache_clear()
     relay._solver.cache_clear()
     problem = DeorbitProblem.circular(Scenario(), 400.0, tether="elastic")
     options = relay.options_for(problem.model)
@@ -81,25 +86,31 @@ def elastic_relay(unrolled_steps):
 
 
 def main():
-    default_unrolled = relay.UNROLLED_STEPS
-    rows = [("folded", *elastic_relay(default_unrolled)), ("unrolled SX", *elastic_relay(10**9))]
-    relay.UNROLLED_STEPS = default_unrolled
+    defaults = relay.UNROLLED_STEPS, relay.NATIVE_STEPS
+    rows = [("folded", *elastic_relay(*defaults)), ("unrolled SX", *elastic_relay(10**9, defaults[1])),
+            ("compiled", *elastic_relay(defaults[0], 10**9))]
+    relay.UNROLLED_STEPS, relay.NATIVE_STEPS = defaults
+    relay._residual.cache_clear()
+    relay._solver.cache_clear()
     print(f"elastic relay, {relay.ELASTIC_STEPS_PER_PHASE} RK4 steps a phase, 400 km, L = 31.2 km:")
     for label, first, warm, t2 in rows:
         print(f"  {label:<12} first call {first:6.2f} s, warm {1e3 * warm:7.1f} ms, T2 = {t2!r} N")
-    print(f"  first call: folded {rows[1][1] / rows[0][1]:.1f}x faster; warm: {rows[1][2] / rows[0][2]:.2f}x")
+    print(f"  first call: folded {rows[1][1] / rows[0][1]:.1f}x faster; "
+          f"warm: {rows[1][2] / rows[0][2]:.2f}x; compiled warm {rows[0][2] / rows[2][2]:.0f}x faster "
+          "than folded")
 
     problem = DeorbitProblem.circular(Scenario(), 400.0)
     build = time.perf_counter()
     ref = solve_relay(problem, 31200.0)  # first call builds the CasADi functions
     build = time.perf_counter() - build
+    solver = relay._solver(RelayOptions(), False, problem.model)
     near = solve_relay(problem, 31100.0)
     cold_z = cold_guess(problem, 31200.0)
     exact = solve_relay(problem, 31200.0, options=RelayOptions(steps_per_phase=2000)).T2_N
     err_pkg = abs(ref.T2_N - exact)
     print(f"T2 error vs reference: package (60 RK4 steps a phase) {err_pkg:.1e} N")
     rtol = None
-    for trial in (1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+    for trial in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
         z_sc, ok = scipy_relay(problem, 31200.0, cold_z[:3], trial)
         err = abs(z_sc[0] - exact)
         print(f"T2 error vs reference: scipy rtol {trial:.0e}: {err:.1e} N (converged {ok})")
@@ -108,14 +119,18 @@ def main():
     rtol = rtol or 1e-10
     print(f"baseline timed at rtol {rtol:.0e} (first at least as accurate as the package)")
     rows = []
-    for label, guess_pkg, guess_sc in (("cold", None, cold_z[:3]), ("warm", near, near.z[:3])):
+    predicted = near.z + near.dz_dL * (31200.0 - near.length_m)  # what the package starts from
+    starts = (("cold", None, cold_z[:3]), ("warm", near, predicted[:3]), ("warm z", near.z, near.z[:3]))
+    for label, guess_pkg, guess_sc in starts:
         t_pkg = median_time(lambda: solve_relay(problem, 31200.0, guess=guess_pkg))
         t_sc = median_time(lambda: scipy_relay(problem, 31200.0, guess_sc, rtol), repeats=5)
         rows.append((label, t_pkg, t_sc))
-    print(f"build of the CasADi functions (once per process): {build:.2f} s")
+    print(f"build of the CasADi functions (once per process): {build:.2f} s, of which compiling Newton's "
+          f"function {solver.compile_time_s:.2f} s (0 on a disk-cache hit); compiled: {solver.native}")
     print(f"{'start':<6} {'package ms':>11} {'scipy ms':>10} {'speed-up':>9}")
     for label, t_pkg, t_sc in rows:
         print(f"{label:<6} {1e3 * t_pkg:>11.2f} {1e3 * t_sc:>10.1f} {t_sc / t_pkg:>8.0f}x")
+    print("warm: both from the 31.1 km solution moved along its tangent dz/dL; warm z: from its unknowns")
 
     from studies import load_all
     from studies.engine import CaseEngine

@@ -1,10 +1,13 @@
 """Square nonlinear systems G(z, q) = 0: Newton first, Ipopt as the fallback.
 
-Both solvers are built once per residual function and reused for every call
-(only the numbers z0 and q change).  Every solve returns its status, the method
-that produced it, iterations, the residual's infinity norm re-evaluated at the
-answer, and the wall time; ``success`` is True only if the solver said so *and*
-the residual is below the tolerance.
+Newton runs on one CasADi function returning the residual, its dense Jacobian and
+any extra outputs of G together (one evaluation an iteration; compiled to C with
+:func:`ocp.jit.compiled` on request), called through preallocated buffers.  Both
+solvers are built once per residual function and reused for every call (only the
+numbers z0 and q change).  Every solve returns its status, the method that produced
+it, iterations, the residual's infinity norm evaluated at the answer, the wall time,
+and the Jacobian and extra outputs at the answer; ``success`` is True only if the
+solver said so *and* the residual is below the tolerance.
 """
 
 from __future__ import annotations
@@ -15,10 +18,16 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ocp.jit import compiled
+
 
 @dataclass(frozen=True)
 class RootResult:
-    """Outcome of one root solve (z in the solver's scaled units)."""
+    """Outcome of one root solve (z in the solver's scaled units).
+
+    ``jacobian`` is dG/dz at z (dense, rows = residuals) and ``extra`` the residual
+    function's further outputs at z (numpy arrays, CasADi's column-major shapes).
+    """
 
     z: np.ndarray
     success: bool
@@ -27,33 +36,44 @@ class RootResult:
     iterations: int
     residual_norm: float
     wall_time_s: float
+    jacobian: np.ndarray | None = None
+    extra: tuple = ()
 
 
 class RootSolver:
-    """Newton (CasADi ``rootfinder``) with an Ipopt feasibility fallback.
+    """Newton with an Ipopt feasibility fallback.
 
     Parameters
     ----------
     residual : casadi.Function
-        ``G(z, q) -> r`` with as many residuals as unknowns, all scaled to about 1.
+        ``G(z, q) -> (r, *extra)`` with as many residuals r as unknowns z, all scaled
+        to about 1; the extra outputs (any shapes) are evaluated with r and returned
+        at the answer.
     lower, upper : array
         Bounds on z used by the Ipopt fallback (Newton is unbounded).
     tol : float
         Infinity-norm tolerance on the scaled residual.
     max_iter : int
         Iteration limit of each method.
+    native : bool
+        Compile Newton's function to C (disk-cached, :mod:`ocp.jit`); without a
+        compiler it runs in CasADi's virtual machine.  ``self.native`` says which.
     """
 
-    def __init__(self, residual: ca.Function, lower, upper, tol=1e-10, max_iter=30):
+    def __init__(self, residual: ca.Function, lower, upper, tol=1e-10, max_iter=30, *, native=False):
         self.residual = residual
         self.tol = tol
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
-        self._newton = ca.rootfinder(
-            f"{residual.name()}_newton", "newton", residual,
-            {"abstol": tol, "max_iter": max_iter, "error_on_fail": False, "show_eval_warnings": False},
-        )
         self.max_iter = max_iter
+        args = residual.sx_in() if residual.is_a("SXFunction") else residual.mx_in()
+        r, *extra = residual.call(args)
+        fn = ca.Function(f"{residual.name()}_newton", args, [r, ca.densify(ca.jacobian(r, args[0])), *extra])
+        build = compiled(fn) if native else None
+        self._fn = build.function if build else fn
+        self.native = bool(build and build.native)
+        self.compile_time_s = build.compile_time_s if build else 0.0
+        self._shapes = [self._fn.size_out(i) for i in range(self._fn.n_out())]
         self._ipopt_solver = None
 
     @property
@@ -62,7 +82,7 @@ class RootSolver:
         if self._ipopt_solver is None:
             z = ca.MX.sym("z", self.residual.size1_in(0))
             q = ca.MX.sym("q", self.residual.size1_in(1))
-            nlp = {"x": z, "p": q, "f": 0, "g": self.residual(z, q)}
+            nlp = {"x": z, "p": q, "f": 0, "g": self.residual.call([z, q])[0]}
             self._ipopt_solver = ca.nlpsol(
                 f"{self.residual.name()}_ipopt", "ipopt", nlp,
                 {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -75,30 +95,72 @@ class RootSolver:
 
     def residual_norm(self, z, q) -> float:
         """Infinity norm of G(z, q); inf when it is not finite."""
-        r = np.asarray(self.residual(z, q)).ravel()
-        return float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else float("inf")
+        return _norm(np.asarray(self.residual.call([z, q])[0]).ravel())
+
+    def _newton(self, z0, q, max_iter: int) -> RootResult:
+        """Newton from z0 with at most ``max_iter`` steps, each halved until the residual's 2-norm
+        decreases (Armijo, down to 2^-10 of the step); the answer is the last point evaluated,
+        with its residual, Jacobian and extras."""
+        q = np.ascontiguousarray(q, dtype=float).ravel()
+        outs = [np.zeros(rows * cols) for rows, cols in self._shapes]
+        buf, evaluate = self._fn.buffer()
+        z = np.array(z0, dtype=float).ravel()  # the point evaluated into outs
+        buf.set_arg(0, memoryview(z))
+        buf.set_arg(1, memoryview(q))
+        for i, out in enumerate(outs):
+            buf.set_res(i, memoryview(out))
+        r, jac = outs[0], outs[1].reshape(self._shapes[1], order="F")
+        evaluate()
+        steps, status = 0, "max_iteration_reached"
+        while True:
+            norm = _norm(r)
+            if norm <= self.tol or not np.isfinite(norm) or steps == max_iter:
+                status = "success" if norm <= self.tol else "nonfinite_residual" if norm == np.inf else status
+                break
+            try:
+                step = np.linalg.solve(jac, r)
+            except np.linalg.LinAlgError:
+                status = "singular_jacobian"
+                break
+            start, merit, alpha = z.copy(), np.linalg.norm(r), 1.0
+            while True:
+                z[:] = start - alpha * step
+                evaluate()
+                if np.linalg.norm(r) <= (1 - 1e-4 * alpha) * merit:  # nan fails too
+                    break
+                alpha /= 2
+                if alpha < 2**-10:
+                    break
+            if alpha < 2**-10:
+                z[:] = start
+                evaluate()
+                status = "line_search_failed"
+                break
+            steps += 1
+        extra = tuple(out.reshape(shape, order="F") for out, shape in zip(outs[2:], self._shapes[2:]))
+        return RootResult(z.copy(), status == "success", status, "newton", steps, _norm(r), 0.0,
+                          jac.copy(), extra)
 
     def solve(self, z0, q, *, fallback=True) -> RootResult:
         """Solve G(z, q) = 0 from z0; Ipopt is tried when Newton does not converge."""
         start = time.perf_counter()
-        z = np.asarray(self._newton(z0, q)).ravel()
-        stats = self._newton.stats()
-        norm = self.residual_norm(z, q)
-        result = RootResult(z, bool(stats["success"]) and norm <= self.tol, stats["return_status"],
-                            "newton", int(stats["iter_count"]), norm, 0.0)
+        result = self._newton(z0, q, self.max_iter)
         if not result.success and fallback:
             sol = self._ipopt(x0=z0, p=q, lbx=self.lower, ubx=self.upper, lbg=0, ubg=0)
             stats = self._ipopt.stats()
-            z_ip = np.asarray(sol["x"]).ravel()
-            norm_ip = self.residual_norm(z_ip, q)
             # polish Ipopt's answer with Newton, which then converges quadratically
-            z_pol = np.asarray(self._newton(z_ip, q)).ravel()
-            norm_pol = self.residual_norm(z_pol, q)
-            if norm_pol < norm_ip:
-                z_ip, norm_ip = z_pol, norm_pol
-            result = RootResult(z_ip, bool(stats["success"]) and norm_ip <= self.tol,
+            z_ip = np.asarray(sol["x"]).ravel()
+            polished = self._newton(z_ip, q, self.max_iter)
+            if not polished.success:  # keep Ipopt's own answer, evaluated there
+                polished = self._newton(z_ip, q, 0)
+            result = RootResult(polished.z, bool(stats["success"]) and polished.residual_norm <= self.tol,
                                 stats["return_status"], "ipopt",
-                                int(stats["iter_count"]) + int(self._newton.stats()["iter_count"]),
-                                norm_ip, 0.0)
-        return RootResult(result.z, result.success, result.status, result.method,
-                          result.iterations, result.residual_norm, time.perf_counter() - start)
+                                int(stats["iter_count"]) + polished.iterations,
+                                polished.residual_norm, 0.0, polished.jacobian, polished.extra)
+        return RootResult(result.z, result.success, result.status, result.method, result.iterations,
+                          result.residual_norm, time.perf_counter() - start, result.jacobian, result.extra)
+
+
+def _norm(r: np.ndarray) -> float:
+    """Infinity norm; inf when any entry is not finite."""
+    return float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else float("inf")

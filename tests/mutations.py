@@ -108,8 +108,8 @@ MUTATIONS = [
     m("ocp/integrators.py", "k3 = f(x + h / 2 * k2, u, p)", "k3 = f(x + h / 2 * k1, u, p)",
       "RK4 stage 3 from k1", "tether_physics"),
     # ocp/roots.py
-    m("ocp/roots.py", 'result = RootResult(z_ip, bool(stats["success"]) and norm_ip <= self.tol,',
-      "result = RootResult(z_ip, True,", "Ipopt fallback always reports success", "roots"),
+    m("ocp/roots.py", 'RootResult(polished.z, bool(stats["success"]) and polished.residual_norm <= self.tol,',
+      "RootResult(polished.z, True,", "Ipopt fallback always reports success", "roots"),
     # ocp/propagate.py
     m("ocp/propagate.py", "x_end = np.asarray(rk4(f, 1)(x, u, p, theta * step)[0]).ravel()",
       "x_end = np.asarray(rk4(f, 1)(x, u, p, step)[0]).ravel()", "event not located inside the step",

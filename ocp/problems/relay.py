@@ -39,6 +39,11 @@ UNROLLED_STEPS = 200
 """Up to this many RK4 steps a phase the phases are unrolled SX (fastest to solve); above it they are
 a fold of one step (:func:`ocp.integrators.rk4_fold`), whose build does not grow with the steps."""
 
+NATIVE_STEPS = 200
+"""Up to this many RK4 steps a phase Newton's function (residual, Jacobian, trajectories) is
+compiled to C (:mod:`ocp.jit`, about 2 s once per machine and code version, then a disk-cache
+hit); above it, or without a compiler, it runs in CasADi's virtual machine."""
+
 
 def layout(model: TetherModel) -> tuple[dict, int]:
     """Layout of the numbers ``c`` handed to the residual: p, x0, then the scalars; (index map, size)."""
@@ -66,14 +71,16 @@ class RelayOptions:
             raise ValueError(f"max_iter must be >= 1, got {self.max_iter}")
 
 
-def phases(model: TetherModel, z, c, steps: int):
+def phases(model: TetherModel, z, c, steps: int, integrator=None):
     """Symbolic chain: end states and trajectories of deployment 1, 2 and the swing.
 
-    ``z = (T2, t1 w, t2 w, ts w, ...)``, ``c`` the numbers of :func:`layout`.
+    ``z = (T2, t1 w, t2 w, ts w, ...)``, ``c`` the numbers of :func:`layout`; ``integrator``
+    ``(f, steps) -> F(x0, u, p, duration) -> (xf, X)``, by default unrolled RK4 up to
+    :data:`UNROLLED_STEPS` and folded above.
     """
     idx, _ = layout(model)
     p, x0, w_ref = c[idx["p"]], c[idx["x0"]], c[idx["w_ref"]]
-    integrator = rk4 if steps <= UNROLLED_STEPS else rk4_fold
+    integrator = integrator or (rk4 if steps <= UNROLLED_STEPS else rk4_fold)
     deploy = integrator(model.deployment, steps)
     swing = integrator(model.locked, steps)
     x1, traj1 = deploy(x0, c[idx["T1"]], p, z[1] / w_ref)
@@ -82,40 +89,57 @@ def phases(model: TetherModel, z, c, steps: int):
     return (x1, x2, x3), (traj1, traj2, traj3)
 
 
+@lru_cache(maxsize=None)
+def rk4_steps(f: ca.Function, steps: int) -> ca.Function:
+    """``rk4(f, steps)`` as a mapaccum of ONE RK4 step (MX): the smallest C code, so that
+    compiling Newton's function (with its Jacobian) takes about 2 s at any step count."""
+    one = rk4(f, 1)
+    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x", "u", "p", "h")))
+    chain = ca.Function(f"rk4_step_{f.name()}", [x, u, p, h], [one(x, u, p, h)[0]]).mapaccum(steps)
+    x0, u, p, duration = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x0", "u", "p", "d")))
+    X = chain(x0, u, p, duration / steps)
+    return ca.Function(f"rk4_steps_{f.name()}_{steps}", [x0, u, p, duration], [X[:, -1], ca.horzcat(x0, X)])
+
+
 def terminal_residuals(x2, x3, length, w_ref) -> list:
     """The BVP's scaled conditions: r = L, V_r = 0, V_theta = 0 at the lock and theta = 0 at the cut."""
     return [(x2[R] - length) / LENGTH_SCALE, x2[V_R] / (w_ref * LENGTH_SCALE), x2[V_THETA] / w_ref, x3[THETA]]
 
 
 @lru_cache(maxsize=None)
-def _chain_functions(steps: int, design: bool, model: TetherModel) -> tuple[ca.Function, ca.Function]:
-    """(residual(z, c), chain(z, c) -> x1, x2, x3, X1, X2, X3), built once per setting."""
+def _residual(steps: int, design: bool, model: TetherModel, native: bool) -> ca.Function:
+    """residual(z, c) -> (res, X1, X2, X3, T3): the scaled conditions, the three phases'
+    trajectories and the swing's tension; for compiling (``native``) the steps are a mapaccum
+    of one RK4 step, otherwise unrolled SX up to :data:`UNROLLED_STEPS` (fastest in the VM)."""
     idx, nc = layout(model)
-    sym = ca.SX if steps <= UNROLLED_STEPS else ca.MX  # SX symbols would unroll the fold again
+    sym = ca.MX if native or steps > UNROLLED_STEPS else ca.SX  # SX symbols would unroll the fold again
     z = sym.sym("z", 5 if design else 4)
     c = sym.sym("c", nc)
-    (x1, x2, x3), trajs = phases(model, z, c, steps)
+    (_, x2, x3), trajs = phases(model, z, c, steps, rk4_steps if native else None)
     length = z[4] * LENGTH_SCALE if design else c[idx["L"]]
     res = terminal_residuals(x2, x3, length, c[idx["w_ref"]])
     if design:
         cos_e = cut_entry(model)(x3, c[idx["p"]], c[idx["s"]], c[idx["r_e"]])[3]
         # (cos gamma_e - cos gamma_t) / sin|gamma_t| ~ gamma_e - gamma_t in rad near the target
         res.append((cos_e - c[idx["cos_t"]]) / c[idx["sin_t"]])
-    mode = "design" if design else "fixed"
-    residual = ca.Function(f"relay_residual_{model.name}_{mode}_{steps}", [z, c], [ca.vertcat(*res)],
-                           ["z", "c"], ["res"])
-    chain = ca.Function(f"relay_chain_{model.name}_{mode}_{steps}", [z, c], [x1, x2, x3, *trajs],
-                        ["z", "c"], ["x1", "x2", "x3", "X1", "X2", "X3"])
-    return residual, chain
+    tension = model.locked_tension.map(steps + 1)(trajs[2], c[idx["p"]])
+    name = f"relay_{model.name}_{'design' if design else 'fixed'}_{steps}{'_native' if native else ''}"
+    return ca.Function(name, [z, c], [ca.vertcat(*res), *trajs, tension], ["z", "c"],
+                       ["res", "X1", "X2", "X3", "T3"])
 
 
 @lru_cache(maxsize=None)
 def _solver(options: RelayOptions, design: bool, model: TetherModel) -> RootSolver:
-    residual, _ = _chain_functions(options.steps_per_phase, design, model)
+    """Newton compiled to C up to :data:`NATIVE_STEPS` steps a phase; otherwise (or without a
+    compiler) in the VM, unrolled SX up to :data:`UNROLLED_STEPS` and folded above."""
     n = 5 if design else 4
-    lower = np.zeros(n)
-    upper = np.full(n, np.inf)
-    return RootSolver(residual, lower, upper, options.tol, options.max_iter)
+    steps = options.steps_per_phase
+    bounds = (np.zeros(n), np.full(n, np.inf), options.tol, options.max_iter)
+    if steps <= NATIVE_STEPS:
+        solver = RootSolver(_residual(steps, design, model, True), *bounds, native=True)
+        if solver.native:
+            return solver
+    return RootSolver(_residual(steps, design, model, False), *bounds)
 
 
 @dataclass(frozen=True)
@@ -128,7 +152,8 @@ class RelaySolution:
     ``reason`` says why not.  ``cut`` is the capsule at the cut and at the interface
     (:class:`ocp.problems.release.Release`).  ``trajectory`` holds the times ``t``,
     states ``x`` (rows), tensions ``T`` and anomalies ``nu`` of all three phases, and
-    ``lock_index``, the row of the lock.
+    ``lock_index``, the row of the lock.  ``z`` are the scaled unknowns and ``dz_dL`` their
+    derivative along the fixed-length family, per metre (NaN unless the solve converged).
     """
 
     length_m: float
@@ -145,6 +170,7 @@ class RelaySolution:
     reason: str
     z: np.ndarray
     trajectory: dict
+    dz_dL: np.ndarray
 
     @property
     def entry(self) -> EntryConditions:
@@ -241,20 +267,17 @@ def _validate(problem, res: RootResult, traj, length) -> tuple[bool, str]:
 
 def _solution(problem, options, design, res: RootResult, c) -> RelaySolution:
     idx, _ = layout(problem.model)
-    _, chain = _chain_functions(options.steps_per_phase, design, problem.model)
-    out = chain(res.z, c)
-    x1, x2, x3 = (np.asarray(v).ravel() for v in out[:3])
-    traj = {k: np.asarray(v) for k, v in zip(("X1", "X2", "X3"), out[3:6])}
+    traj = dict(zip(("X1", "X2", "X3"), res.extra[:3]))
+    x1, x2, x3 = (traj[k][:, -1] for k in ("X1", "X2", "X3"))
     z = res.z
     w = problem.mean_motion
     t1, t2, ts = z[1] / w, z[2] / w, z[3] / w
     length = z[4] * LENGTH_SCALE if design else float(c[idx["L"]])
     n = options.steps_per_phase
-    times = np.concatenate([np.linspace(0, t1, n + 1), t1 + np.linspace(0, t2, n + 1)[1:],
-                            t1 + t2 + np.linspace(0, ts, n + 1)[1:]])
+    step = np.arange(1, n + 1) / n
+    times = np.concatenate([[0.0], t1 * step, t1 + t2 * step, t1 + t2 + ts * step])
     states = np.hstack([traj["X1"], traj["X2"][:, 1:], traj["X3"][:, 1:]]).T
-    locked_t = np.asarray(problem.model.locked_tension(traj["X3"], problem.params)).ravel()
-    tension = np.concatenate([np.full(n + 1, problem.scenario.T1_N), np.full(n, z[0]), locked_t[1:]])
+    tension = np.concatenate([np.full(n + 1, problem.scenario.T1_N), np.full(n, z[0]), res.extra[3][0, 1:]])
     ok, reason = _validate(problem, res, traj, length)
     cut = release(problem, x3)
     if ok:
@@ -262,9 +285,23 @@ def _solution(problem, options, design, res: RootResult, c) -> RelaySolution:
     return RelaySolution(
         length_m=length, T2_N=float(z[0]), r_n_m=float(x1[R]), phase1_time_s=t1, phase2_time_s=t2,
         swing_time_s=ts, theta_K=float(x2[THETA]), max_tension_N=float(np.max(tension)), cut=cut,
-        solve=res, converged=ok, reason=reason, z=z.copy(),
+        solve=res, converged=ok, reason=reason, z=z.copy(), dz_dL=_tangent(res),
         trajectory={"t": times, "x": states, "T": tension, "nu": states[:, NU], "lock_index": 2 * n},
     )
+
+
+def _tangent(res: RootResult) -> np.ndarray:
+    """dz/dL of the fixed-length problem at a converged answer, per metre; NaN otherwise.
+
+    Its residuals depend on L only through (r - L) / LENGTH_SCALE, so J dz/dL = e_0 / LENGTH_SCALE
+    with J the Jacobian in (T2, t1, t2, ts), the leading 4x4 block in design mode too.
+    """
+    if not res.success or res.jacobian is None:
+        return np.full(4, np.nan)
+    try:
+        return np.linalg.solve(res.jacobian[:4, :4], np.array([1.0, 0.0, 0.0, 0.0]) / LENGTH_SCALE)
+    except np.linalg.LinAlgError:
+        return np.full(4, np.nan)
 
 
 def solve_relay(problem, length_m: float, *, guess=None,
@@ -272,11 +309,15 @@ def solve_relay(problem, length_m: float, *, guess=None,
     """Relay BVP for a given tether length L (m): T2 and r_n, then swing, cut and entry.
 
     ``guess`` is a previous solution (or its ``z``) to warm-start from; by default
-    :func:`cold_guess`.  Never raises on non-convergence: see ``converged``.
+    :func:`cold_guess`.  A solution at another length is first moved along its tangent
+    ``dz_dL`` (a first-order predictor: from 100 m away Newton then needs one step).
+    Never raises on non-convergence: see ``converged``.
     """
     problem.check_length(length_m)
     c = numbers(problem, length_m, None)
     z0 = _guess_z(guess, 4) if guess is not None else cold_guess(problem, length_m)
+    if isinstance(guess, RelaySolution) and np.all(np.isfinite(guess.dz_dL)):
+        z0 = z0 + guess.dz_dL * (length_m - guess.length_m)
     res = _solver(options, False, problem.model).solve(z0, c)
     return _solution(problem, options, False, res, c)
 
