@@ -9,6 +9,7 @@ from models.deorbit import DeorbitProblem
 from models.ishkov2009 import theta_max_fit_deg
 from models.scenario import Scenario
 from models.tether import THETA, V_R, V_THETA, R
+from ocp.problems import relay
 from ocp.problems.relay import RelayOptions, cold_guess, design_length, solve_relay
 
 # Table 1 of Ishkov & Sheynikov 2009, 400 km row: L, r_n (printed to 1 m), T2 (printed to 1e-5 N),
@@ -106,3 +107,40 @@ def test_unphysical_friction_reported_not_hidden():
     problem = DeorbitProblem.circular(Scenario().replace(T1_N=2.0), 400.0)
     sol = solve_relay(problem, 31200.0)
     assert not sol.converged and sol.reason
+
+
+def test_tangent_predicts_the_neighbouring_length(relay_400, problem_400):
+    """dz/dL from the Jacobian at 31.2 km matches the secant to 31.3 km to first order (the
+    second-order remainder is below 1 % of the step), and a warm start along it needs one step."""
+    far = solve_relay(problem_400, 31300.0)
+    secant = (far.z - relay_400.z) / 100.0
+    assert np.all(np.isfinite(relay_400.dz_dL))
+    assert np.max(np.abs(secant - relay_400.dz_dL) / np.abs(secant)) < 1e-2
+    warm = solve_relay(problem_400, 31300.0, guess=relay_400)
+    plain = solve_relay(problem_400, 31300.0, guess=relay_400.z)
+    assert warm.converged and warm.solve.iterations == 1 and plain.solve.iterations >= 2
+    assert warm.T2_N == pytest.approx(far.T2_N, abs=1e-10)
+
+
+def test_reported_residual_is_the_residual_at_the_answer(relay_400, problem_400):
+    """The norm in the result is G at the returned z, re-evaluated here by the VM's unrolled SX."""
+    vm = relay._residual(RelayOptions().steps_per_phase, False, problem_400.model, False)
+    c = relay.numbers(problem_400, 31200.0, None)
+    res, *_, tension = (np.asarray(v) for v in vm(relay_400.z, c))
+    assert relay_400.solve.residual_norm == pytest.approx(np.max(np.abs(res)), abs=1e-13)
+    assert relay_400.solve.residual_norm <= RelayOptions().tol
+    assert relay_400.trajectory["T"][-1] == pytest.approx(tension[0, -1], rel=1e-12)
+
+
+def test_vm_without_compiler_gives_the_same_solution(relay_400, problem_400, monkeypatch):
+    """The VM path (no compiler, or above NATIVE_STEPS) solves the same equations."""
+    monkeypatch.setattr(relay, "NATIVE_STEPS", 0)
+    relay._solver.cache_clear()
+    try:
+        vm = solve_relay(problem_400, 31200.0)
+        native = relay._solver(RelayOptions(), False, problem_400.model).native
+    finally:
+        relay._solver.cache_clear()
+    assert vm.converged and not native
+    assert vm.T2_N == pytest.approx(relay_400.T2_N, abs=1e-10)
+    assert vm.trajectory["x"] == pytest.approx(relay_400.trajectory["x"], rel=1e-8, abs=1e-8)
