@@ -93,10 +93,6 @@ class RootSolver:
             )
         return self._ipopt_solver
 
-    def residual_norm(self, z, q) -> float:
-        """Infinity norm of G(z, q); inf when it is not finite."""
-        return _norm(np.asarray(self.residual.call([z, q])[0]).ravel())
-
     def _newton(self, z0, q, max_iter: int) -> RootResult:
         """Newton from z0 with at most ``max_iter`` steps, each halved until the residual's 2-norm
         decreases (Armijo, down to 2^-10 of the step); the answer is the last point evaluated,
@@ -148,11 +144,9 @@ class RootSolver:
         if not result.success and fallback:
             sol = self._ipopt(x0=z0, p=q, lbx=self.lower, ubx=self.upper, lbg=0, ubg=0)
             stats = self._ipopt.stats()
-            # polish Ipopt's answer with Newton, which then converges quadratically
-            z_ip = np.asarray(sol["x"]).ravel()
-            polished = self._newton(z_ip, q, self.max_iter)
-            if not polished.success:  # keep Ipopt's own answer, evaluated there
-                polished = self._newton(z_ip, q, 0)
+            # polish Ipopt's answer with Newton, which then converges quadratically (and, damped,
+            # never ends at a larger |G|_2 than where it started)
+            polished = self._newton(np.asarray(sol["x"]).ravel(), q, self.max_iter)
             result = RootResult(polished.z, bool(stats["success"]) and polished.residual_norm <= self.tol,
                                 stats["return_status"], "ipopt",
                                 int(stats["iter_count"]) + polished.iterations,

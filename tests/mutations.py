@@ -110,6 +110,8 @@ MUTATIONS = [
     # ocp/roots.py
     m("ocp/roots.py", 'RootResult(polished.z, bool(stats["success"]) and polished.residual_norm <= self.tol,',
       "RootResult(polished.z, True,", "Ipopt fallback always reports success", "roots"),
+    m("ocp/roots.py", "if np.linalg.norm(r) <= (1 - 1e-4 * alpha) * merit:", "if True:",
+      "Newton never damps its step", "roots"),
     # ocp/propagate.py
     m("ocp/propagate.py", "x_end = np.asarray(rk4(f, 1)(x, u, p, theta * step)[0]).ravel()",
       "x_end = np.asarray(rk4(f, 1)(x, u, p, step)[0]).ravel()", "event not located inside the step",
@@ -156,6 +158,8 @@ MUTATIONS = [
     m("ocp/problems/relay.py", "    if not res.success:\n        return False, (f\"root solve",
       "    if False:\n        return False, (f\"root solve", "relay ignores its root solve",
       "converged_flags"),
+    m("ocp/problems/relay.py", "z0 = z0 + guess.dz_dL", "z0 = z0 - guess.dz_dL",
+      "warm start moved backwards along the tangent", "relay"),
     # ocp/problems/release.py
     m("ocp/problems/release.py", "float(s.capsule_fraction * x_cut[R] * abs(x_cut[V_THETA]))",
       "float(x_cut[R] * abs(x_cut[V_THETA]))", "pendulum speed of the tether end, not the capsule",

@@ -74,3 +74,6 @@ def test_compiled_newton_agrees_with_the_vm(tmp_path, monkeypatch):
     exact = [4 / np.sqrt(5), 2 / np.sqrt(5)]  # z0 = 2 z1 on the circle of radius 2
     assert res.success and vm.success and res.iterations == vm.iterations
     assert res.z == pytest.approx(exact, abs=1e-13) and vm.z == pytest.approx(exact, abs=1e-13)
+    # rows are residuals, columns unknowns; exact Newton converges quadratically from here
+    assert res.jacobian == pytest.approx(np.array([[2 * exact[0], 2 * exact[1]], [1.0, -2.0]]), rel=1e-12)
+    assert res.iterations <= 5
