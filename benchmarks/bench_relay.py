@@ -31,6 +31,8 @@ from ocp.problems import relay
 from ocp.problems.relay import RelayOptions, cold_guess, solve_relay
 
 REPEATS = 15
+PACKAGE_REPEATS = 201
+"""The package's solves take about a millisecond: many repeats steady their median on a loaded machine."""
 
 
 def _rhs(t, x, tension, mu, radius, m2):
@@ -122,8 +124,8 @@ def main():
     predicted = near.z + near.dz_dL * (31200.0 - near.length_m)  # what the package starts from
     starts = (("cold", None, cold_z[:3]), ("warm", near, predicted[:3]), ("warm z", near.z, near.z[:3]))
     for label, guess_pkg, guess_sc in starts:
-        t_pkg = median_time(lambda: solve_relay(problem, 31200.0, guess=guess_pkg))
-        t_sc = median_time(lambda: scipy_relay(problem, 31200.0, guess_sc, rtol), repeats=5)
+        t_pkg = median_time(lambda: solve_relay(problem, 31200.0, guess=guess_pkg), PACKAGE_REPEATS)
+        t_sc = median_time(lambda: scipy_relay(problem, 31200.0, guess_sc, rtol))
         rows.append((label, t_pkg, t_sc))
     print(f"build of the CasADi functions (once per process): {build:.2f} s, of which compiling Newton's "
           f"function {solver.compile_time_s:.2f} s (0 on a disk-cache hit); compiled: {solver.native}")
