@@ -1,7 +1,7 @@
-"""Low-thrust spiral: this package (compiled RK4 march over L) against heyoka and scipy's DOP853.
+"""Low-thrust spiral: this package (compiled fixed-step march over L) against heyoka and scipy's DOP853.
 
 Case: n = 1e-5, I = 3000 s, perigee 600 km, e0 = 0.001, i = 51.6 deg, J2 and drag
-on, to a semi-major axis of R_GEO: about 3080 revolutions.  Both integrate the
+on, to a semi-major axis of R_GEO: about 3080 revolutions.  All integrate the
 same equations, the Gauss equations in equinoctial elements over the true
 longitude L: the package through its CasADi function, the baseline through a
 plain-Python transcription (checked equal to the CasADi function at random
@@ -9,12 +9,16 @@ states before timing), with solve_ivp(DOP853) and a terminal event on a, and
 heyoka (adaptive Taylor, LLVM-compiled; the same transcription evaluated on heyoka
 expressions, the atmosphere's bands as select()) with a terminal event on a.
 heyoka is optional (``pip install .[bench]``); without it its rows are skipped.
-Accuracy of both (end time and end longitude at the event) is measured against
-a tight reference, DOP853 at rtol = 1e-10 (about 1e-12 from rtol = 1e-12), in
-the same run.  The baseline is timed at every rtol of a ladder; for each step
-count of the package the ratio is printed against the tightest baseline still
-*less* accurate than the package (the package at equal or better accuracy) and
-against the loosest baseline at least as accurate (the matched-accuracy ratio).
+The package runs classical RK4 and the 8th-order 'rk8' (Cooper-Verner, 11 stages) at
+several steps per revolution; the headline is 'rk8' at 8.
+Accuracy of all three is one metric of the end state at the event (:func:`error`: end
+time and end longitude; the mass fraction is linear in the time and adds nothing) against
+one tight reference, DOP853 at rtol = 1e-10 (about 1e-12 from rtol = 1e-12), in the same
+run.  Each peer is timed at every tolerance of a ladder (heyoka's in half decades: its
+Taylor order, and so its error, changes in jumps); for each package setting the ratio is
+printed against the tightest peer tolerance still *less* accurate than the package (the
+package at equal or better accuracy) and against the loosest one at least as accurate (the
+matched-accuracy ratio).
 Compilation (the package's first build on this machine into a fresh cache,
 heyoka's JIT at each tolerance) is timed apart.  The package is timed by the wall
 time of the whole raise_orbit call.
@@ -45,6 +49,10 @@ except ImportError:  # the optional peer
     hy = None
 
 REPEATS = 7
+SETTINGS = (("rk4", 24), ("rk4", 32), ("rk4", 48), ("rk4", 64),
+            ("rk8", 6), ("rk8", 7), ("rk8", 8), ("rk8", 10))
+"""(method, steps per revolution) of the package; the headline is HEADLINE."""
+HEADLINE = ("rk8", 8)
 PROBLEM = lt.OrbitRaise(1e-5, 3000.0, 600e3, 0.001, math.radians(51.6))
 PY = SimpleNamespace(cos=math.cos, sin=math.sin, sqrt=math.sqrt, exp=math.exp, hypot=math.hypot,
                      altitude=float)
@@ -145,10 +153,11 @@ def heyoka_spiral(ta):
     return ta.time, ta.state[6], wall, outcome[3]
 
 
-def package_spiral(k):
-    """(result, wall time of the whole raise_orbit call) at ``k`` RK4 steps per revolution."""
+def package_spiral(setting):
+    """(result, wall time of the whole raise_orbit call) at ``setting`` = (method, steps per revolution)."""
+    method, k = setting
     start = time.perf_counter()
-    res = orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)
+    res = orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k, method=method)
     return res, time.perf_counter() - start
 
 
@@ -160,8 +169,8 @@ def error(L_end, t_end, ref):
 def print_ratios(peer, ours, base):
     """For each package step count: peer wall time / package wall time at the neighbouring tolerances."""
     print(f"\nratios ({peer} wall time / package wall time):")
-    for k, (wall, err) in ours.items():
-        cells = [f"{k:3d} steps/rev (err {err:.1e}):"]
+    for (method, k), (wall, err) in ours.items():
+        cells = [f"{method} {k:2d}/rev (err {err:.1e}):"]
         worse = [r for r, (_, e) in base.items() if e >= err]
         better = [r for r, (_, e) in base.items() if e <= err]
         for pick, what in ((min(worse) if worse else None, "package equal or better"),
@@ -174,36 +183,36 @@ def print_ratios(peer, ours, base):
 
 def main():
     check_same_equations()
-    first = orbit_raising.raise_orbit(PROBLEM)
-    print(f"compile (cold cache): {first.compile_time_s:.2f} s, native={first.native}; "
-          f"first run {first.wall_time_s:.3f} s")
+    first = package_spiral(HEADLINE)[0]
+    print(f"compile of {HEADLINE[0]} at {HEADLINE[1]} steps/rev (cold cache): {first.compile_time_s:.2f} s, "
+          f"native={first.native}; first run {first.wall_time_s:.3f} s")
     L_ref, t_ref, wall_ref, nfev_ref = scipy_spiral(1e-10)
     ref = (L_ref, t_ref)
     print(f"reference DOP853 rtol=1e-10: t = {t_ref / 86400:.6f} d, L = {L_ref:.6f} rad, "
           f"{wall_ref:.1f} s, {nfev_ref} evaluations")
 
-    steps = (16, 24, 32, 48, 64)
-    for k in steps:
-        orbit_raising.raise_orbit(PROBLEM, steps_per_revolution=k)  # compile or load apart
-    tols = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10) if hy is not None else ()
+    for setting in SETTINGS:
+        package_spiral(setting)  # compile or load apart
+    tols = (1e-4, 1e-5, 3e-6, 1e-6, 5e-7, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9) if hy is not None else ()
     integrators = {tol: heyoka_integrator(tol) for tol in tols}
     # the runs of both interleaved, so that a busy machine slows both alike; medians of REPEATS
-    runs = {("package", k): [] for k in steps} | {("heyoka", tol): [] for tol in tols}
+    runs = {("package", s): [] for s in SETTINGS} | {("heyoka", tol): [] for tol in tols}
     for _ in range(REPEATS):
-        for k in steps:
-            runs["package", k].append(package_spiral(k))
+        for setting in SETTINGS:
+            runs["package", setting].append(package_spiral(setting))
         for tol in tols:
             runs["heyoka", tol].append(heyoka_spiral(integrators[tol][0]))
 
-    print(f"\npackage (RK4 over L, compiled, functions reused; wall time of the raise_orbit call, "
+    print(f"\npackage (fixed steps over L, compiled, functions reused; wall time of the raise_orbit call, "
           f"median of {REPEATS}):")
     ours = {}
-    for k in steps:
-        res = runs["package", k][0][0]
-        wall = statistics.median(w for _, w in runs["package", k])
-        ours[k] = (wall, error(res.final_state[7], res.time, ref))
-        print(f"  {k:3d} steps/rev: {ours[k][0]:.4f} s, {res.steps} steps, {res.revolutions:.3f} rev, "
-              f"rel err t {res.time / t_ref - 1:+.1e}, L {res.final_state[7] - L_ref:+.1e} rad")
+    for setting in SETTINGS:
+        res = runs["package", setting][0][0]
+        wall = statistics.median(w for _, w in runs["package", setting])
+        ours[setting] = (wall, error(res.final_state[7], res.time, ref))
+        print(f"  {setting[0]} {setting[1]:2d} steps/rev: {wall:.4f} s, {res.steps} steps, "
+              f"{res.revolutions:.3f} rev, rel err t {res.time / t_ref - 1:+.1e}, "
+              f"L {res.final_state[7] - L_ref:+.1e} rad")
     if hy is None:
         print("\nheyoka not installed (pip install .[bench]): its rows are skipped")
     else:
@@ -228,7 +237,8 @@ def main():
         print(f"  rtol {rtol:.0e}: {wall:.2f} s, {nfev} evaluations, rel err t {t_end / t_ref - 1:+.1e}, "
               f"L {L_end - L_ref:+.1e} rad")
     print_ratios("DOP853", ours, base)
-    print(f"spiral wall time at the default 32 steps/rev: {ours[32][0]:.4f} s")
+    print(f"spiral wall time, {HEADLINE[0]} at {HEADLINE[1]} steps/rev: {ours[HEADLINE][0]:.4f} s "
+          f"(rk4 at 32: {ours['rk4', 32][0]:.4f} s)")
 
 
 if __name__ == "__main__":

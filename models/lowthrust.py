@@ -248,31 +248,47 @@ class OrbitRaise:
 
 
 # --- dynamics ------------------------------------------------------------------------
+def _reciprocal(y):
+    """1/y (exactly: 2/y is 2 (1/y) in binary floating point), written so that CasADi keeps the one
+    division and the products with it, instead of folding each x * (1/y) back into x / y."""
+    return 0.5 * (2 / y)
+
+
 def _rates(x, u, q):
-    """Time derivatives of (p, f, g, h, k, L, mu_m) and the accelerations (S, T, W)."""
+    """Time derivatives of (p, f, g, h, k, L, mu_m) and the accelerations (S, T, W).
+
+    The module doc's equations, factored for speed: one division each for 1/p, 1/w, 1/s^2 and
+    1/mu_m (:func:`_reciprocal`), the rest products (sqrt(p/mu) = sqrt(p)/sqrt(mu), 1/r = w/p)."""
     p, f, g, h, k, L, mass = (x[i] for i in range(7))
     n, isp, b0, eps, drag_on = (q[i] for i in range(5))
     cos_l, sin_l = ca.cos(L), ca.sin(L)
     w = 1 + f * cos_l + g * sin_l
-    s2 = 1 + h**2 + k**2
+    inv_w, inv_p, inv_m = _reciprocal(w), _reciprocal(p), _reciprocal(mass)
+    hh_kk = h**2 + k**2
+    s2 = 1 + hh_kk
+    inv_s2 = _reciprocal(s2)
     chi = h * sin_l - k * cos_l
-    r = p / w
-    sq = ca.sqrt(p / MU_EARTH)
-    si_su, si_cu, ci = 2 * chi / s2, 2 * (h * cos_l + k * sin_l) / s2, (1 - h**2 - k**2) / s2
-    e4 = eps / r**4
-    v_r = (f * sin_l - g * cos_l) / sq
-    v_t = w / sq
-    drag = drag_on * density_expr(r - R_EARTH) * b0 / mass * ca.sqrt(v_r**2 + v_t**2)
+    root_p = ca.sqrt(p)
+    sq = root_p * (1 / math.sqrt(MU_EARTH))  # sqrt(p / mu)
+    inv_sq = math.sqrt(MU_EARTH) * root_p * inv_p  # sqrt(mu / p)
+    si_su, si_cu, ci = 2 * chi * inv_s2, 2 * (h * cos_l + k * sin_l) * inv_s2, (1 - hh_kk) * inv_s2
+    inv_r2 = (w * inv_p) ** 2
+    e4 = eps * inv_r2**2  # eps / r^4
+    v_r = (f * sin_l - g * cos_l) * inv_sq
+    v_t = w * inv_sq
+    drag = drag_on * density_expr(p * inv_w - R_EARTH) * b0 * inv_m * ca.sqrt(v_r**2 + v_t**2)
     S = e4 * (3 * si_su**2 - 1) - drag * v_r
-    T = -2 * e4 * si_su * si_cu - drag * v_t + u[0] * n * G0 / mass
+    T = -2 * e4 * si_su * si_cu - drag * v_t + u[0] * n * G0 * inv_m
     W = -2 * e4 * ci * si_su
+    sq_w = sq * inv_w
+    out_of_plane = sq_w * W * s2 * 0.5  # sqrt(p/mu) s^2 W / (2 w)
     rates = ca.vertcat(
-        2 * p / w * sq * T,
-        sq * (S * sin_l + ((w + 1) * cos_l + f) * T / w - g * chi * W / w),
-        sq * (-S * cos_l + ((w + 1) * sin_l + g) * T / w + f * chi * W / w),
-        sq * s2 * cos_l * W / (2 * w),
-        sq * s2 * sin_l * W / (2 * w),
-        ca.sqrt(MU_EARTH * p) * (w / p) ** 2 + sq * chi * W / w,
+        2 * p * sq_w * T,
+        sq * (S * sin_l + ((w + 1) * cos_l + f) * T * inv_w) - g * chi * sq_w * W,
+        sq * (-S * cos_l + ((w + 1) * sin_l + g) * T * inv_w) + f * chi * sq_w * W,
+        out_of_plane * cos_l,
+        out_of_plane * sin_l,
+        math.sqrt(MU_EARTH) * root_p * inv_r2 + sq_w * chi * W,
         -u[0] * n / isp,
     )
     return rates, ca.vertcat(S, T, W)
@@ -296,7 +312,7 @@ def gauss_longitude() -> ca.Function:
     y, u, q, L = ca.SX.sym("y", 7), ca.SX.sym("u", 1), ca.SX.sym("q", 5), ca.SX.sym("L")
     x = ca.vertcat(y[:5], L, y[5])
     xdot, _ = _rates(x, u, q)
-    dy = ca.vertcat(xdot[:5], xdot[6], 1) / xdot[5]
+    dy = ca.vertcat(xdot[:5], xdot[6], 1) * _reciprocal(xdot[5])
     # the march is autonomous in its independent variable, so L rides along as z[7], dL/dL = 1
     return ca.Function("lowthrust_gauss_L", [ca.vertcat(y, L), u, q],
                        [ca.vertcat(dy, 1)], ["z", "u", "q"], ["dz"])

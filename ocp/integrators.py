@@ -13,6 +13,11 @@ differentiate for a few dozen steps, but its build (and its Jacobian's) grows wi
 the step count.  ``rk4_fold(f, steps)`` has the same inputs and outputs, built as a
 CasADi ``mapaccum`` of one RK4 step: its build cost does not depend on ``steps``,
 for long fine-step integrations (stiff elastic tethers, thousands of steps).
+
+``rk_step(f, method)`` is one step ``(x0, u, p, h) -> xf`` of classical RK4 or of a
+higher-order explicit tableau (:data:`TABLEAUX`: Butcher's 7-stage 6th order, Cooper and
+Verner's 11-stage 8th order), for long marches of a smooth right-hand side
+(:mod:`ocp.propagate`), where far fewer, costlier steps reach the same accuracy.
 """
 
 from __future__ import annotations
@@ -80,3 +85,52 @@ def rk4_fold(f: ca.Function, steps: int) -> ca.Function:
         ["x0", "u", "p", "duration"],
         ["xf", "X"],
     )
+
+
+# --- higher-order fixed steps, for long smooth marches (ocp.propagate) -------------------
+_S21 = 21 ** 0.5
+TABLEAUX = {
+    # J. C. Butcher, "On Runge-Kutta processes of high order", J. Austral. Math. Soc. 4 (1964),
+    # 7 stages, order 6
+    "rk6": ([[1 / 3], [0, 2 / 3], [1 / 12, 1 / 3, -1 / 12], [-1 / 16, 9 / 8, -3 / 16, -3 / 8],
+             [0, 9 / 8, -3 / 8, -3 / 4, 1 / 2], [9 / 44, -9 / 11, 63 / 44, 18 / 11, 0, -16 / 11]],
+            [11 / 120, 0, 27 / 40, 27 / 40, -4 / 15, -4 / 15, 11 / 120]),
+    # G. J. Cooper, J. H. Verner, "Some explicit Runge-Kutta methods of high order", SIAM J. Numer.
+    # Anal. 9 (1972), 11 stages, order 8
+    "rk8": ([[1 / 2], [1 / 4, 1 / 4], [1 / 7, (-7 - 3 * _S21) / 98, (21 + 5 * _S21) / 49],
+             [(11 + _S21) / 84, 0, (18 + 4 * _S21) / 63, (21 - _S21) / 252],
+             [(5 + _S21) / 48, 0, (9 + _S21) / 36, (-231 + 14 * _S21) / 360, (63 - 7 * _S21) / 80],
+             [(10 - _S21) / 42, 0, (-432 + 92 * _S21) / 315, (633 - 145 * _S21) / 90,
+              (-504 + 115 * _S21) / 70, (63 - 13 * _S21) / 35],
+             [1 / 14, 0, 0, 0, (14 - 3 * _S21) / 126, (13 - 3 * _S21) / 63, 1 / 9],
+             [1 / 32, 0, 0, 0, (91 - 21 * _S21) / 576, 11 / 72, (-385 - 75 * _S21) / 1152,
+              (63 + 13 * _S21) / 128],
+             [1 / 14, 0, 0, 0, 1 / 9, (-733 - 147 * _S21) / 2205, (515 + 111 * _S21) / 504,
+              (-51 - 11 * _S21) / 56, (132 + 28 * _S21) / 245],
+             [0, 0, 0, 0, (-42 + 7 * _S21) / 18, (-18 + 28 * _S21) / 45, (-273 - 53 * _S21) / 72,
+              (301 + 53 * _S21) / 72, (28 - 28 * _S21) / 45, (49 - 7 * _S21) / 18]],
+            [9 / 180, 0, 0, 0, 0, 0, 0, 49 / 180, 64 / 180, 49 / 180, 9 / 180]),
+}
+"""Explicit Runge-Kutta tableaux (rows of A below the diagonal from stage 2 on, weights b) of
+the autonomous ``xdot = f(x, u, p)``; the nodes c are the row sums."""
+
+METHODS = ("rk4", *TABLEAUX)
+"""Methods of :func:`rk_step`: classical RK4 and the tableaux."""
+
+
+@lru_cache(maxsize=None)
+def rk_step(f: ca.Function, method: str) -> ca.Function:
+    """One step ``(x0, u, p, h) -> xf`` of ``method`` (one of :data:`METHODS`) of size ``h``; 'rk4'
+    is ``rk4(f, 1)`` (its first output) exactly."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    one = rk4(f, 1)
+    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x0", "u", "p", "h")))
+    if method == "rk4":
+        return ca.Function(f"rk4_step_{f.name()}", [x, u, p, h], [one(x, u, p, h)[0]])
+    rows, weights = TABLEAUX[method]
+    k = [f(x, u, p)]
+    for row in rows:
+        k.append(f(x + h * sum((a * kj for a, kj in zip(row, k) if a), ca.SX.zeros(x.shape)), u, p))
+    xf = x + h * sum((b * kj for b, kj in zip(weights, k) if b), ca.SX.zeros(x.shape))
+    return ca.Function(f"{method}_step_{f.name()}", [x, u, p, h], [xf])

@@ -1,21 +1,22 @@
-"""March an ODE with fixed RK4 steps until monitored quantities leave a box.
+"""March an ODE with fixed Runge-Kutta steps until monitored quantities leave a box.
 
 For long propagations with a stopping condition (a spiral of thousands of
 revolutions that ends at a target radius, or when the propellant runs out):
 
-* ``rk4_march(f, monitor, steps)`` is one CasADi function
-  ``(x0, u, p, h) -> (X, M, ...)`` doing ``steps`` classical RK4 steps of size ``h``
-  (the step of :func:`ocp.integrators.rk4`) with constant ``u``; ``X`` holds the
+* ``rk_march(f, monitor, steps, method)`` is one CasADi function
+  ``(x0, u, p, h) -> (X, M, ...)`` doing ``steps`` fixed Runge-Kutta steps of size ``h``
+  (:func:`ocp.integrators.rk_step`: classical RK4 by default, or a 6th- or 8th-order
+  tableau, far fewer steps for a smooth right-hand side) with constant ``u``; ``X`` holds the
   state after each step and ``M = monitor(X, p)`` the monitored quantities there
   (with their extremes and sum over the steps, so that a chunk with no event is
   screened from ten numbers).
-  It is built once per ``(f, monitor, steps)`` and compiled to native code once
+  It is built once per ``(f, monitor, steps, method)`` and compiled to native code once
   per machine (:func:`ocp.jit.compiled`).
 * :func:`march` calls it chunk after chunk and stops at the first node where a
   monitored quantity ``M_i`` reaches its bound (``M_i >= upper_i`` or
   ``M_i <= lower_i``).  The crossing inside that step is then located by a root
-  solve (:class:`ocp.roots.RootSolver`) for the fraction theta of one RK4 step
-  with ``M_i(step(x, theta h)) = bound``, so the end point is an RK4 state too.
+  solve (:class:`ocp.roots.RootSolver`) for the fraction theta of one step
+  with ``M_i(step(x, theta h)) = bound``, so the end point is a state of the same method too.
 
 The independent variable ``s`` need not be time: any monotonic variable the
 dynamics are written in (an angle, for instance) works.
@@ -30,49 +31,49 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ocp.integrators import rk4
+from ocp.integrators import rk_step
 from ocp.jit import Compiled, compiled
 from ocp.roots import RootSolver
 
 
 @lru_cache(maxsize=None)
-def rk4_march(f: ca.Function, monitor: ca.Function, steps: int) -> ca.Function:
-    """``(x0, u, p, h) -> (X, M, min M, max M, sum M)``: ``steps`` RK4 steps, the monitor after each
-    and its extremes and sum over the steps, by row (see module doc)."""
+def rk_march(f: ca.Function, monitor: ca.Function, steps: int, method: str = "rk4") -> ca.Function:
+    """``(x0, u, p, h) -> (X, M, min M, max M, sum M)``: ``steps`` steps of ``method``, the monitor
+    after each and its extremes and sum over the steps, by row (see module doc)."""
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
-    one = rk4(f, 1)
+    one = rk_step(f, method)
     x = ca.SX.sym("x", f.size1_in(0))
     u = ca.SX.sym("u", f.size1_in(1))
     p = ca.SX.sym("p", f.size1_in(2))
     h = ca.SX.sym("h")
-    xn = one(x, u, p, h)[0]
+    xn = one(x, u, p, h)
     step = ca.Function(f"step_{f.name()}", [x, u, p, h], [xn, monitor(xn, p)], {"cse": True})
-    chain = step.mapaccum(f"chain_{f.name()}_{monitor.name()}_{steps}", steps)
+    chain = step.mapaccum(f"chain_{method}_{f.name()}_{monitor.name()}_{steps}", steps)
     # u, p and h enter once and are repeated inside the (compiled) function, not by the caller
     mx = [ca.MX.sym(name, step.sparsity_in(i)) for i, name in enumerate("xuph")]
     X, M = chain(mx[0], *(ca.repmat(v, 1, steps) for v in mx[1:]))
     rows = [M[i, :] for i in range(M.size1())]
     lo, hi = (ca.vertcat(*(fn(r) for r in rows)) for fn in (ca.mmin, ca.mmax))
-    return ca.Function(f"march_{f.name()}_{monitor.name()}_{steps}", mx, [X, M, lo, hi, ca.sum2(M)])
+    return ca.Function(f"march_{method}_{f.name()}_{monitor.name()}_{steps}", mx, [X, M, lo, hi, ca.sum2(M)])
 
 
 @lru_cache(maxsize=None)
-def _native_march(f: ca.Function, monitor: ca.Function, steps: int) -> Compiled:
-    return compiled(rk4_march(f, monitor, steps))
+def _native_march(f: ca.Function, monitor: ca.Function, steps: int, method: str) -> Compiled:
+    return compiled(rk_march(f, monitor, steps, method))
 
 
 @lru_cache(maxsize=None)
-def _locator(f: ca.Function, monitor: ca.Function, index: int) -> RootSolver:
+def _locator(f: ca.Function, monitor: ca.Function, index: int, method: str) -> RootSolver:
     """Root solver for theta in [0, 1]: (M_index(step(x, theta h)) - bound) / scale = 0."""
     nx, nu, n_p = (f.size1_in(i) for i in range(3))
     theta = ca.SX.sym("theta")
     q = ca.SX.sym("q", nx + nu + n_p + 3)
     x, u, p = q[:nx], q[nx:nx + nu], q[nx + nu:nx + nu + n_p]
     h, bound, scale = q[-3], q[-2], q[-1]
-    xn = rk4(f, 1)(x, u, p, theta * h)[0]
+    xn = rk_step(f, method)(x, u, p, theta * h)
     residual = (monitor(xn, p)[index] - bound) / scale
-    fn = ca.Function(f"locate_{f.name()}_{monitor.name()}_{index}", [theta, q], [residual])
+    fn = ca.Function(f"locate_{method}_{f.name()}_{monitor.name()}_{index}", [theta, q], [residual])
     return RootSolver(fn, [0.0], [1.0], tol=1e-12)
 
 
@@ -88,7 +89,7 @@ class MarchResult:
     s_kept, x_kept : the start and every ``keep_every``-th node (columns of x_kept).
     monitor_min, monitor_max : extremes of each monitored quantity over all nodes
         up to the end point.
-    steps : RK4 steps taken up to the end point (the partial last one included).
+    steps : steps taken up to the end point (the partial last one included).
     locate_iterations : Newton/Ipopt iterations of the crossing location.
     event_residual : scaled residual |M_i - bound| / scale at the end point.
     wall_time_s : run time of the march, s (compilation excluded).
@@ -117,7 +118,7 @@ class MarchResult:
 
 def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float,
           lower, upper, *, max_steps: int, steps_per_call: int, keep_every: int,
-          native: bool = True) -> MarchResult:
+          method: str = "rk4", native: bool = True) -> MarchResult:
     """March ``dx/ds = f(x, u, p)`` from ``(s0, x0)`` until ``monitor(x, p)`` leaves [lower, upper].
 
     Parameters
@@ -129,7 +130,7 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
     x0, u, p : array
         Initial state, constant control and parameters.
     s0, step : float
-        Initial independent variable and RK4 step (> 0).
+        Initial independent variable and step (> 0).
     lower, upper : array
         Box of M (``-inf``/``inf`` for no bound); the start must lie strictly inside.
     max_steps : int
@@ -138,6 +139,8 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
         Steps done by one call of the compiled march function.
     keep_every : int
         Keep every ``keep_every``-th node in the result.
+    method : str
+        Fixed-step method, one of :data:`ocp.integrators.METHODS`.
     native : bool
         Use the compiled march function (falls back to the VM without a compiler).
     """
@@ -153,10 +156,10 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
         raise ValueError(f"the start is not inside the monitor box: M(x0) = {m0}, "
                          f"lower = {lower}, upper = {upper}")
     if native:
-        built = _native_march(f, monitor, steps_per_call)
+        built = _native_march(f, monitor, steps_per_call, method)
         fn, compile_time, is_native = built.function, built.compile_time_s, built.native
     else:
-        fn, compile_time, is_native = rk4_march(f, monitor, steps_per_call), 0.0, False
+        fn, compile_time, is_native = rk_march(f, monitor, steps_per_call, method), 0.0, False
     start = time.perf_counter()
     n, nm = steps_per_call, m0.size
     # one call binding preallocated arrays: no conversions, no allocations per chunk.  Row k of
@@ -206,7 +209,7 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
             scale = abs(bound) if bound != 0 else 1.0
             guess = np.clip((bound - m_prev[i]) / (M[j, i] - m_prev[i]), 0.0, 1.0)
             q = np.concatenate([x, u, p, [step, bound, scale]])
-            sol = _locator(f, monitor, int(i)).solve([guess], q)
+            sol = _locator(f, monitor, int(i), method).solve([guess], q)
             theta = float(sol.z[0])
             if sol.success and -1e-9 <= theta <= 1 + 1e-9 and (best is None or theta < best[0]):
                 best = (theta, int(i), sol)
@@ -215,7 +218,7 @@ def march(f: ca.Function, monitor: ca.Function, x0, u, p, s0: float, step: float
                            s0 + done * step, x, monitor, p, kept_s, kept_x, m_min, m_max, done, 0,
                            np.nan, start, compile_time, is_native)
         theta, i, sol = best
-        x_end = np.asarray(rk4(f, 1)(x, u, p, theta * step)[0]).ravel()
+        x_end = np.asarray(rk_step(f, method)(x, u, p, theta * step)).ravel()
         m_end = np.asarray(monitor(x_end, p)).ravel()
         return _result(True, "event", i, s0 + (done + theta) * step, x_end, monitor, p, kept_s,
                        kept_x, np.minimum(m_min, m_end), np.maximum(m_max, m_end), done + 1,

@@ -111,11 +111,23 @@ MUTATIONS = [
     m("ocp/roots.py", 'result = RootResult(z_ip, bool(stats["success"]) and norm_ip <= self.tol,',
       "result = RootResult(z_ip, True,", "Ipopt fallback always reports success", "roots"),
     # ocp/propagate.py
-    m("ocp/propagate.py", "x_end = np.asarray(rk4(f, 1)(x, u, p, theta * step)[0]).ravel()",
-      "x_end = np.asarray(rk4(f, 1)(x, u, p, step)[0]).ravel()", "event not located inside the step",
+    m("ocp/propagate.py", "x_end = np.asarray(rk_step(f, method)(x, u, p, theta * step)).ravel()",
+      "x_end = np.asarray(rk_step(f, method)(x, u, p, step)).ravel()", "event not located inside the step",
       "lowthrust_monitors"),
-    m("ocp/propagate.py", "out = (M >= upper[:, None]) | (M <= lower[:, None])", "out = M >= upper[:, None]",
+    m("ocp/propagate.py", "out = (M >= upper) | (M <= lower)", "out = M >= upper",
       "lower bounds never end the march", "lowthrust_monitors"),
+    m("ocp/propagate.py", "xn = rk_step(f, method)(x, u, p, theta * h)",
+      "xn = rk_step(f, \"rk4\")(x, u, p, theta * h)",
+      "crossing located with RK4 inside a step of another method", "integrators"),
+    # ocp/integrators.py, the tableaux
+    m("ocp/integrators.py", "[9 / 180, 0, 0, 0, 0, 0, 0, 49 / 180, 64 / 180, 49 / 180, 9 / 180]",
+      "[9 / 180, 0, 0, 0, 0, 0, 0, 49 / 180, 64 / 180, 48 / 180, 10 / 180]", "rk8 weights off",
+      "integrators"),
+    m("ocp/integrators.py", "[0, 9 / 8, -3 / 8, -3 / 4, 1 / 2]",
+      "[0, 9 / 8, -3 / 8, -3 / 4 + 1e-3, 1 / 2 - 1e-3]", "rk6 stage 6 off (row sum kept)", "integrators"),
+    # models/lowthrust.py
+    m("models/lowthrust.py", "    return 0.5 * (2 / y)", "    return 0.5 * (2.000001 / y)",
+      "reciprocal of the factored rates off by 5e-7", "lowthrust"),
     # ocp/problems/orbit_raising.py
     m("ocp/problems/orbit_raising.py", "z[0] / (1 + e)", "z[0] / (1 - e)", "perigee monitor reads the apogee",
       "lowthrust_monitors"),

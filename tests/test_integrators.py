@@ -1,11 +1,12 @@
 """The fixed-step integrators and the event march (ocp.integrators, ocp.propagate): a harmonic
-oscillator, whose exact solution and RK4's known behaviour give the answers."""
+oscillator, whose exact solution and RK4's known behaviour give the answers, and a Kepler orbit,
+which returns to its start after one period."""
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from ocp.integrators import rk4, rk4_fold
+from ocp.integrators import METHODS, TABLEAUX, rk4, rk4_fold, rk_step
 from ocp.propagate import march
 
 
@@ -39,12 +40,44 @@ def test_fold_converges_to_the_exact_solution_at_fourth_order():
     assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.05)
 
 
-def _march(steps_per_call, keep_every=5, max_steps=10_000, native=False):
+def _kepler() -> ca.Function:
+    """Two bodies, mu = 1: x = (position, velocity) in the orbit plane."""
+    x, u, p = ca.SX.sym("x", 4), ca.SX.sym("u"), ca.SX.sym("p")
+    r3 = (x[0] ** 2 + x[1] ** 2) ** 1.5
+    return ca.Function("kepler", [x, u, p], [ca.vertcat(x[2], x[3], -x[0] / r3, -x[1] / r3)])
+
+
+def test_rk_step_rk4_is_the_rk4_step_exactly():
+    f = _oscillator()
+    args = ([0.3, -1.2, 0.0], 0.4, 1.7, 0.25)
+    np.testing.assert_array_equal(np.asarray(rk_step(f, "rk4")(*args)), np.asarray(rk4(f, 1)(*args)[0]))
+    assert set(METHODS) == {"rk4", *TABLEAUX}
+    with pytest.raises(ValueError, match="method"):
+        rk_step(f, "rk5")
+
+
+@pytest.mark.parametrize("method,order", [("rk4", 4), ("rk6", 6), ("rk8", 8)])
+def test_steps_converge_at_their_order_on_a_kepler_orbit(method, order):
+    # e = 0.5, a = 1: from perigee the exact orbit is back at its start after t = 2 pi; the
+    # nonlinear problem checks the order conditions that a linear one cannot (elementary
+    # differentials beyond the tall trees).  At 100 and 200 steps all three are near their
+    # asymptotic range (observed orders 4.4, 6.1, 8.3; one missed order condition costs >= 1)
+    # and far above rounding
+    e = 0.5
+    x0 = np.array([1 - e, 0.0, 0.0, np.sqrt((1 + e) / (1 - e))])
+    errors = []
+    for n in (100, 200):
+        chain = rk_step(_kepler(), method).mapaccum(n)
+        errors.append(np.abs(np.asarray(chain(x0, 0.0, 0.0, 2 * np.pi / n))[:, -1] - x0).max())
+    assert np.log2(errors[0] / errors[1]) == pytest.approx(order, abs=0.5)
+
+
+def _march(steps_per_call, keep_every=5, max_steps=10_000, native=False, method="rk4", step=0.01):
     """q(t) = cos t from q = 1, h = 0.01, until q <= -0.5 (bounds on q: (-0.5, 1.5)); the VM by
     default (the same buffer logic, no compiler run for every chunk size)."""
-    return march(_oscillator(), _monitor(), [1.0, 0.0, 0.0], [0.0], [1.0], 0.0, 0.01,
+    return march(_oscillator(), _monitor(), [1.0, 0.0, 0.0], [0.0], [1.0], 0.0, step,
                  [-0.5, -np.inf], [1.5, np.inf], max_steps=max_steps,
-                 steps_per_call=steps_per_call, keep_every=keep_every, native=native)
+                 steps_per_call=steps_per_call, keep_every=keep_every, method=method, native=native)
 
 
 def test_march_locates_the_event_on_the_exact_crossing():
@@ -58,6 +91,16 @@ def test_march_locates_the_event_on_the_exact_crossing():
     assert res.event_residual < 1e-10
     assert res.monitor_min[0] == pytest.approx(-0.5, abs=1e-12)
     assert res.monitor_max[0] == 1.0
+
+
+@pytest.mark.parametrize("method", ["rk6", "rk8"])
+def test_march_of_a_high_order_locates_the_crossing_at_a_long_step(method):
+    # h = 0.1: RK4 is off by 1.8e-6 at the crossing, order 6 by 1.4e-9, order 8 by 5e-13
+    res, vm = _march(8, method=method, step=0.1, native=True), _march(8, method=method, step=0.1)
+    np.testing.assert_array_equal(res.x_kept, vm.x_kept)
+    assert res.success and res.event == 0
+    assert res.s_final == pytest.approx(2 * np.pi / 3, abs={"rk6": 5e-9, "rk8": 5e-12}[method])
+    assert res.event_residual < 1e-10
 
 
 @pytest.mark.parametrize("steps_per_call", [1, 3, 64, 500])

@@ -103,6 +103,9 @@ def test_problem_refuses_bad_input(change, name):
     (lambda: lt.OrbitRaise(**BASE).r1("mean"), "r1 reading"),
     (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4),
      "steps_per_revolution"),
+    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=3, method="rk8"),
+     "steps_per_revolution"),
+    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), method="rk5"), "method"),
     (lambda: density(50e3), "altitude"),
 ])
 def test_functions_refuse_bad_input(call, name):
@@ -172,13 +175,15 @@ def _cartesian_rhs(problem):
     return rhs
 
 
-def test_element_set_matches_cartesian_integration_of_the_same_forces():
+@pytest.mark.parametrize("method,steps", [("rk4", 256), ("rk8", 32)])
+def test_element_set_matches_cartesian_integration_of_the_same_forces(method, steps):
     # strong thrust and drag so that every term shows over ~3 revolutions: perigee 250 km,
-    # e0 = 0.05, i = 51.6 deg, n = 1e-3, b0 = 0.05 m^2/kg
+    # e0 = 0.05, i = 51.6 deg, n = 1e-3, b0 = 0.05 m^2/kg; the 8th order too, across the kinks of
+    # the density's bands at every perigee pass
     problem = lt.OrbitRaise(1e-3, 1000.0, 250e3, 0.05, math.radians(51.6),
                             target_radius=(R_EARTH + 250e3) / 0.95 + 300e3,
                             perigee_argument=0.5, true_anomaly=0.2, ballistic_coefficient=0.05)
-    res = orbit_raising.raise_orbit(problem, steps_per_revolution=256)
+    res = orbit_raising.raise_orbit(problem, steps_per_revolution=steps, method=method)
     assert res.converged and 2 < res.revolutions < 5
     z0 = np.concatenate([problem.state0, [problem.longitude0]])
     r0, v0 = _cartesian(z0)
@@ -198,6 +203,22 @@ def test_element_set_matches_cartesian_integration_of_the_same_forces():
     across = np.cross(hv / np.linalg.norm(hv, axis=1)[:, None], node)
     u = np.unwrap(np.arctan2(np.sum(ys[:3].T * across, axis=1), np.sum(ys[:3].T * node, axis=1)))
     assert res.revolutions == pytest.approx((u[-1] - u[0]) / (2 * np.pi), abs=1e-6)
+
+
+def test_eighth_order_spiral_converges_at_its_order_and_beats_rk4():
+    # 303 revolutions with J2 and drag (n = 1e-4, e0 = 0.01, i = 51.6 deg) against 'rk8' at 32 steps
+    # per revolution (about 1e-10 rad from the limit): halving the step from 8 to 16 per revolution
+    # divides the end longitude's error by 2^8.7 (order 8, a missed order condition would give
+    # <= 2^7), and 8 steps of 'rk8' are 4.7x more accurate than 32 of RK4 (3x asserted)
+    problem = lt.OrbitRaise(1e-4, 3000.0, 600e3, 0.01, math.radians(51.6))
+    ref = orbit_raising.raise_orbit(problem, steps_per_revolution=32, method="rk8")
+    err = {(m, k): orbit_raising.raise_orbit(problem, steps_per_revolution=k, method=m)
+           for m, k in (("rk8", 8), ("rk8", 16), ("rk4", 32))}
+    err = {key: (abs(r.final_state[7] - ref.final_state[7]), abs(r.time / ref.time - 1))
+           for key, r in err.items()}
+    assert 7.5 < math.log2(err["rk8", 8][0] / err["rk8", 16][0]) < 10
+    for i in range(2):
+        assert err["rk8", 8][i] < err["rk4", 32][i] / 3
 
 
 def test_accelerations_match_cartesian_forces_projected_on_rsw():

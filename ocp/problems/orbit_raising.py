@@ -1,5 +1,10 @@
 """Orbit raising by numerical integration: the Gauss equations of :mod:`models.lowthrust`
-marched over the true longitude with fixed RK4 steps until a stop event.
+marched over the true longitude with fixed Runge-Kutta steps until a stop event.
+
+The right-hand side over L is smooth and nearly periodic, so a high order pays: the 8th-order
+method ('rk8') at 8 steps per revolution is more accurate than RK4 at 32 (about 1e-7 against
+3e-7 in the end time and longitude of a 3081-revolution spiral) at 88 instead of 128
+evaluations per revolution.
 
 The physics (equations, forces, the case object :class:`models.lowthrust.OrbitRaise`)
 is in :mod:`models.lowthrust`; this module is the method: :func:`ocp.propagate.march`
@@ -30,7 +35,7 @@ from ocp.propagate import march
 
 @lru_cache(maxsize=None)
 def _monitor() -> ca.Function:
-    """(z, q) -> (a, p, mean radius, mu_m, perigee radius): watched at every RK4 node."""
+    """(z, q) -> (a, p, mean radius, mu_m, perigee radius): watched at every node."""
     z, q = ca.SX.sym("z", 8), ca.SX.sym("q", 5)
     e = ca.sqrt(z[1] ** 2 + z[2] ** 2)
     return ca.Function("lowthrust_monitor", [z, q],
@@ -38,6 +43,10 @@ def _monitor() -> ca.Function:
 
 
 # --- propagation ---------------------------------------------------------------------
+MIN_STEPS = {"rk4": 8, "rk6": 6, "rk8": 4}
+"""Fewest steps per revolution of each method: below them the march of a near-circular orbit
+loses its accuracy (RK4 below 8 is unstable; 'rk8' at 4 is still within 4e-5)."""
+
 _REASONS = {0: "target reached", 1: "target reached", 2: "target reached",
             3: "propellant exhausted", 4: "perigee below the atmosphere floor"}
 
@@ -51,7 +60,7 @@ class RaiseResult:
     atmosphere floor', 'revolution limit', 'nonfinite', 'locate failed').
     revolutions counts the argument of latitude, (u_end - u0)/(2 pi).
     delta_v is the velocity increment the thrust delivered, g I ln(m0/m).
-    min_perigee_altitude is the lowest osculating perigee at any RK4 node, m.
+    min_perigee_altitude is the lowest osculating perigee at any node, m.
     event_residual is |stop quantity - target|/target at the end.
     final_state is z = (p, f, g, h, k, mu_m, t, L) at the end; samples hold t,
     a, e and mu_m once per revolution.
@@ -102,17 +111,19 @@ class RaiseResult:
         }
 
 
-def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32,
+def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32, method: str = "rk4",
                 revolutions_per_call: int = 16, max_revolutions: float | None = None,
                 native: bool = True) -> RaiseResult:
-    """Integrate the Gauss equations over L with fixed RK4 steps until the target is reached.
+    """Integrate the Gauss equations over L with fixed steps until the target is reached.
 
     Parameters
     ----------
     problem : OrbitRaise
         The case.
     steps_per_revolution : int
-        RK4 steps per 2 pi of true longitude (>= 8).
+        Steps per 2 pi of true longitude (at least :data:`MIN_STEPS` of the method).
+    method : str
+        Fixed-step method, one of :data:`ocp.integrators.METHODS` ('rk4', 'rk6', 'rk8').
     revolutions_per_call : int
         Revolutions done by one call of the compiled march function.
     max_revolutions : float, optional
@@ -121,8 +132,11 @@ def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32,
     native : bool
         Run compiled code (see :mod:`ocp.jit`); False uses CasADi's virtual machine.
     """
-    if steps_per_revolution < 8:
-        raise ValueError(f"steps_per_revolution must be >= 8, got {steps_per_revolution}")
+    if method not in MIN_STEPS:
+        raise ValueError(f"method must be one of {', '.join(MIN_STEPS)}, got {method!r}")
+    if steps_per_revolution < MIN_STEPS[method]:
+        raise ValueError(f"steps_per_revolution must be >= {MIN_STEPS[method]} with {method}, "
+                         f"got {steps_per_revolution}")
     if max_revolutions is None:
         max_revolutions = 2 * float(revolutions_constant_mass(
             problem.thrust_to_weight, problem.perigee_radius, problem.target_radius)) + 50
@@ -139,7 +153,7 @@ def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32,
     res = march(gauss_longitude(), _monitor(), z0, [1.0], problem.params, problem.longitude0, step,
                 lower, upper, max_steps=int(math.ceil(max_revolutions * steps_per_revolution)),
                 steps_per_call=revolutions_per_call * steps_per_revolution,
-                keep_every=steps_per_revolution, native=native)
+                keep_every=steps_per_revolution, method=method, native=native)
     reached = res.success and res.event == index
     if res.success:
         reason = _REASONS[res.event]
