@@ -16,9 +16,9 @@ time and end longitude; the mass fraction is linear in the time and adds nothing
 one tight reference, DOP853 at rtol = 1e-10 (about 1e-12 from rtol = 1e-12), in the same
 run.  Each peer is timed at every tolerance of a ladder (heyoka's in half decades: its
 Taylor order, and so its error, changes in jumps); for each package setting the ratio is
-printed against the tightest peer tolerance still *less* accurate than the package (the
-package at equal or better accuracy) and against the loosest one at least as accurate (the
-matched-accuracy ratio).
+printed against the most accurate peer run still *less* accurate than the package (the
+package at equal or better accuracy) and against the fastest peer run at least as accurate
+(the matched-accuracy ratio).
 Compilation (the package's first build on this machine into a fresh cache,
 heyoka's JIT at each tolerance) is timed apart.  The package is timed by the wall
 time of the whole raise_orbit call.
@@ -167,18 +167,25 @@ def error(L_end, t_end, ref):
 
 
 def print_ratios(peer, ours, base):
-    """For each package step count: peer wall time / package wall time at the neighbouring tolerances."""
+    """For each package setting: peer wall time / package wall time against the most accurate peer
+    run still less accurate (the fastest of equal errors) and against the fastest peer run at least
+    as accurate (matched).  Returns {setting: (equal-or-better ratio, matched ratio)}, None if none."""
     print(f"\nratios ({peer} wall time / package wall time):")
+    ratios = {}
     for (method, k), (wall, err) in ours.items():
         cells = [f"{method} {k:2d}/rev (err {err:.1e}):"]
         worse = [r for r, (_, e) in base.items() if e >= err]
         better = [r for r, (_, e) in base.items() if e <= err]
-        for pick, what in ((min(worse) if worse else None, "package equal or better"),
-                           (max(better) if better else None, "peer at least as accurate: matched")):
+        closest = min(worse, key=lambda r: base[r][::-1]) if worse else None  # (error, time) order
+        fastest = min(better, key=lambda r: base[r]) if better else None  # (time, error) order
+        for pick, what in ((closest, "package equal or better"),
+                           (fastest, "peer at least as accurate: matched")):
             if pick is not None:
                 cells.append(f"{base[pick][0] / wall:6.1f}x vs tol {pick:.0e} (err {base[pick][1]:.1e}, "
                              f"{what})")
+        ratios[method, k] = tuple(None if r is None else base[r][0] / wall for r in (closest, fastest))
         print("  " + "  ".join(cells))
+    return ratios
 
 
 def main():
@@ -227,7 +234,7 @@ def main():
             peer[tol] = (statistics.median(r[2] for r in run), error(L_end, t_end, ref))
             print(f"  tol {tol:.0e}: {peer[tol][0]:.4f} s (JIT compile apart: {jit:.2f} s), {n_steps} steps, "
                   f"rel err t {t_end / t_ref - 1:+.1e}, L {L_end - L_ref:+.1e} rad")
-        print_ratios("heyoka", ours, peer)
+        vs_heyoka = print_ratios("heyoka", ours, peer)
 
     print("\nbaseline (solve_ivp DOP853, plain-Python right-hand side):")
     base = {}
@@ -236,9 +243,18 @@ def main():
         base[rtol] = (wall, error(L_end, t_end, ref))
         print(f"  rtol {rtol:.0e}: {wall:.2f} s, {nfev} evaluations, rel err t {t_end / t_ref - 1:+.1e}, "
               f"L {L_end - L_ref:+.1e} rad")
-    print_ratios("DOP853", ours, base)
-    print(f"spiral wall time, {HEADLINE[0]} at {HEADLINE[1]} steps/rev: {ours[HEADLINE][0]:.4f} s "
-          f"(rk4 at 32: {ours['rk4', 32][0]:.4f} s)")
+    vs_dop853 = print_ratios("DOP853", ours, base)
+    print(f"\nheadline, {HEADLINE[0]} at {HEADLINE[1]} steps/rev: {ours[HEADLINE][0]:.4f} s, err "
+          f"{ours[HEADLINE][1]:.1e} (rk4 at 32: {ours['rk4', 32][0]:.4f} s, err {ours['rk4', 32][1]:.1e})")
+    if hy is not None:
+        print("  heyoka / package: matched " + _times(vs_heyoka[HEADLINE][1])
+              + ", package equal or better " + _times(vs_heyoka[HEADLINE][0]))
+    print("  DOP853 / package: matched " + _times(vs_dop853[HEADLINE][1])
+          + ", package equal or better " + _times(vs_dop853[HEADLINE][0]))
+
+
+def _times(ratio):
+    return "-" if ratio is None else f"{ratio:.1f}x"
 
 
 if __name__ == "__main__":
