@@ -257,14 +257,14 @@ declare_columns(
     C("delta_v_km_s", "km/s", "velocity increment the thrust delivered, g I ln(m0/m)", digits=5),
     C("final_eccentricity", "", "eccentricity at the stop event", digits=3),
     C("min_perigee_altitude_km", "km", "lowest osculating perigee altitude on the way"),
-    C("steps", "", "Runge-Kutta steps of the integration", digits=6),
+    C("steps", "", "RK4 steps of the integration", digits=6),
     C("event_residual", "", "|stop quantity - target| / target at the end", digits=2),
     *(C(f"{c}_error_frac", "", f"estimate ({eq}) / integration - 1, a fraction ({q})", digits=3)
       for c, eq, q in (("duration_5", 5, "duration"),
                        ("revolutions_max_8", 8, "revolutions, no mass decrease"),
                        ("revolutions_9", 9, "revolutions"),
                        ("propellant_fraction_10", 10, "propellant fraction"), ("delta_v_6", 6, "delta-V"))),
-    *(C(f"{q}_change_frac", "", f"|8 / 16 steps per revolution - 1| of the {text}, a fraction", digits=2)
+    *(C(f"{q}_change_frac", "", f"|32 / 64 RK4 steps per revolution - 1| of the {text}, a fraction", digits=2)
       for q, text in (("t", "duration"), ("revolutions", "revolutions"),
                       ("propellant_fraction", "propellant fraction"), ("delta_v", "delta-V"))),
     C("claim", "", "the paper's accuracy claim", key=True),

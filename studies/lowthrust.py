@@ -4,8 +4,7 @@
   with numerical spirals beside the revolution estimates of fig. 2.
 * ``lowthrust_accuracy``: estimates (5), (6), (8), (9), (10) against the Gauss equations with J2
   and drag, under every reading of r1 (default: the mean radius, a0), with a verdict on each
-  accuracy claim, what J2 and drag contribute and the error of the integration (8 vs 16 steps of
-  the 8th-order method per revolution).
+  accuracy claim, what J2 and drag contribute and the error of the integration (32 vs 64 steps).
 * ``python -m studies case raise``: one spiral, estimates beside the integration.
 """
 
@@ -40,10 +39,6 @@ FORCES = {"full": (True, True), "no_j2": (False, True), "no_drag": (True, False)
           "central": (False, False)}
 """Force sets of the accuracy grid: name -> (J2 on, drag on); thrust is always on."""
 
-STEPS = 8
-"""Steps per revolution of the spirals (raise_orbit's default method, 'rk8'); the step-halving check
-runs the full-force cases again at twice as many."""
-
 H1_COLORS = ValueColors(600.0, 2000.0, "cividis")
 """Mean initial altitude h1 (km) -> colour, the same in figs. 1 and 3."""
 
@@ -59,7 +54,7 @@ def _problem(case: dict) -> lt.OrbitRaise:
 def _raise_case(scenario: dict, case: dict) -> dict:
     """One numerical spiral (the tether scenario is not used)."""
     problem = _problem(case)
-    record = orbit_raising.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", STEPS))
+    record = orbit_raising.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", 32))
     return {**case, **record.to_record()}
 
 
@@ -159,10 +154,9 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
     cases = [{"thrust_to_weight": n, "isp_s": i, "e0": e, "inclination_deg": inc, "altitude_km": 600.0,
               "forces": forces}
              for forces in FORCES for n, i, e, inc in itertools.product(*grid)]
-    cases += [{**c, "steps_per_revolution": 2 * STEPS} for c in cases if c["forces"] == "full"]
+    cases += [{**c, "steps_per_revolution": 64} for c in cases if c["forces"] == "full"]
     everything = pd.DataFrame(ctx.map(_raise_case, cases, desc="spirals"))
-    halved = everything.get("steps_per_revolution", pd.Series(STEPS, index=everything.index)).fillna(
-        STEPS) == 2 * STEPS
+    halved = everything.get("steps_per_revolution", pd.Series(32, index=everything.index)).fillna(32) == 64
     records, fine = everything[~halved].reset_index(drop=True), everything[halved].reset_index(drop=True)
     full = records[records.forces == "full"].reset_index(drop=True)
     steps = step_halving(full, fine)
@@ -196,10 +190,10 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
     summary = "\n".join([
         f"{len(records)} spirals ({len(full)} cases x {len(FORCES)} force sets: "
         f"{', '.join(FORCES)}); {int((~converged(records)).sum())} did not reach the target. "
-        f"Integration: 8th-order Runge-Kutta (Cooper-Verner) over the true longitude, {STEPS} steps per "
-        f"revolution, {records.wall_time_s.sum():.1f} s of integration in all. Start: perigee altitude "
-        "600 km, e0 and i from the grid, target semi-major axis = R_GEO. Step halving (the full-force "
-        f"cases again at {2 * STEPS} steps per revolution) changes the judged quantities by at most "
+        f"Integration: RK4 over the true longitude, 32 steps per revolution, "
+        f"{records.wall_time_s.sum():.1f} s of integration in all. Start: perigee altitude 600 km, e0 and "
+        "i from the grid, target semi-major axis = R_GEO. Step halving (the full-force cases again at 64 "
+        "steps per revolution) changes the judged quantities by at most "
         + ", ".join(f"{k} {v:.1e}" for k, v in steps[judged].max().items())
         + f" (relative): far below the smallest error judged ({smallest:.1e}, r1 = a0).",
         "",
@@ -260,8 +254,7 @@ def _raise_arguments(parser) -> None:
     parser.add_argument("--no-drag", action="store_true", help="switch drag off")
     parser.add_argument("--dry-mass-fraction", type=float, default=0.05,
                         help="mass fraction m/m0 at which the propellant is gone (default 0.05)")
-    parser.add_argument("--steps-per-revolution", type=int, default=STEPS,
-                        help=f"steps per revolution of the 8th-order Runge-Kutta march (default {STEPS})")
+    parser.add_argument("--steps-per-revolution", type=int, default=32, help="RK4 steps per revolution")
 
 
 @case_command("raise", "low-thrust spiral: the paper's estimates beside the Gauss equations",

@@ -26,7 +26,7 @@ ERROR_COLUMNS = {c: f"{c}_error_frac" for c in ESTIMATES}
 STEP_COLUMNS = {"t_days": "t_change_frac", "revolutions": "revolutions_change_frac",
                 "propellant_fraction": "propellant_fraction_change_frac",
                 "delta_v_km_s": "delta_v_change_frac"}
-"""Written names of the step-halving columns: |coarse / halved step - 1|, as a fraction."""
+"""Written names of the step-halving columns: |32 steps / 64 steps - 1| per revolution, as a fraction."""
 
 CASE_KEYS = ["thrust_to_weight", "isp_s", "e0", "inclination_deg"]
 """The columns that name one case of the accuracy grid."""
@@ -54,7 +54,7 @@ STEP_QUANTITY = {"(5)": "t_days", "(8)": "revolutions", "(9)": "revolutions",
 
 
 def step_halving(coarse: pd.DataFrame, fine: pd.DataFrame) -> pd.DataFrame:
-    """Relative change of each judged quantity from the coarse to the halved step, per case."""
+    """Relative change of each judged quantity from 32 to 64 RK4 steps per revolution, per case."""
     a, b = coarse.set_index(CASE_KEYS), fine.set_index(CASE_KEYS)
     out = pd.DataFrame({q: (a[q] / b[q] - 1).abs() for q in dict.fromkeys(STEP_QUANTITY.values())})
     out["status"] = a.status.where(converged(b), b.status)

@@ -101,7 +101,7 @@ def test_problem_refuses_bad_input(change, name):
     (lambda: av.revolutions_constant_mass(1e-4, R_GEO, R600), "r_target"),
     (lambda: av.propellant_fraction(3000, 0.0, R_GEO), "r1"),
     (lambda: lt.OrbitRaise(**BASE).r1("mean"), "r1 reading"),
-    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4, method="rk4"),
+    (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=4),
      "steps_per_revolution"),
     (lambda: orbit_raising.raise_orbit(lt.OrbitRaise(**BASE), steps_per_revolution=3, method="rk8"),
      "steps_per_revolution"),

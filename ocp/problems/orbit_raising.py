@@ -1,10 +1,13 @@
 """Orbit raising by numerical integration: the Gauss equations of :mod:`models.lowthrust`
 marched over the true longitude with fixed Runge-Kutta steps until a stop event.
 
-The right-hand side over L is smooth and nearly periodic, so a high order pays: the default,
-the 8th-order method ('rk8') at 8 steps per revolution, is more accurate than RK4 at 32 (about
-1e-7 against 3e-7 in the end time and longitude of a 3081-revolution spiral; 3x over the whole
-accuracy grid of ``lowthrust_accuracy``) at 88 instead of 128 evaluations per revolution.
+The right-hand side over L is smooth and nearly periodic, so a high order pays: the 8th-order
+method ('rk8') at 8 steps per revolution is more accurate than RK4 at 32 (about 1e-7 against
+3e-7 in the end time and longitude of a 3081-revolution spiral; 3x over the whole grid of
+``lowthrust_accuracy``) at 88 instead of 128 evaluations per revolution.  The default stays RK4
+at 32 because the extremes watched at the nodes are sampled only there: 8 nodes per revolution
+miss the dips of the osculating perigee between them (the lowest perigee of a 600 km start comes
+out up to 0.9 km high), 32 catch them within about 0.01 km.
 
 The physics (equations, forces, the case object :class:`models.lowthrust.OrbitRaise`)
 is in :mod:`models.lowthrust`; this module is the method: :func:`ocp.propagate.march`
@@ -111,7 +114,7 @@ class RaiseResult:
         }
 
 
-def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 8, method: str = "rk8",
+def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32, method: str = "rk4",
                 revolutions_per_call: int = 16, max_revolutions: float | None = None,
                 native: bool = True) -> RaiseResult:
     """Integrate the Gauss equations over L with fixed steps until the target is reached.
