@@ -12,6 +12,7 @@ from models import lowthrust as lt
 from models.atmosphere import FLOOR_ALTITUDE, density
 from models.constants import G0, J2_EPS, MU_EARTH, R_EARTH, R_GEO
 from models.scenario import Scenario
+from ocp.integrators import METHODS
 from ocp.problems import orbit_raising
 from studies import load_all
 from studies.__main__ import main
@@ -111,6 +112,10 @@ def test_problem_refuses_bad_input(change, name):
 def test_functions_refuse_bad_input(call, name):
     with pytest.raises(ValueError, match=name):
         call()
+
+
+def test_every_march_method_has_a_step_minimum():
+    assert set(orbit_raising.MIN_STEPS) == set(METHODS)
 
 
 # --- integration against the estimates and against a Cartesian integration ----------------
