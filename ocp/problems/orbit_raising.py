@@ -46,6 +46,9 @@ def _monitor() -> ca.Function:
 
 
 # --- propagation ---------------------------------------------------------------------
+STEPS_PER_CALL = 512
+"""Steps of one compiled march call by default: long enough that the Python loop between calls
+costs a few percent, short enough that the steps past the event in the last call stay few."""
 MIN_STEPS = {"rk4": 8, "rk6": 6, "rk8": 4}
 """Fewest steps per revolution of each method: below them the march of a near-circular orbit
 loses its accuracy (RK4 below 8 is unstable; 'rk8' at 4 is still within 4e-5)."""
@@ -115,7 +118,7 @@ class RaiseResult:
 
 
 def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32, method: str = "rk4",
-                revolutions_per_call: int = 16, max_revolutions: float | None = None,
+                revolutions_per_call: int | None = None, max_revolutions: float | None = None,
                 native: bool = True) -> RaiseResult:
     """Integrate the Gauss equations over L with fixed steps until the target is reached.
 
@@ -127,8 +130,9 @@ def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32, method: 
         Steps per 2 pi of true longitude (at least :data:`MIN_STEPS` of the method).
     method : str
         Fixed-step method, one of :data:`ocp.integrators.METHODS` ('rk4', 'rk6', 'rk8').
-    revolutions_per_call : int
-        Revolutions done by one call of the compiled march function.
+    revolutions_per_call : int, optional
+        Revolutions done by one call of the compiled march function; default as many as fill
+        :data:`STEPS_PER_CALL` steps (at least one).
     max_revolutions : float, optional
         Give up after this many revolutions (reason 'revolution limit'); default
         twice the constant-mass estimate (8) with r1 = perigee radius, plus 50.
@@ -153,6 +157,8 @@ def raise_orbit(problem: OrbitRaise, *, steps_per_revolution: int = 32, method: 
     lower[4] = R_EARTH + FLOOR_ALTITUDE
     z0 = np.append(problem.state0, problem.longitude0)
     step = 2 * np.pi / steps_per_revolution
+    if revolutions_per_call is None:
+        revolutions_per_call = max(1, STEPS_PER_CALL // steps_per_revolution)
     res = march(gauss_longitude(), _monitor(), z0, [1.0], problem.params, problem.longitude0, step,
                 lower, upper, max_steps=int(math.ceil(max_revolutions * steps_per_revolution)),
                 steps_per_call=revolutions_per_call * steps_per_revolution,
