@@ -97,6 +97,24 @@ class OptimalControlProblem:
     def n_path(self) -> int:
         return 0 if self.path is None else self.path.size1_out(0)
 
+    @property
+    def n_parameters(self) -> int:
+        """Length of the NLP parameter vector (:meth:`ProblemData.nlp_parameters`)."""
+        return self.np_ + self.nq + self.nx + self.nu + 2 + self.n_terminal + self.n_path + self.n_static
+
+
+def split_parameters(par, s_scaled, pr: OptimalControlProblem) -> tuple:
+    """(p, q, x_scale, u_scale, t_scale, objective_scale, terminal_scale, path_scale) from the NLP
+    parameters (symbolic), the static parameters (scaled) in place of the tails of p and q."""
+    n_p, nq, ns = pr.np_, pr.nq, pr.n_static
+    offs = np.cumsum([0, n_p, nq, pr.nx, pr.nu, 1, 1, pr.n_terminal, pr.n_path, ns])
+    p, q, xs, us = (par[offs[i]:offs[i + 1]] for i in range(4))
+    if ns:
+        s_phys = s_scaled * par[offs[8]:offs[9]]
+        p = ca.vertcat(p[:n_p - ns], s_phys) if n_p > ns else s_phys
+        q = ca.vertcat(q[:nq - ns], s_phys) if nq > ns else s_phys
+    return p, q, xs, us, par[offs[4]], par[offs[5]], par[offs[6]:offs[7]], par[offs[7]:offs[8]]
+
 
 def _vec(value, n, name, default=None):
     """value as a float array of length n (a scalar, not a 1-list, is broadcast)."""

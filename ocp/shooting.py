@@ -29,6 +29,9 @@ terminal constraints do not contain).  Undoing the scaling gives
 ``lambda = objective_scale * lam_g / x_scale``.  The costate at t_0 is the discrete
 adjoint ``(dF_0/dx_0)^T lambda_1`` (path-constraint terms at node 0 left out).
 
+Derivatives: exact, the constraint Jacobian and the Lagrangian Hessian assembled
+from one interval's blocks (:mod:`ocp.blocks`), mapped over the N intervals.
+
 Built once: :func:`multiple_shooting` is cached by (problem, options); the warm
 Ipopt instance (warm_start_init_point) is built on first use and cached too.
 """
@@ -42,15 +45,13 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ocp.blocks import block_derivatives
 from ocp.integrators import rk4
-from ocp.jit import compiled
-from ocp.problem import Guess, OptimalControlProblem, ProblemData
+from ocp.problem import Guess, OptimalControlProblem, ProblemData, split_parameters
 
 INTEGRATORS = ("rk4", "cvodes")
 _FAILED_ACCEPTABLE = "Solved_To_Acceptable_Level"
 _RESTORATION = ("Restoration_Failed", "Error_In_Step_Computation")
-_DERIVATIVES = (("nlp_grad_f", "grad_f"), ("nlp_jac_g", "jac_g"), ("nlp_hess_l", "hess_lag"))
-"""Ipopt's generated functions and the nlpsol options that take them (``native``)."""
 EXPAND_STEPS = 40
 """Largest RK4 step count (intervals x substeps) expanded by default: measured, the 12 x 3-step NMPC solves
 1.6x faster expanded for a 0.2 s build; at N = 50 the expanded build (0.45 s) outweighs a one-off solve."""
@@ -66,8 +67,9 @@ class ShootingOptions:
         Number N of control intervals (>= 2).
     integrator : {"rk4", "cvodes"}
         ``rk4``: :func:`ocp.integrators.rk4` with ``substeps`` steps per interval
-        (SX), mapped over the intervals in an MX graph with an exact Hessian (see
-        ``expand``).  ``cvodes``: CasADi's CVODES with ``cvodes_tol``; the Hessian
+        (SX), mapped over the intervals in an MX graph, with the exact constraint
+        Jacobian and Lagrangian Hessian assembled from per-interval blocks
+        (:mod:`ocp.blocks`; see ``expand``).  ``cvodes``: CasADi's CVODES with ``cvodes_tol``; the Hessian
         defaults to limited-memory (L-BFGS).
     substeps : int
         RK4 steps per interval (>= 1).
@@ -77,15 +79,17 @@ class ShootingOptions:
         Extra Ipopt options without the ``ipopt.`` prefix; they override the
         defaults (tol 1e-8, max_iter 500, silent).
     expand : bool or None
-        Expand the rk4 NLP to one SX graph: solves 1.2-1.6x faster, but its build
-        grows faster than N (0.2 s at 12 x 3 steps, 1.9 s at N = 200 against 0.04 s
-        unexpanded).  None (default): expand when ``intervals * substeps`` <=
-        :data:`EXPAND_STEPS`, where the build pays back within a dozen solves (NMPC).
+        Expand the rk4 NLP to one SX graph and let CasADi form its derivatives
+        (not the blocks, unless ``native``): its build grows faster than N (0.2 s at
+        12 x 3 steps, 1.9 s at N = 200 against 0.04 s unexpanded).  None (default):
+        expand when ``intervals * substeps`` <= :data:`EXPAND_STEPS` (NMPC).
     native : bool
-        Compile the NLP's gradient, constraint Jacobian and Lagrangian Hessian to C
-        (:func:`ocp.jit.compiled`, cached on disk across processes): solves about 3x
-        faster; the first build on a machine pays the compilation (seconds), later
-        ones only the code generation (0.1 s at N = 200).  Same numbers to rounding.
+        Compile the two block functions (one interval's Jacobian and Hessian, whose
+        code does not depend on N) to C (:func:`ocp.jit.compiled`, cached on disk
+        across processes; the virtual machine, with a warning, without a compiler):
+        the derivatives cost about 5x less; the first build on a machine pays the
+        compilation (1.3 s for the tether's RK4 step), later ones 0.03 s.  Same
+        numbers to rounding.
     """
 
     intervals: int = 100
@@ -206,6 +210,18 @@ def _interval_map(f: ca.Function, options: ShootingOptions) -> ca.Function:
     return ca.Function(f"interval_cvodes_{f.name()}", [x0, u, p, h], [xf], ["x0", "u", "p", "h"], ["xf"])
 
 
+@lru_cache(maxsize=None)
+def _continuity(pr: OptimalControlProblem, options: ShootingOptions) -> ca.Function:
+    """c(z, (P, 1/N)) = F(x x_scale, u u_scale, p, t_f t_scale / N) / x_scale of one interval, with
+    z = (x, u, t_f, s) scaled: continuity is c(z_k, .) = x_{k+1} (SX for rk4, MX for CVODES)."""
+    sym = ca.SX if options.integrator == "rk4" else ca.MX
+    nx, nu = pr.nx, pr.nu
+    z, par = sym.sym("z", nx + nu + 1 + pr.n_static), sym.sym("P", pr.n_parameters + 1)
+    p, _, xs, us, ts = split_parameters(par, z[nx + nu + 1:], pr)[:5]
+    xf = _interval_map(pr.dynamics, options)(z[:nx] * xs, z[nx:nx + nu] * us, p, z[nx + nu] * ts * par[-1])
+    return ca.Function(f"continuity_{pr.dynamics.name()}", [z, par], [xf / xs], ["z", "P"], ["c"])
+
+
 class MultipleShooting:
     """The NLP of one (problem, options) pair, built once and solved many times.
 
@@ -216,44 +232,38 @@ class MultipleShooting:
         start = time.perf_counter()
         self.problem, self.options = problem, options
         pr, n = problem, options.intervals
-        nx, nu, n_p, nq, ns = pr.nx, pr.nu, pr.np_, pr.nq, pr.n_static
+        nx, nu, n_p, ns = pr.nx, pr.nu, pr.np_, pr.n_static
         self._sizes = (nx, nu, n)
         self.n_w = n * (nx + nu) + nx + 1 + ns
-        n_par = n_p + nq + nx + nu + 2 + pr.n_terminal + pr.n_path + ns
-        w, par = ca.MX.sym("w", self.n_w), ca.MX.sym("P", n_par)
-        offs = np.cumsum([0, n_p, nq, nx, nu, 1, 1, pr.n_terminal, pr.n_path, ns])
-        p, q, xs, us = (par[offs[i]:offs[i + 1]] for i in range(4))
-        ts, os_ = par[offs[4]], par[offs[5]]
-        ps, cs = par[offs[6]:offs[7]], par[offs[7]:offs[8]]
-        if ns:  # the static parameters take the place of the tails of p and q
-            s_phys = w[self.n_w - ns:] * par[offs[8]:offs[9]]
-            p = ca.vertcat(p[:n_p - ns], s_phys) if n_p > ns else s_phys
-            q = ca.vertcat(q[:nq - ns], s_phys) if nq > ns else s_phys
+        w, par = ca.MX.sym("w", self.n_w), ca.MX.sym("P", pr.n_parameters)
+        tf_s, s_s = w[self.n_w - ns - 1], w[self.n_w - ns:]
+        p, q, xs, us, ts, os_, ps, cs = split_parameters(par, s_s, pr)
         xu = ca.reshape(w[:n * (nx + nu)], nx + nu, n)
         x_nodes = ca.horzcat(xu[:nx, :], w[n * (nx + nu):n * (nx + nu) + nx])  # scaled, (nx, n+1)
+        z = ca.vertcat(xu, ca.repmat(tf_s, 1, n), ca.repmat(s_s, 1, n))  # each interval's arguments
+        c, c_par = _continuity(pr, options), ca.vertcat(par, 1.0 / n)  # c's code is independent of N
+        g = [ca.vec(c.map(n)(z, ca.repmat(c_par, 1, n)) - x_nodes[:, 1:])]
         x_phys = x_nodes * ca.repmat(xs, 1, n + 1)
         u_phys = xu[nx:, :] * ca.repmat(us, 1, n)
-        tf = w[self.n_w - ns - 1] * ts
-        step = _interval_map(pr.dynamics, options).map(n)
-        x_next = step(x_phys[:, :n], u_phys, ca.repmat(p, 1, n), ca.repmat(tf / n, 1, n))
-        g = [ca.vec((x_next - x_phys[:, 1:]) / ca.repmat(xs, 1, n))]
+        tf = tf_s * ts
         xf = x_phys[:, n]
         if pr.terminal is not None:
             g.append(pr.terminal(xf, tf, q) / ps)
         if pr.path is not None:
             u_nodes = ca.horzcat(u_phys, u_phys[:, n - 1])
-            c = pr.path.map(n + 1)(x_phys, u_nodes, ca.repmat(p, 1, n + 1))
-            g.append(ca.vec(c / ca.repmat(cs, 1, n + 1)))
+            cp = pr.path.map(n + 1)(x_phys, u_nodes, ca.repmat(p, 1, n + 1))
+            g.append(ca.vec(cp / ca.repmat(cs, 1, n + 1)))
         nlp = {"x": w, "p": par, "f": pr.objective(xf, tf, q) / os_, "g": ca.vertcat(*g)}
         self._nlp = nlp
-        self._solvers = {False: ca.nlpsol("multiple_shooting", "ipopt", nlp, options.nlpsol_options(False))}
-        self._derivatives = {}  # compiled derivative functions, shared by the cold and warm solver
-        self.compile_time_s = 0.0  # of these, in this build (0 when loaded from the cache)
-        if options.native:
-            native = {opt: compiled(self._solvers[False].get_function(name)) for name, opt in _DERIVATIVES}
-            self._derivatives = {opt: c.function for opt, c in native.items()}
-            self.compile_time_s = sum(c.compile_time_s for c in native.values())
-            self._solvers[False] = self._nlpsol(False)
+        self.blocks = None  # the block Jacobian and Hessian (ocp.blocks), shared by the cold and warm solver
+        if options.integrator == "rk4" and (options.native or not options.expanded):
+            k, m = np.arange(n), nx + nu
+            z_index = np.vstack([k * m + np.arange(m)[:, None], np.full((1 + ns, n), self.n_w - ns - 1)
+                                 + np.arange(1 + ns)[:, None]])
+            next_index = (k + 1) * m + np.arange(nx)[:, None]
+            self.blocks = block_derivatives(c, z, c_par, z_index, next_index, nlp,
+                                            nlp["g"].size1() - n * nx, options.native)
+        self._solvers = {False: self._nlpsol(False)}
         xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
         interval = _interval_map(pr.dynamics, options)
         self._adjoint0 = ca.Function("interval_jacobian", [xk, uk, pk, hk],
@@ -262,8 +272,14 @@ class MultipleShooting:
         self.build_time_s = time.perf_counter() - start
 
     def _nlpsol(self, warm: bool) -> ca.Function:
+        blocks = {} if self.blocks is None else {"jac_g": self.blocks.jac_g, "hess_lag": self.blocks.hess_lag}
         return ca.nlpsol("multiple_shooting_warm" if warm else "multiple_shooting", "ipopt", self._nlp,
-                         {**self.options.nlpsol_options(warm), **self._derivatives})
+                         {**self.options.nlpsol_options(warm), **blocks})
+
+    @property
+    def compile_time_s(self) -> float:
+        """Compilation of the blocks in this build, s (0 when loaded from the cache or not native)."""
+        return 0.0 if self.blocks is None else self.blocks.compile_time_s
 
     def _solver(self, warm: bool) -> ca.Function:
         if warm not in self._solvers:

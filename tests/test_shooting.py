@@ -194,9 +194,9 @@ def test_expanded_unexpanded_and_compiled_nlps_agree(tmp_path, monkeypatch):
         np.testing.assert_allclose(sol.w, sols[0].w, rtol=0, atol=1e-10)
         np.testing.assert_allclose(sol.costates, sols[0].costates, rtol=0, atol=1e-8)
     native = multiple_shooting(min_max_problem(), ShootingOptions(intervals=10, native=True))
-    assert sorted(native._derivatives) == ["grad_f", "hess_lag", "jac_g"]
+    assert len(native.blocks.block_functions) == 2
     if shutil.which("gcc"):  # without a compiler the same functions run in the virtual machine
-        assert all(f.is_a("External") for f in native._derivatives.values())
+        assert all(f.is_a("External") for f in native.blocks.block_functions)
     warm = native.solve(MIN_MAX_DATA, sols[2])
     assert warm.warm and warm.success and warm.iterations <= 2
 
@@ -223,3 +223,38 @@ def test_free_initial_state():
     assert sol.x[0, 0] == pytest.approx(1 / np.cosh(1.0), abs=5e-3)
     assert sol.objective == pytest.approx(np.tanh(1.0), abs=1e-4)
     assert abs(sol.costates[0, 0]) < 1e-2  # transversality: lambda_x(0) = 0
+
+
+@lru_cache(maxsize=None)
+def nonlinear_problem() -> OptimalControlProblem:
+    """A pendulum x0'' = s u - sin x0 with every kind of term nonlinear: a static gain s (the tail
+    of p and q), objective x0(t_f)^2 + s t_f, terminal x0 x1 + s, path x1 u + s."""
+    x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 2)
+    f = ca.Function("pendulum", [x, u, p], [ca.vertcat(x[1], p[1] * u - p[0] * ca.sin(x[0]))])
+    xf, tf, q = ca.SX.sym("xf", 2), ca.SX.sym("tf"), ca.SX.sym("q", 1)
+    return OptimalControlProblem(
+        f, ca.Function("phi", [xf, tf, q], [xf[0] ** 2 + q[0] * tf]), n_static=1,
+        terminal=ca.Function("psi", [xf, tf, q], [xf[0] * xf[1] + q[0]]),
+        path=ca.Function("c", [x, u, p], [x[1] * u + p[1]]))
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_block_derivatives_equal_casadis(substeps):
+    """The block Jacobian and Hessian (ocp.blocks) equal CasADi's own derivatives of the same NLP at
+    a random point with random multipliers, scales included: same sparsity, values to rounding."""
+    ms = multiple_shooting(nonlinear_problem(), ShootingOptions(intervals=7, substeps=substeps,
+                                                                expand=False))
+    data = ProblemData(nonlinear_problem(), [1.3, 0.7], [0.2, 0.1], -2.0, 2.0, 0.5, 5.0, q=[0.7],
+                       terminal_scale=[3.0], path_scale=[0.5], state_scale=[2.0, 0.3], control_scale=[1.5],
+                       time_scale=2.5, objective_scale=4.0, static_scale=[1.7], static_lower=[0.1],
+                       static_upper=[3.0])
+    reference = ca.nlpsol("reference", "ipopt", ms._nlp, {"expand": False})
+    rng = np.random.default_rng(1)
+    w, lam = rng.uniform(0.2, 1.2, ms.n_w), rng.normal(size=ms.n_g)
+    par = data.nlp_parameters()
+    for name, mine, args in (("nlp_jac_g", ms.blocks.jac_g, [w, par]),
+                             ("nlp_hess_l", ms.blocks.hess_lag, [w, par, 0.8, lam])):
+        ref, got = reference.get_function(name)(*args), mine(*args)
+        ref, got = (ref[-1], got[-1]) if isinstance(ref, tuple) else (ref, got)
+        assert got.sparsity() == ref.sparsity(), name
+        np.testing.assert_allclose(got.nonzeros(), ref.nonzeros(), rtol=1e-12, atol=1e-12, err_msg=name)

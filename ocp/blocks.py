@@ -1,0 +1,103 @@
+"""Exact constraint Jacobian and Lagrangian Hessian of a multiple-shooting NLP from per-interval blocks.
+
+The continuity constraints ``g_k = c(z_k) - x_{k+1}`` (scaled, :mod:`ocp.shooting`)
+depend on the few decision variables ``z_k`` of interval k (its state and control,
+the final time, the static parameters) and linearly on ``x_{k+1}``.  So
+
+* the continuity Jacobian is N blocks ``dc/dz (z_k)`` and a -1 at each ``x_{k+1}``;
+* the Lagrangian's Hessian is the sum over k of the blocks ``d2 (lam_k^T c)/dz2 (z_k)``
+  placed at the rows and columns of ``z_k`` (entries on the final time and static
+  parameters add up over k), plus the Hessian of the rest (objective, terminal and
+  path constraints: no integrator), which CasADi forms as usual.
+
+The blocks are two small SX functions of one interval, mapped over the N intervals
+and scattered into the sparse matrices by constant index maps.  CasADi's own Hessian
+of the mapped NLP takes one forward-over-reverse sweep through the whole map per
+colour of the Hessian's sparsity (7 at nx = 5): measured at N = 200, the blocks are
+about 5x cheaper to evaluate, build in milliseconds, and their code is small and
+independent of N, so compiling it (``native``) costs a fraction of a second.
+The derivatives are the same exact ones, equal to rounding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ocp.jit import compiled
+
+
+@dataclass(frozen=True)
+class Blocks:
+    """``jac_g`` and ``hess_lag`` in ``nlpsol``'s signatures, and what compiling the blocks cost (s)."""
+
+    jac_g: ca.Function
+    hess_lag: ca.Function
+    compile_time_s: float
+    block_functions: tuple
+
+
+def _scatter(values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape: tuple) -> ca.MX:
+    """The sparse matrix with ``values`` at (rows, cols), duplicate entries summed."""
+    keys = cols.astype(np.int64) * shape[0] + rows
+    unique, where = np.unique(keys, return_inverse=True)  # sorted keys: column-major (CCS) order
+    sp = ca.Sparsity.triplet(shape[0], shape[1], (unique % shape[0]).tolist(), (unique // shape[0]).tolist())
+    if unique.size == keys.size:
+        order = np.empty_like(where)
+        order[where] = np.arange(where.size)
+        return ca.MX(sp, values[order.tolist()])
+    add = ca.DM.triplet(where.tolist(), list(range(where.size)), [1.0] * where.size, unique.size, where.size)
+    return ca.MX(sp, ca.mtimes(add, values))
+
+
+def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarray, next_index: np.ndarray,
+                      nlp: dict, n_rest: int, native: bool) -> Blocks:
+    """Derivatives of ``nlp`` (``x``, ``p``, ``f``, ``g``) whose first rows are ``c(z_k, c_par) - x_{k+1}``.
+
+    ``c(z, c_par)``: one interval's scaled constraint (SX); ``z`` (nz, N): its arguments in the
+    NLP, ``c_par`` the parameters shared by all intervals; ``z_index`` (nz, N) and
+    ``next_index`` (nx, N): positions of ``z_k`` and ``x_{k+1}`` in the decision vector; the
+    last ``n_rest`` rows of ``g`` are the rest (any constraints).
+    """
+    w, par, g = nlp["x"], nlp["p"], nlp["g"]
+    nz, n = z_index.shape
+    nx = next_index.shape[0]
+    zs, ps, lam = ca.SX.sym("z", nz), ca.SX.sym("p", c_par.size1()), ca.SX.sym("lam", nx)
+    out = c(zs, ps)
+    jac = ca.jacobian(out, zs)
+    hess = ca.triu(ca.hessian(ca.dot(lam, out), zs)[0])
+    fns = [ca.Function(f"{c.name()}_jac", [zs, ps], [jac.nz[:]]),
+           ca.Function(f"{c.name()}_hess", [zs, ps, lam], [hess.nz[:]])]
+    compile_time = 0.0
+    if native:
+        built = [compiled(f) for f in fns]
+        fns, compile_time = [b.function for b in built], sum(b.compile_time_s for b in built)
+    par_n = ca.repmat(c_par, 1, n)
+    k = np.arange(n)
+
+    jr, jc = (np.asarray(v) for v in jac.sparsity().get_triplet())
+    rows = np.concatenate([(k[:, None] * nx + jr).ravel(), (k[:, None] * nx + np.arange(nx)).ravel()])
+    cols = np.concatenate([z_index[jc, :].T.ravel(), next_index.T.ravel()])
+    vals = ca.vertcat(ca.vec(fns[0].map(n)(z, par_n)), -ca.DM.ones(n * nx))
+    jac_g = _scatter(vals, rows, cols, (n * nx, w.size1()))
+    if n_rest:
+        jac_g = ca.vertcat(jac_g, ca.jacobian(g[n * nx:], w))
+
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.size1())
+    hr, hc = (np.asarray(v) for v in hess.sparsity().get_triplet())
+    lam_k = ca.reshape(lam_g[:n * nx], nx, n)
+    h_rows, h_cols = z_index[hr, :].T.ravel(), z_index[hc, :].T.ravel()
+    if np.any(h_rows > h_cols):
+        raise ValueError("z_index must increase along z (the upper triangle maps to the upper triangle)")
+    hess_lag = _scatter(ca.vec(fns[1].map(n)(z, par_n, lam_k)), h_rows, h_cols, (w.size1(),) * 2)
+    rest = lam_f * nlp["f"] + (ca.dot(lam_g[n * nx:], g[n * nx:]) if n_rest else 0)
+    rest_h = ca.triu(ca.hessian(rest, w)[0])
+    if rest_h.nnz():
+        hess_lag = hess_lag + rest_h
+    return Blocks(
+        jac_g=ca.Function("nlp_jac_g", [w, par], [g, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+        hess_lag=ca.Function("nlp_hess_l", [w, par, lam_f, lam_g], [hess_lag],
+                             ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        compile_time_s=compile_time, block_functions=tuple(fns))
