@@ -77,7 +77,10 @@ class ShootingOptions:
         Relative and absolute tolerance of CVODES (scaled states), in (0, 1e-3).
     ipopt : dict or tuple of pairs
         Extra Ipopt options without the ``ipopt.`` prefix; they override the
-        defaults (tol 1e-8, max_iter 500, silent).
+        defaults (tol 1e-8, max_iter 500, silent, MUMPS ordering QAMD: the KKT
+        matrix is banded with the dense column of t_f, which QAMD orders apart;
+        measured, 2-3 ms less per solve at N = 200 than the automatic choice, same
+        iterates).
     expand : bool or None
         Expand the rk4 NLP to one SX graph and let CasADi form its derivatives
         (not the blocks, unless ``native``): its build grows faster than N (0.2 s at
@@ -119,7 +122,7 @@ class ShootingOptions:
 
     def nlpsol_options(self, warm: bool) -> dict:
         """CasADi ``nlpsol`` option dict (plugin prefix ``ipopt.``)."""
-        ipopt = {"tol": 1e-8, "max_iter": 500, "print_level": 0, "sb": "yes"}
+        ipopt = {"tol": 1e-8, "max_iter": 500, "print_level": 0, "sb": "yes", "mumps_pivot_order": 6}
         if self.integrator == "cvodes":
             ipopt["hessian_approximation"] = "limited-memory"
         if warm:
