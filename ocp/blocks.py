@@ -22,6 +22,7 @@ The derivatives are the same exact ones, equal to rounding.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -52,6 +53,20 @@ def _scatter(values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape: tuple) ->
     return ca.MX(sp, ca.mtimes(add, values))
 
 
+@lru_cache(maxsize=None)
+def _block_functions(c: ca.Function) -> tuple:
+    """([jacobian block, upper Hessian block], their sparsities) of ``c(z, p)``; each block returns its
+    nonzeros."""
+    zs, ps = ca.SX.sym("z", c.size1_in(0)), ca.SX.sym("p", c.size1_in(1))
+    lam = ca.SX.sym("lam", c.size1_out(0))
+    out = c(zs, ps)
+    jac = ca.jacobian(out, zs)
+    hess = ca.triu(ca.hessian(ca.dot(lam, out), zs)[0])
+    fns = [ca.Function(f"{c.name()}_jac", [zs, ps], [ca.cse(jac.nz[:])]),  # cse: 10% fewer operations
+           ca.Function(f"{c.name()}_hess", [zs, ps, lam], [ca.cse(hess.nz[:])])]
+    return fns, jac.sparsity(), hess.sparsity()
+
+
 def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarray, next_index: np.ndarray,
                       nlp: dict, n_rest: int, native: bool) -> Blocks:
     """Derivatives of ``nlp`` (``x``, ``p``, ``f``, ``g``) whose first rows are ``c(z_k, c_par) - x_{k+1}``.
@@ -64,12 +79,7 @@ def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarra
     w, par, g = nlp["x"], nlp["p"], nlp["g"]
     nz, n = z_index.shape
     nx = next_index.shape[0]
-    zs, ps, lam = ca.SX.sym("z", nz), ca.SX.sym("p", c_par.size1()), ca.SX.sym("lam", nx)
-    out = c(zs, ps)
-    jac = ca.jacobian(out, zs)
-    hess = ca.triu(ca.hessian(ca.dot(lam, out), zs)[0])
-    fns = [ca.Function(f"{c.name()}_jac", [zs, ps], [ca.cse(jac.nz[:])]),  # cse: 10% fewer operations
-           ca.Function(f"{c.name()}_hess", [zs, ps, lam], [ca.cse(hess.nz[:])])]
+    fns, jac_sp, hess_sp = _block_functions(c)
     compile_time = 0.0
     if native:
         built = [compiled(f) for f in fns]
@@ -77,7 +87,7 @@ def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarra
     par_n = ca.repmat(c_par, 1, n)
     k = np.arange(n)
 
-    jr, jc = (np.asarray(v) for v in jac.sparsity().get_triplet())
+    jr, jc = (np.asarray(v) for v in jac_sp.get_triplet())
     rows = np.concatenate([(k[:, None] * nx + jr).ravel(), (k[:, None] * nx + np.arange(nx)).ravel()])
     cols = np.concatenate([z_index[jc, :].T.ravel(), next_index.T.ravel()])
     vals = ca.vertcat(ca.vec(fns[0].map(n)(z, par_n)), -ca.DM.ones(n * nx))
@@ -86,7 +96,7 @@ def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarra
         jac_g = ca.vertcat(jac_g, ca.jacobian(g[n * nx:], w))
 
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.size1())
-    hr, hc = (np.asarray(v) for v in hess.sparsity().get_triplet())
+    hr, hc = (np.asarray(v) for v in hess_sp.get_triplet())
     lam_k = ca.reshape(lam_g[:n * nx], nx, n)
     h_rows, h_cols = z_index[hr, :].T.ravel(), z_index[hc, :].T.ravel()
     if np.any(h_rows > h_cols):

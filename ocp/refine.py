@@ -19,7 +19,12 @@ solves the small NLP (a quasi-Newton Hessian: a few unknowns, and the exact one
 through thousands of RK4 steps costs more than it saves): minimise
 ``phi(x_f, t_f, q)`` subject to the terminal conditions of the
 :class:`~ocp.problem.ProblemData` (equal ``final_lower/upper`` as equalities), the
-entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.
+entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.  The objective is
+posed as one more unknown ``y`` with the constraint ``phi / objective_scale - y = 0``
+and minimised as ``y``: then Ipopt's objective and its gradient cost nothing, and
+each evaluation integrates once for the constraints and once for their Jacobian
+(instead of also once for phi and once for its gradient): measured, half the solve
+time at 4000 steps, the same optimum to 1e-12 deg.
 Singular arcs and chattering are not posed: :func:`phases_from_structure` says why.
 Only one control component is handled.
 """
@@ -179,28 +184,32 @@ BLOCK_STEPS = 25
 
 
 @lru_cache(maxsize=None)
+def _unrolled(f: ca.Function, m: int) -> ca.Function:
+    """(x0, u, p, h) -> (x_m, X): ``m`` RK4 steps of size h unrolled into one SX function (built once,
+    so every march shares it and the derivatives CasADi derives of it)."""
+    one = rk4(f, 1)
+    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
+    path = [x]
+    for _ in range(m):
+        path.append(one(path[-1], u, p, h)[0])
+    return ca.Function(f"rk4_block_{f.name()}_{m}", [x, u, p, h], [path[-1], ca.horzcat(*path[1:])])
+
+
+@lru_cache(maxsize=None)
 def _march(f: ca.Function, count: int) -> ca.Function:
     """(x0, u, p, h) -> X (nx, count): ``count`` RK4 steps of size h, a mapaccum of blocks of
     :data:`BLOCK_STEPS` unrolled steps and the remainder unrolled; the steps' arithmetic is that of
     ``rk4(f, 1)`` applied ``count`` times."""
     one = rk4(f, 1)
-    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
-
-    def unrolled(m: int) -> ca.Function:
-        path = [x]
-        for _ in range(m):
-            path.append(one(path[-1], u, p, h)[0])
-        return ca.Function(f"rk4_block_{f.name()}_{m}", [x, u, p, h], [path[-1], ca.horzcat(*path[1:])])
-
     blocks, rest = divmod(count, BLOCK_STEPS)
     xm, um, pm, hm = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
     parts, end = [], xm
     if blocks:
-        steps = unrolled(BLOCK_STEPS).mapaccum(blocks)
+        steps = _unrolled(f, BLOCK_STEPS).mapaccum(blocks)
         parts.append(steps(xm, *(ca.repmat(v, 1, blocks) for v in (um, pm, hm)))[1])
         end = parts[-1][:, -1]
     if rest:
-        parts.append(unrolled(rest)(end, um, pm, hm)[1])
+        parts.append(_unrolled(f, rest)(end, um, pm, hm)[1])
     return ca.Function(f"march_{f.name()}_{count}", [xm, um, pm, hm], [ca.horzcat(*parts)])
 
 
@@ -208,7 +217,7 @@ def _march(f: ca.Function, count: int) -> ca.Function:
 def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal: tuple, tol: float):
     """(solver, trajectory function) for one phase sequence, built once."""
     f, nx, n_ph = problem.dynamics, problem.nx, len(signature)
-    z = ca.MX.sym("z", n_ph + sum(s[3] for s in signature))
+    z = ca.MX.sym("z", n_ph + sum(s[3] for s in signature) + 1)  # durations, free values, objective
     c = ca.MX.sym("c", nx + problem.np_ + problem.nq + 4 * n_ph + 2 + nx)
     x0, p = c[:nx], c[nx:nx + problem.np_]
     q = c[nx + problem.np_:nx + problem.np_ + problem.nq]
@@ -229,12 +238,13 @@ def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal:
         durations.append(d)
     tf = ca.sum1(ca.vertcat(*durations))
     terminal = [x[i] / xscale[i] for i in equal]
-    g = terminal + g + [tf / ca.sum1(dscale)]
-    nlp = {"x": z, "p": c, "f": problem.objective(x, tf, q) / oscale, "g": ca.vertcat(*g)}
+    g = terminal + g + [tf / ca.sum1(dscale), problem.objective(x, tf, q) / oscale - z[-1]]
+    nlp = {"x": z, "p": c, "f": z[-1], "g": ca.vertcat(*g)}
     opts = {"ipopt.tol": tol, "ipopt.constr_viol_tol": tol, "ipopt.print_level": 0, "ipopt.sb": "yes",
             "ipopt.max_iter": 200, "ipopt.hessian_approximation": "limited-memory", "print_time": False,
             "error_on_fail": False}
-    trajectory = ca.Function("refined_trajectory", [z, c], [ca.horzcat(*xs), ca.vertcat(*durations)])
+    trajectory = ca.Function("refined_trajectory", [z, c], [ca.horzcat(*xs), ca.vertcat(*durations),
+                                                            problem.objective(x, tf, q)])
     return ca.nlpsol("refine", "ipopt", nlp, opts), trajectory
 
 
@@ -265,22 +275,24 @@ def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) 
                                                        for p in phases], dscale, [uscale],
                         [data.objective_scale], data.state_scale])
     free_values = [p.value / uscale for p in phases if p.free_value]
-    z0 = np.concatenate([[p.duration for p in phases] / dscale, free_values])
-    lbz = np.concatenate([np.zeros(n_ph), np.full(len(free_values), data.control_lower[0] / uscale)])
-    ubz = np.concatenate([np.full(n_ph, np.inf), np.full(len(free_values), data.control_upper[0] / uscale)])
-    n_entry = solver.size1_out("g") - len(equal) - 1
+    z0 = np.concatenate([[p.duration for p in phases] / dscale, free_values, [0.0]])
+    z0[-1] = float(trajectory(z0, c)[2]) / data.objective_scale
+    n_v = len(free_values)
+    lbz = np.concatenate([np.zeros(n_ph), np.full(n_v, data.control_lower[0] / uscale), [-np.inf]])
+    ubz = np.concatenate([np.full(n_ph, np.inf), np.full(n_v, data.control_upper[0] / uscale), [np.inf]])
+    n_entry = solver.size1_out("g") - len(equal) - 2
     xs_eq = data.state_scale[list(equal)]
     lbg = np.concatenate([data.final_lower[list(equal)] / xs_eq, np.zeros(n_entry),
-                          [data.tf_lower / np.sum(dscale)]])
+                          [data.tf_lower / np.sum(dscale), 0.0]])
     ubg = np.concatenate([data.final_upper[list(equal)] / xs_eq, np.zeros(n_entry),
-                          [data.tf_upper / np.sum(dscale)]])
+                          [data.tf_upper / np.sum(dscale), 0.0]])
     start = time.perf_counter()
     sol = solver(x0=z0, p=c, lbx=lbz, ubx=ubz, lbg=lbg, ubg=ubg)
     wall = time.perf_counter() - start
     stats = solver.stats()
     z = np.asarray(sol["x"]).ravel()
     g = np.asarray(sol["g"]).ravel()
-    xs, durations = (np.asarray(v) for v in trajectory(z, c))
+    xs, durations, objective = (np.asarray(v) for v in trajectory(z, c))
     durations = durations.ravel()
     solved, k_free = [], n_ph
     for k, ph in enumerate(phases):
@@ -293,9 +305,9 @@ def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) 
         t.append(t[-1][-1] + durations[k] * np.arange(1, n + 1) / n)
     viol = float(max(np.max(lbg - g, initial=0), np.max(g - ubg, initial=0)))
     status = str(stats.get("return_status", "unknown"))
-    return Refined(phases=tuple(solved), objective=float(sol["f"]) * data.objective_scale,
+    return Refined(phases=tuple(solved), objective=objective.item(),
                    success=bool(stats.get("success", False)) and status == "Solve_Succeeded",
                    status=status, iterations=int(stats.get("iter_count", -1)), wall_time_s=wall,
                    constraint_violation=viol, t=np.concatenate(t),
                    x=np.vstack([data.initial_state, xs.T]), offsets=tuple(np.cumsum((0,) + counts)),
-                   steps=steps, data=data, lam_g=np.asarray(sol["lam_g"]).ravel())
+                   steps=steps, data=data, lam_g=np.asarray(sol["lam_g"]).ravel()[:-1])

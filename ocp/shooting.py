@@ -213,10 +213,16 @@ def _interval_map(f: ca.Function, options: ShootingOptions) -> ca.Function:
     return ca.Function(f"interval_cvodes_{f.name()}", [x0, u, p, h], [xf], ["x0", "u", "p", "h"], ["xf"])
 
 
-@lru_cache(maxsize=None)
 def _continuity(pr: OptimalControlProblem, options: ShootingOptions) -> ca.Function:
     """c(z, (P, 1/N)) = F(x x_scale, u u_scale, p, t_f t_scale / N) / x_scale of one interval, with
-    z = (x, u, t_f, s) scaled: continuity is c(z_k, .) = x_{k+1} (SX for rk4, MX for CVODES)."""
+    z = (x, u, t_f, s) scaled: continuity is c(z_k, .) = x_{k+1} (SX for rk4, MX for CVODES).  One
+    function for every N (and its blocks, :mod:`ocp.blocks`, too)."""
+    return _interval_continuity(pr, ShootingOptions(integrator=options.integrator, substeps=options.substeps,
+                                                    cvodes_tol=options.cvodes_tol))
+
+
+@lru_cache(maxsize=None)
+def _interval_continuity(pr: OptimalControlProblem, options: ShootingOptions) -> ca.Function:
     sym = ca.SX if options.integrator == "rk4" else ca.MX
     nx, nu = pr.nx, pr.nu
     z, par = sym.sym("z", nx + nu + 1 + pr.n_static), sym.sym("P", pr.n_parameters + 1)
