@@ -77,7 +77,7 @@ def optimal_record(scenario: dict, case: dict) -> dict:
             "sigma_local": (cert.sigma * (tmax - problem.scenario.T1_N) / cert.hamiltonian_scale).tolist(),
             "H_local": (cert.hamiltonian / cert.hamiltonian_scale).tolist(), "costates": lam.T.tolist()}
         steps = case.get("refine_steps", ())
-        runs = [refine(sh.data, ref.phases, steps=n) for n in steps]
+        runs = [ref if n == ref.steps else refine(sh.data, ref.phases, steps=n) for n in steps]
         record["refine_convergence"] = {"steps": list(steps), "theta_K_deg": [
             float(np.degrees(r.objective)) if r.success else float("nan") for r in runs]}
     return record
@@ -306,9 +306,9 @@ def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     tmax = ctx.scenario.Tmax_N
     cases = [{"altitude_km": ALTITUDE_KM, "length_m": LENGTH_M, "tmax_N": tmax, "intervals": n,
               "guess": "relay", "refine_steps": REFINE_STEPS if n == max(meshes) else ()}
-             for n in meshes]
-    records = ctx.map(optimal_record, cases, desc="mesh convergence")
-    for r, c in zip(records, cases):
+             for n in meshes][::-1]  # the longest (the finest grid and its refinements) first
+    records = ctx.map(optimal_record, cases, desc="mesh convergence")[::-1]
+    for r, c in zip(records, cases[::-1]):
         r["intervals"] = c["intervals"]
     table = _table(records, ["intervals", "theta_K_deg_grid", "theta_K_deg_optimal", "certificate",
                              "gain_deg", "switch_count", "sequence",
