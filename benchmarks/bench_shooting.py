@@ -10,8 +10,11 @@ over the intervals, MX graph, not expanded.
 Each variant runs in its own fresh process (imports and the relay BVP not timed):
 build, first (cold) solve, and the fastest of ``REPEATS`` warm solves (primal and
 dual of the cold solution, Ipopt's warm start; the warm instance built before).
-``ocp.shooting native`` compiles the NLP's derivatives (ocp.jit.compiled) and runs
-twice: the first run may compile (reported apart), the second loads the cache.
+``ocp.shooting`` by default compiles its two derivative blocks (ocp.blocks, ocp.jit) and
+runs twice on a cache folder made for this run: the first run compiles (reported apart),
+the second, a fresh process too, loads the cache.  ``vm`` is the same NLP with the blocks
+in CasADi's virtual machine (``native=False``: a machine without a compiler).  Warm solves
+are also reported in process CPU time, less disturbed than wall time by other load.
 Opti's warm start takes the primal and the constraint multipliers but not the bound
 multipliers (Opti has no initial value for lam_x), so it restarts them: its warm ratio is
 not like for like.  Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15 ms.
@@ -25,6 +28,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +36,7 @@ N = 200
 L = 31200.0
 TMAX = 2.5
 REPEATS = 5
-VARIANTS = ("opti", "shooting", "native", "native")
+VARIANTS = ("opti", "vm", "default", "default")
 
 
 def opti_transcription(problem, guess, warm=False):
@@ -93,19 +97,21 @@ def _opti(problem, guess) -> dict:
     cold = time.perf_counter() - start
     stats = opti.stats()
     opti_w, _ = opti_transcription(problem, guess, warm=True)  # the warm instance, built once
-    warm = []
+    warm, cpu = [], []
     for _ in range(REPEATS):
         opti_w.set_initial(sol.value_variables())
         opti_w.set_initial(opti_w.lam_g, sol.value(opti.lam_g))
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         opti_w.solve_limited()
         warm.append(time.perf_counter() - start)
-    return {"build": build, "cold": cold, "warm": min(warm), "iterations": stats["iter_count"],
+        cpu.append(time.process_time() - start_cpu)
+    return {"build": build, "cold": cold, "warm": min(warm), "warm_cpu": min(cpu),
+            "iterations": stats["iter_count"],
             "warm_iterations": opti_w.stats()["iter_count"], "status": stats["return_status"],
             "theta_deg": float(np.degrees(sol.value(X[0, N]))), "compile": 0.0}
 
 
-def _shooting(problem, guess, native: bool) -> dict:
+def _shooting(problem, guess, native: bool | None) -> dict:
     import numpy as np
 
     from ocp.problems.tether_ocp import TetherOCPOptions, tether_data, tether_problem
@@ -120,12 +126,13 @@ def _shooting(problem, guess, native: bool) -> dict:
     cold = ms.solve(data, guess)
     cold_t = time.perf_counter() - start
     ms.solve(data, cold)  # builds the warm instance
-    warm = []
+    warm, cpu = [], []
     for _ in range(REPEATS):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         w = ms.solve(data, cold)
         warm.append(time.perf_counter() - start)
-    return {"build": build - ms.compile_time_s, "cold": cold_t, "warm": min(warm),
+        cpu.append(time.process_time() - start_cpu)
+    return {"build": build - ms.compile_time_s, "cold": cold_t, "warm": min(warm), "warm_cpu": min(cpu),
             "iterations": cold.iterations, "warm_iterations": w.iterations, "status": cold.status,
             "theta_deg": float(np.degrees(cold.objective)), "compile": ms.compile_time_s}
 
@@ -138,13 +145,15 @@ def child(variant: str) -> None:
 
     problem = DeorbitProblem.circular(Scenario(), 400.0)
     guess = relay_guess(solve_relay(problem, L))
-    out = _opti(problem, guess) if variant == "opti" else _shooting(problem, guess, variant == "native")
+    out = _opti(problem, guess) if variant == "opti" else _shooting(problem, guess,
+                                                                    False if variant == "vm" else None)
     print(json.dumps(out))
 
 
 def main() -> None:
     runs = []
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}  # this tree's code
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1]),  # this tree's code
+           "TLO_JIT_CACHE": tempfile.mkdtemp(prefix="tlo_jit_bench_")}  # the first run compiles
     for variant in VARIANTS:
         proc = subprocess.run([sys.executable, __file__, "--child", variant], capture_output=True, text=True,
                               check=True, env=env)
@@ -156,8 +165,9 @@ def main() -> None:
         first = r["build"] + r["cold"]
         extra = f", compiled in {r['compile']:.2f} s (not counted)" if r["compile"] > 0 else ""
         print(f"  {name:9s} build {r['build']:.3f} s + first solve {r['cold']:.3f} s = {first:.3f} s "
-              f"({r['iterations']} it, {r['status']}), warm {1e3 * r['warm']:.1f} ms ({r['warm_iterations']} "
-              f"it); theta_K {r['theta_deg']:.9f} deg{extra}")
+              f"({r['iterations']} it, {r['status']}), warm {1e3 * r['warm']:.1f} ms (cpu "
+              f"{1e3 * r['warm_cpu']:.1f} ms, {r['warm_iterations']} it); theta_K {r['theta_deg']:.9f} deg"
+              f"{extra}")
         if name != "opti":
             peer_first = peer["build"] + peer["cold"]
             met = ("met" if ok else "missed" for ok in (first <= min(1.0, peer_first), r["warm"] <= 0.015))

@@ -86,13 +86,14 @@ class ShootingOptions:
         (not the blocks, unless ``native``): its build grows faster than N (0.2 s at
         12 x 3 steps, 1.9 s at N = 200 against 0.04 s unexpanded).  None (default):
         expand when ``intervals * substeps`` <= :data:`EXPAND_STEPS` (NMPC).
-    native : bool
+    native : bool or None
         Compile the two block functions (one interval's Jacobian and Hessian, whose
         code does not depend on N) to C (:func:`ocp.jit.compiled`, cached on disk
-        across processes; the virtual machine, with a warning, without a compiler):
-        the derivatives cost about 5x less; the first build on a machine pays the
-        compilation (1.3 s for the tether's RK4 step), later ones 0.03 s.  Same
-        numbers to rounding.
+        across processes; the virtual machine, with one warning, without a compiler
+        or a writable cache): the derivatives cost about 5x less, a warm N = 200
+        tether solve 1.6x less; the first build on a machine pays the compilation
+        (1.3 s for the tether's RK4 step, any N), later ones about 0.03 s.  Same
+        numbers to rounding.  None (default): native unless the NLP is expanded.
     """
 
     intervals: int = 100
@@ -101,7 +102,7 @@ class ShootingOptions:
     cvodes_tol: float = 1e-10
     ipopt: tuple = field(default=())
     expand: bool | None = None
-    native: bool = False
+    native: bool | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.intervals, (int, np.integer)) and self.intervals >= 2):
@@ -112,9 +113,9 @@ class ShootingOptions:
             raise ValueError(f"substeps must be an integer >= 1, got {self.substeps}")
         if not 0 < self.cvodes_tol < 1e-3:
             raise ValueError(f"cvodes_tol must be in (0, 1e-3), got {self.cvodes_tol}")
-        if self.expand not in (None, True, False):
-            raise ValueError(f"expand must be None, True or False, got {self.expand!r}")
         for name in ("expand", "native"):
+            if getattr(self, name) not in (None, True, False):
+                raise ValueError(f"{name} must be None, True or False, got {getattr(self, name)!r}")
             if getattr(self, name) and self.integrator != "rk4":
                 raise ValueError(f"{name} needs integrator='rk4' (CVODES has no SX graph or C code)")
         items = self.ipopt.items() if isinstance(self.ipopt, dict) else self.ipopt
@@ -134,6 +135,13 @@ class ShootingOptions:
         opts = {f"ipopt.{k}": v for k, v in ipopt.items()}
         opts.update({"print_time": False, "error_on_fail": False, "expand": self.expanded})
         return opts
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the blocks are compiled (``native``, resolved)."""
+        if self.integrator != "rk4":
+            return False
+        return not self.expanded if self.native is None else bool(self.native)
 
     @property
     def expanded(self) -> bool:
@@ -213,16 +221,12 @@ def _interval_map(f: ca.Function, options: ShootingOptions) -> ca.Function:
     return ca.Function(f"interval_cvodes_{f.name()}", [x0, u, p, h], [xf], ["x0", "u", "p", "h"], ["xf"])
 
 
-def _continuity(pr: OptimalControlProblem, options: ShootingOptions) -> ca.Function:
+@lru_cache(maxsize=None)
+def _continuity(pr: OptimalControlProblem, integrator: str, substeps: int, cvodes_tol: float) -> ca.Function:
     """c(z, (P, 1/N)) = F(x x_scale, u u_scale, p, t_f t_scale / N) / x_scale of one interval, with
     z = (x, u, t_f, s) scaled: continuity is c(z_k, .) = x_{k+1} (SX for rk4, MX for CVODES).  One
-    function for every N (and its blocks, :mod:`ocp.blocks`, too)."""
-    return _interval_continuity(pr, ShootingOptions(integrator=options.integrator, substeps=options.substeps,
-                                                    cvodes_tol=options.cvodes_tol))
-
-
-@lru_cache(maxsize=None)
-def _interval_continuity(pr: OptimalControlProblem, options: ShootingOptions) -> ca.Function:
+    function for every N (and so are its blocks, :mod:`ocp.blocks`)."""
+    options = ShootingOptions(integrator=integrator, substeps=substeps, cvodes_tol=cvodes_tol)
     sym = ca.SX if options.integrator == "rk4" else ca.MX
     nx, nu = pr.nx, pr.nu
     z, par = sym.sym("z", nx + nu + 1 + pr.n_static), sym.sym("P", pr.n_parameters + 1)
@@ -250,7 +254,8 @@ class MultipleShooting:
         xu = ca.reshape(w[:n * (nx + nu)], nx + nu, n)
         x_nodes = ca.horzcat(xu[:nx, :], w[n * (nx + nu):n * (nx + nu) + nx])  # scaled, (nx, n+1)
         z = ca.vertcat(xu, ca.repmat(tf_s, 1, n), ca.repmat(s_s, 1, n))  # each interval's arguments
-        c, c_par = _continuity(pr, options), ca.vertcat(par, 1.0 / n)  # c's code is independent of N
+        c = _continuity(pr, options.integrator, options.substeps, options.cvodes_tol)
+        c_par = ca.vertcat(par, 1.0 / n)  # so that c's code is independent of N
         g = [ca.vec(c.map(n)(z, ca.repmat(c_par, 1, n)) - x_nodes[:, 1:])]
         x_phys = x_nodes * ca.repmat(xs, 1, n + 1)
         u_phys = xu[nx:, :] * ca.repmat(us, 1, n)
@@ -265,13 +270,13 @@ class MultipleShooting:
         nlp = {"x": w, "p": par, "f": pr.objective(xf, tf, q) / os_, "g": ca.vertcat(*g)}
         self._nlp = nlp
         self.blocks = None  # the block Jacobian and Hessian (ocp.blocks), shared by the cold and warm solver
-        if options.integrator == "rk4" and (options.native or not options.expanded):
+        if options.integrator == "rk4" and (options.compiled or not options.expanded):
             k, m = np.arange(n), nx + nu
             z_index = np.vstack([k * m + np.arange(m)[:, None], np.full((1 + ns, n), self.n_w - ns - 1)
                                  + np.arange(1 + ns)[:, None]])
             next_index = (k + 1) * m + np.arange(nx)[:, None]
             self.blocks = block_derivatives(c, z, c_par, z_index, next_index, nlp,
-                                            nlp["g"].size1() - n * nx, options.native)
+                                            nlp["g"].size1() - n * nx, options.compiled)
         self._solvers = {False: self._nlpsol(False)}
         xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
         interval = _interval_map(pr.dynamics, options)
@@ -311,8 +316,7 @@ class MultipleShooting:
     def _bounds(self, d: ProblemData):
         nx, nu, n = self._sizes
         xs, us = d.state_scale, d.control_scale
-        lo_nodes = np.tile(d.state_lower, (n + 1, 1))
-        hi_nodes = np.tile(d.state_upper, (n + 1, 1))
+        lo_nodes, hi_nodes = np.tile(d.state_lower, (n + 1, 1)), np.tile(d.state_upper, (n + 1, 1))
         lo_nodes[0], hi_nodes[0] = d.initial_lower, d.initial_upper
         lo_nodes[n] = np.maximum(lo_nodes[n], d.final_lower)
         hi_nodes[n] = np.minimum(hi_nodes[n], d.final_upper)
@@ -322,12 +326,10 @@ class MultipleShooting:
         ulo, uhi = np.tile(d.control_lower, (n, 1)), np.tile(d.control_upper, (n, 1))
         lbx = self._pack(lo_nodes / xs, ulo / us, d.tf_lower / d.time_scale, d.static_lower / d.static_scale)
         ubx = self._pack(hi_nodes / xs, uhi / us, d.tf_upper / d.time_scale, d.static_upper / d.static_scale)
-        pr = self.problem
         lbg = np.concatenate([np.zeros(n * nx), d.terminal_lower / d.terminal_scale,
                               np.tile(d.path_lower / d.path_scale, n + 1)])
         ubg = np.concatenate([np.zeros(n * nx), d.terminal_upper / d.terminal_scale,
                               np.tile(d.path_upper / d.path_scale, n + 1)])
-        assert lbg.size == self.n_g, (lbg.size, self.n_g, pr.n_path)
         return lbx, ubx, lbg, ubg
 
     # --- solving ---------------------------------------------------------------------
@@ -378,10 +380,7 @@ class MultipleShooting:
         lam = lam_g[:n * nx].reshape(n, nx) * d.objective_scale / d.state_scale
         jac0 = np.asarray(self._adjoint0(x[0], u[0], params, tf / n))
         costates = np.vstack([jac0.T @ lam[0], lam])
-        viol = max(float(np.max(np.maximum(0, lbg - g), initial=0)), float(np.max(np.maximum(0, g - ubg),
-                                                                                  initial=0)),
-                   float(np.max(np.maximum(0, lbx - w), initial=0)), float(np.max(np.maximum(0, w - ubx),
-                                                                                  initial=0)))
+        viol = float(np.max(np.concatenate([lbg - g, g - ubg, lbx - w, w - ubx]), initial=0.0))
         status = str(stats.get("return_status", "unknown"))
         obj = float(self.problem.objective(x[n], tf, q))
         return ShootingResult(

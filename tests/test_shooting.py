@@ -134,7 +134,7 @@ def test_failures_are_flagged_not_reported_optimal():
 @pytest.mark.parametrize("kwargs, match", [
     ({"intervals": 1}, "intervals"), ({"integrator": "euler"}, "integrator"),
     ({"substeps": 0}, "substeps"), ({"cvodes_tol": 1.0}, "cvodes_tol"), ({"expand": 1.5}, "expand"),
-    ({"native": True, "integrator": "cvodes"}, "native")])
+    ({"native": True, "integrator": "cvodes"}, "native"), ({"native": "yes"}, "native")])
 def test_bad_options_are_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ShootingOptions(**kwargs)
@@ -186,8 +186,11 @@ def test_expanded_unexpanded_and_compiled_nlps_agree(tmp_path, monkeypatch):
     to rounding and the same iteration count; the warm instance reuses the compiled functions."""
     monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path))
     assert ShootingOptions(intervals=12, substeps=3).expanded and not ShootingOptions(intervals=50).expanded
+    assert ShootingOptions(intervals=50).compiled and not ShootingOptions(intervals=12, substeps=3).compiled
+    assert not ShootingOptions(integrator="cvodes").compiled
     sols = [multiple_shooting(min_max_problem(), ShootingOptions(intervals=10, **kw)).solve(
-        MIN_MAX_DATA, MIN_MAX_GUESS) for kw in ({"expand": False}, {"expand": True}, {"native": True})]
+        MIN_MAX_DATA, MIN_MAX_GUESS) for kw in ({"expand": False, "native": False}, {"expand": True},
+                                                {"native": True}, {"expand": False})]
     for sol in sols:
         assert sol.success, sol.status
         assert sol.iterations == sols[0].iterations
@@ -197,6 +200,7 @@ def test_expanded_unexpanded_and_compiled_nlps_agree(tmp_path, monkeypatch):
     assert len(native.blocks.block_functions) == 2
     if shutil.which("gcc"):  # without a compiler the same functions run in the virtual machine
         assert all(f.is_a("External") for f in native.blocks.block_functions)
+    assert multiple_shooting(min_max_problem(), ShootingOptions(intervals=10, expand=True)).blocks is None
     warm = native.solve(MIN_MAX_DATA, sols[2])
     assert warm.warm and warm.success and warm.iterations <= 2
 
@@ -238,12 +242,13 @@ def nonlinear_problem() -> OptimalControlProblem:
         path=ca.Function("c", [x, u, p], [x[1] * u + p[1]]))
 
 
-@pytest.mark.parametrize("substeps", [1, 3])
-def test_block_derivatives_equal_casadis(substeps):
-    """The block Jacobian and Hessian (ocp.blocks) equal CasADi's own derivatives of the same NLP at
-    a random point with random multipliers, scales included: same sparsity, values to rounding."""
+@pytest.mark.parametrize("substeps, native", [(1, False), (3, False), (3, True)])
+def test_block_derivatives_equal_casadis(substeps, native):
+    """The block Jacobian and Hessian (ocp.blocks; in the VM and compiled) equal CasADi's own
+    derivatives of the same NLP at a random point with random multipliers, scales included: same
+    sparsity, values to rounding."""
     ms = multiple_shooting(nonlinear_problem(), ShootingOptions(intervals=7, substeps=substeps,
-                                                                expand=False))
+                                                                expand=False, native=native))
     data = ProblemData(nonlinear_problem(), [1.3, 0.7], [0.2, 0.1], -2.0, 2.0, 0.5, 5.0, q=[0.7],
                        terminal_scale=[3.0], path_scale=[0.5], state_scale=[2.0, 0.3], control_scale=[1.5],
                        time_scale=2.5, objective_scale=4.0, static_scale=[1.7], static_lower=[0.1],

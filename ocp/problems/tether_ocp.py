@@ -70,8 +70,8 @@ class TetherOCPOptions:
     prove : bool
         Solve the min-max bound first and refine and certify the optimum
         (:mod:`ocp.problems.tether_proof`).
-    native : bool
-        Compiled derivatives (:class:`~ocp.shooting.ShootingOptions`): for many warm solves.
+    native : bool or None
+        Compiled derivative blocks (:class:`~ocp.shooting.ShootingOptions`; None: unless expanded).
     """
 
     intervals: int = 200
@@ -81,7 +81,7 @@ class TetherOCPOptions:
     max_duration_orbits: float = 1.0
     ipopt: tuple = field(default=())
     prove: bool = True
-    native: bool = False
+    native: bool | None = None
 
     def __post_init__(self) -> None:
         if not 0 < self.max_duration_orbits <= 5:
