@@ -74,7 +74,7 @@ def _interrupt(args, sig, delay, started=lambda: True):
 @pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
 def test_case_optimal_interrupted_exits_130_promptly(sig):
     """Ctrl-C in the NLP build (a long C call) or the Ipopt solve: 130 within the grace time, no JSON."""
-    run, took = _interrupt(["case", "optimal", "--intervals", "1600"], sig, 4.0)  # about 11 s unloaded
+    run, took = _interrupt(["case", "optimal", "--intervals", "2000"], sig, 1.5)  # about 3.5 s unloaded
     line = _one_line(run, 130, "interrupted")  # in the imports ('nothing was started') or the case
     assert "not finished" in line or "nothing was started" in line
     assert run.stdout == "" and took < lifecycle.GRACE_S + 7.0  # 7 s: slack for a loaded machine
