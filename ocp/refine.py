@@ -19,12 +19,9 @@ solves the small NLP (a quasi-Newton Hessian: a few unknowns, and the exact one
 through thousands of RK4 steps costs more than it saves): minimise
 ``phi(x_f, t_f, q)`` subject to the terminal conditions of the
 :class:`~ocp.problem.ProblemData` (equal ``final_lower/upper`` as equalities), the
-entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.  The objective is
-posed as one more unknown ``y`` with the constraint ``phi / objective_scale - y = 0``
-and minimised as ``y``: then Ipopt's objective and its gradient cost nothing, and
-each evaluation integrates once for the constraints and once for their Jacobian
-(instead of also once for phi and once for its gradient): measured, half the solve
-time at 4000 steps, the same optimum to 1e-12 deg.
+entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.  (Posing phi as one
+more unknown with an equality, so that f and grad f cost nothing, halves the solve
+time at 4000 steps but, measured, fails to converge on the reel-in case: not used.)
 Singular arcs and chattering are not posed: :func:`phases_from_structure` says why.
 Only one control component is handled.
 """
@@ -217,7 +214,7 @@ def _march(f: ca.Function, count: int) -> ca.Function:
 def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal: tuple, tol: float):
     """(solver, trajectory function) for one phase sequence, built once."""
     f, nx, n_ph = problem.dynamics, problem.nx, len(signature)
-    z = ca.MX.sym("z", n_ph + sum(s[3] for s in signature) + 1)  # durations, free values, objective
+    z = ca.MX.sym("z", n_ph + sum(s[3] for s in signature))
     c = ca.MX.sym("c", nx + problem.np_ + problem.nq + 4 * n_ph + 2 + nx)
     x0, p = c[:nx], c[nx:nx + problem.np_]
     q = c[nx + problem.np_:nx + problem.np_ + problem.nq]
@@ -238,13 +235,12 @@ def _nlp(problem: OptimalControlProblem, signature: tuple, counts: tuple, equal:
         durations.append(d)
     tf = ca.sum1(ca.vertcat(*durations))
     terminal = [x[i] / xscale[i] for i in equal]
-    g = terminal + g + [tf / ca.sum1(dscale), problem.objective(x, tf, q) / oscale - z[-1]]
-    nlp = {"x": z, "p": c, "f": z[-1], "g": ca.vertcat(*g)}
+    g = terminal + g + [tf / ca.sum1(dscale)]
+    nlp = {"x": z, "p": c, "f": problem.objective(x, tf, q) / oscale, "g": ca.vertcat(*g)}
     opts = {"ipopt.tol": tol, "ipopt.constr_viol_tol": tol, "ipopt.print_level": 0, "ipopt.sb": "yes",
             "ipopt.max_iter": 200, "ipopt.hessian_approximation": "limited-memory", "print_time": False,
             "error_on_fail": False}
-    trajectory = ca.Function("refined_trajectory", [z, c], [ca.horzcat(*xs), ca.vertcat(*durations),
-                                                            problem.objective(x, tf, q)])
+    trajectory = ca.Function("refined_trajectory", [z, c], [ca.horzcat(*xs), ca.vertcat(*durations)])
     return ca.nlpsol("refine", "ipopt", nlp, opts), trajectory
 
 
@@ -275,24 +271,22 @@ def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) 
                                                        for p in phases], dscale, [uscale],
                         [data.objective_scale], data.state_scale])
     free_values = [p.value / uscale for p in phases if p.free_value]
-    z0 = np.concatenate([[p.duration for p in phases] / dscale, free_values, [0.0]])
-    z0[-1] = float(trajectory(z0, c)[2]) / data.objective_scale
-    n_v = len(free_values)
-    lbz = np.concatenate([np.zeros(n_ph), np.full(n_v, data.control_lower[0] / uscale), [-np.inf]])
-    ubz = np.concatenate([np.full(n_ph, np.inf), np.full(n_v, data.control_upper[0] / uscale), [np.inf]])
-    n_entry = solver.size1_out("g") - len(equal) - 2
+    z0 = np.concatenate([[p.duration for p in phases] / dscale, free_values])
+    lbz = np.concatenate([np.zeros(n_ph), np.full(len(free_values), data.control_lower[0] / uscale)])
+    ubz = np.concatenate([np.full(n_ph, np.inf), np.full(len(free_values), data.control_upper[0] / uscale)])
+    n_entry = solver.size1_out("g") - len(equal) - 1
     xs_eq = data.state_scale[list(equal)]
     lbg = np.concatenate([data.final_lower[list(equal)] / xs_eq, np.zeros(n_entry),
-                          [data.tf_lower / np.sum(dscale), 0.0]])
+                          [data.tf_lower / np.sum(dscale)]])
     ubg = np.concatenate([data.final_upper[list(equal)] / xs_eq, np.zeros(n_entry),
-                          [data.tf_upper / np.sum(dscale), 0.0]])
+                          [data.tf_upper / np.sum(dscale)]])
     start = time.perf_counter()
     sol = solver(x0=z0, p=c, lbx=lbz, ubx=ubz, lbg=lbg, ubg=ubg)
     wall = time.perf_counter() - start
     stats = solver.stats()
     z = np.asarray(sol["x"]).ravel()
     g = np.asarray(sol["g"]).ravel()
-    xs, durations, objective = (np.asarray(v) for v in trajectory(z, c))
+    xs, durations = (np.asarray(v) for v in trajectory(z, c))
     durations = durations.ravel()
     solved, k_free = [], n_ph
     for k, ph in enumerate(phases):
@@ -305,9 +299,9 @@ def refine(data: ProblemData, phases, *, steps: int = 2000, tol: float = 1e-12) 
         t.append(t[-1][-1] + durations[k] * np.arange(1, n + 1) / n)
     viol = float(max(np.max(lbg - g, initial=0), np.max(g - ubg, initial=0)))
     status = str(stats.get("return_status", "unknown"))
-    return Refined(phases=tuple(solved), objective=objective.item(),
+    return Refined(phases=tuple(solved), objective=float(sol["f"]) * data.objective_scale,
                    success=bool(stats.get("success", False)) and status == "Solve_Succeeded",
                    status=status, iterations=int(stats.get("iter_count", -1)), wall_time_s=wall,
                    constraint_violation=viol, t=np.concatenate(t),
                    x=np.vstack([data.initial_state, xs.T]), offsets=tuple(np.cumsum((0,) + counts)),
-                   steps=steps, data=data, lam_g=np.asarray(sol["lam_g"]).ravel()[:-1])
+                   steps=steps, data=data, lam_g=np.asarray(sol["lam_g"]).ravel())
