@@ -35,7 +35,7 @@ from pathlib import Path
 N = 200
 L = 31200.0
 TMAX = 2.5
-REPEATS = 5
+REPEATS = 10
 VARIANTS = ("opti", "vm", "default", "default")
 
 
