@@ -13,10 +13,12 @@ the final time, the static parameters) and linearly on ``x_{k+1}``.  So
 The blocks are two small SX functions of one interval, mapped over the N intervals
 and scattered into the sparse matrices by constant index maps.  CasADi's own Hessian
 of the mapped NLP takes one forward-over-reverse sweep through the whole map per
-colour of the Hessian's sparsity (7 at nx = 5): measured at N = 200, the blocks are
-about 5x cheaper to evaluate, build in milliseconds, and their code is small and
-independent of N, so compiling it (``native``) costs a fraction of a second.
-The derivatives are the same exact ones, equal to rounding.
+colour of the Hessian's sparsity (7 at nx = 5): measured on the N = 200 tether OCP,
+the blocks are 2-4x cheaper to evaluate in the virtual machine (Hessian 3.4 ms
+against 7-13 ms, Jacobian 0.8 against 2.5 ms) and build in milliseconds; their code
+is small and independent of N, so compiling it (``native``) takes 1-2.5 s once per
+machine, not 4.5-6 s per N, and cuts them to 0.3 ms each.  The derivatives are the
+same exact ones, equal to rounding.
 """
 
 from __future__ import annotations

@@ -90,10 +90,10 @@ class ShootingOptions:
         Compile the two block functions (one interval's Jacobian and Hessian, whose
         code does not depend on N) to C (:func:`ocp.jit.compiled`, cached on disk
         across processes; the virtual machine, with one warning, without a compiler
-        or a writable cache): the derivatives cost about 5x less, a warm N = 200
-        tether solve 1.6x less; the first build on a machine pays the compilation
-        (1.3 s for the tether's RK4 step, any N), later ones about 0.03 s.  Same
-        numbers to rounding.  None (default): native unless the NLP is expanded.
+        or a writable cache): the derivatives cost 3-10x less, a warm N = 200
+        tether solve about 1.4x less; the first build on a machine pays the
+        compilation (1-2.5 s for the tether's RK4 step, any N), later ones about
+        0.03 s.  Same numbers to rounding.  None (default): native unless expanded.
     """
 
     intervals: int = 100
