@@ -19,7 +19,9 @@ solves the small NLP (a quasi-Newton Hessian: a few unknowns, and the exact one
 through thousands of RK4 steps costs more than it saves): minimise
 ``phi(x_f, t_f, q)`` subject to the terminal conditions of the
 :class:`~ocp.problem.ProblemData` (equal ``final_lower/upper`` as equalities), the
-entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.
+entry conditions and ``tf_lower <= sum(durations) <= tf_upper``.  (Posing phi as one
+more unknown with an equality, so that f and grad f cost nothing, halves the solve
+time at 4000 steps but, measured, fails to converge on the reel-in case: not used.)
 Singular arcs and chattering are not posed: :func:`phases_from_structure` says why.
 Only one control component is handled.
 """
@@ -179,28 +181,32 @@ BLOCK_STEPS = 25
 
 
 @lru_cache(maxsize=None)
+def _unrolled(f: ca.Function, m: int) -> ca.Function:
+    """(x0, u, p, h) -> (x_m, X): ``m`` RK4 steps of size h unrolled into one SX function (built once,
+    so every march shares it and the derivatives CasADi derives of it)."""
+    one = rk4(f, 1)
+    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
+    path = [x]
+    for _ in range(m):
+        path.append(one(path[-1], u, p, h)[0])
+    return ca.Function(f"rk4_block_{f.name()}_{m}", [x, u, p, h], [path[-1], ca.horzcat(*path[1:])])
+
+
+@lru_cache(maxsize=None)
 def _march(f: ca.Function, count: int) -> ca.Function:
     """(x0, u, p, h) -> X (nx, count): ``count`` RK4 steps of size h, a mapaccum of blocks of
     :data:`BLOCK_STEPS` unrolled steps and the remainder unrolled; the steps' arithmetic is that of
     ``rk4(f, 1)`` applied ``count`` times."""
     one = rk4(f, 1)
-    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
-
-    def unrolled(m: int) -> ca.Function:
-        path = [x]
-        for _ in range(m):
-            path.append(one(path[-1], u, p, h)[0])
-        return ca.Function(f"rk4_block_{f.name()}_{m}", [x, u, p, h], [path[-1], ca.horzcat(*path[1:])])
-
     blocks, rest = divmod(count, BLOCK_STEPS)
     xm, um, pm, hm = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate("xuph"))
     parts, end = [], xm
     if blocks:
-        steps = unrolled(BLOCK_STEPS).mapaccum(blocks)
+        steps = _unrolled(f, BLOCK_STEPS).mapaccum(blocks)
         parts.append(steps(xm, *(ca.repmat(v, 1, blocks) for v in (um, pm, hm)))[1])
         end = parts[-1][:, -1]
     if rest:
-        parts.append(unrolled(rest)(end, um, pm, hm)[1])
+        parts.append(_unrolled(f, rest)(end, um, pm, hm)[1])
     return ca.Function(f"march_{f.name()}_{count}", [xm, um, pm, hm], [ca.horzcat(*parts)])
 
 
