@@ -47,8 +47,8 @@ from studies.output import case_counts, git_revision, remove_stale, versions, wr
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
 
 SIZE_BOUNDS = {
-    "intervals": (10, 2000, "the NLP grows with N (N = 2000 takes minutes and gigabytes to build) "
-                            "and the mesh study converges by N = 400"),
+    "intervals": (10, 2000, "the NLP and its time grow with N (N = 2000: about 3.5 s and 190 MB) and "
+                            "the mesh study converges by N = 400"),
     "steps_per_revolution": (8, 512, "RK4 is unstable below 8 steps per revolution, and above 512 "
                                      "only memory grows (every node of 16 revolutions is kept)"),
     "jobs": (1, 4 * (os.cpu_count() or 1), "more than 4 processes per core (about 160 MB each) "
