@@ -30,6 +30,7 @@ import threading
 import time
 import traceback
 import warnings
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
@@ -42,8 +43,9 @@ from studies.lifecycle import (
     install_interrupt_handlers,
     report_interrupt,
     restore_interrupt_handlers,
+    worker_init,
 )
-from studies.output import case_counts, git_revision, remove_stale, versions, write_index, write_study
+from studies.output import case_counts, git_revision, remove_stale, versions, write_study_and_index
 from studies.registry import CASE_COMMANDS, STUDIES, StudyContext, get_study
 
 SIZE_BOUNDS = {
@@ -147,7 +149,11 @@ def _run_studies(names: list[str], args) -> int:
         remove_stale(out)
         engine = stack.enter_context(CaseEngine(store, jobs=args.jobs, fresh=args.fresh, quiet=args.quiet,
                                                 executor=executor))
-        _run_each(studies, scenario, engine, out, args)
+        writer = None
+        if args.jobs > 1 or args.scheduler:  # one process writes while the next study computes
+            writer = stack.enter_context(ProcessPoolExecutor(1, initializer=worker_init,
+                                                             initargs=(os.getpid(),)))
+        _run_each(studies, scenario, engine, out, args, writer)
     if not args.quiet:
         print(f"index: {out / 'index.md'}", file=sys.stderr)
     return 0
@@ -177,7 +183,10 @@ def _dask_executor(address: str):
             executor.shutdown(wait=False)
 
 
-def _run_each(studies, scenario, engine, out, args) -> None:
+def _run_each(studies, scenario, engine, out, args, writer) -> None:
+    """Run the studies in turn; each one's folder and the index are written by ``writer`` (a
+    process, so figures are drawn while the next study computes) or here when there is none."""
+    written = []  # (study, cases, wall time, future) not yet reported, in study order
     for st in studies:
         start = time.perf_counter()
         if not args.quiet:
@@ -191,11 +200,24 @@ def _run_each(studies, scenario, engine, out, args) -> None:
             "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
             "wall_time_s": time.perf_counter() - start,
         }
-        folder = write_study(out, st, output, manifest)
-        write_index(out)  # after every study: the index never lags behind the folders
-        if not args.quiet:
-            print(f"[{st.name}] {case_counts(output.cases)}, {manifest['wall_time_s']:.1f} s -> {folder}",
-                  file=sys.stderr)
+        if writer is None:
+            done = Future()
+            done.set_result(write_study_and_index(out, st.name, output, manifest))
+        else:
+            done = writer.submit(write_study_and_index, out, st.name, output, manifest)
+        written.append((st, output.cases, manifest["wall_time_s"], done))
+        written = _report_written(written, args.quiet, wait=False)
+    _report_written(written, args.quiet, wait=True)
+
+
+def _report_written(written: list, quiet: bool, wait: bool) -> list:
+    """Report the written studies in order (a write's error is raised here); the rest stay."""
+    while written and (wait or written[0][3].done()):
+        st, cases, wall_time_s, done = written.pop(0)
+        folder = done.result()
+        if not quiet:
+            print(f"[{st.name}] {case_counts(cases)}, {wall_time_s:.1f} s -> {folder}", file=sys.stderr)
+    return written
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -31,7 +31,7 @@ from studies import report  # noqa: E402
 from studies.engine import json_ready  # noqa: E402
 from studies.latex import latex_table, unit_of  # noqa: E402
 from studies.plotting import min_font  # noqa: E402
-from studies.registry import COLUMNS, STUDIES, Study, StudyOutput  # noqa: E402
+from studies.registry import COLUMNS, STUDIES, Study, StudyOutput, get_study  # noqa: E402
 
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
 
@@ -202,6 +202,13 @@ def case_counts(cases: list[dict]) -> str:
     counts = Counter(c.get("status", "failed") for c in cases)
     extra = "".join(f", {counts[s]} {s}" for s in ("refused", "failed") if counts[s])
     return f"{len(cases)} cases ({counts['not_converged']} not converged{extra})"
+
+
+def write_study_and_index(out_dir: Path, name: str, output: StudyOutput, manifest: dict) -> Path:
+    """:func:`write_study` for the registered study ``name``, then the index; the study's folder."""
+    folder = write_study(out_dir, get_study(name), output, manifest)
+    write_index(out_dir)  # after every study: the index never lags behind the folders
+    return folder
 
 
 def write_index(out_dir: Path) -> Path:

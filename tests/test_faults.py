@@ -280,10 +280,12 @@ def test_unreadable_record_is_recomputed_and_a_locked_store_waits(tmp_path):
     assert all(r["status"] for r in _records(tmp_path / ".cases.sqlite"))
 
 
-def test_full_disk_exit_3_one_line(tmp_path):
-    limit = lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))  # noqa: E731
-    run = _cli(*RUN, "--out", str(tmp_path), preexec_fn=limit)
+@pytest.mark.parametrize("jobs", ["1", "2"])  # written here, or by the writer process
+def test_full_disk_exit_3_one_line(tmp_path, jobs):
+    limit = lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (50_000, 50_000))  # noqa: E731
+    run = _cli(*RUN[:-1], jobs, "--out", str(tmp_path), preexec_fn=limit)
     _one_line(run, 3)
+    assert "File too large" in run.stderr and not (tmp_path / "calibration").exists()
 
 
 # --- bad input, sizes, messages -----------------------------------------------------------
