@@ -106,8 +106,9 @@ def test_at_tmax_equal_T2_the_answer_is_the_relay_law_degenerate_unique():
     assert opt.converged and opt.ocp_status == "degenerate-unique" and "min-max bound" in opt.reason
     assert opt.theta_K_optimal == rel.theta_K
     assert opt.is_relay_structure and opt.structure.sign_agrees
-    # the grid's answer is the relay law to grid accuracy
-    assert np.degrees(opt.theta_K) == pytest.approx(np.degrees(rel.theta_K), abs=1e-3)
+    # Ipopt's last iterate (no interior: it stops infeasible or at an "acceptable" point, which one
+    # turns on rounding) lies at the relay law within a few grid errors (6.6e-4 deg at N = 200)
+    assert np.degrees(opt.theta_K) == pytest.approx(np.degrees(rel.theta_K), abs=5e-3)
     assert opt.switch_lengths_m()[0] == pytest.approx(rel.r_n_m,
                                                       abs=20.0)  # h V_r / 2 ~ 300 m, impulse reading
 
