@@ -97,6 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                        help="run the cases on this Dask distributed scheduler instead of local "
                             "processes (default: $DASK_SCHEDULER_ADDRESS; needs the 'dask' extra)")
         p.add_argument("--fresh", action="store_true", help="ignore stored cases and recompute")
+        p.add_argument("--tether", choices=("rigid", "elastic"), default="rigid",
+                       help="tether model of the true system, for the studies that take one "
+                            "(closed_loop; default rigid)")
         _scenario_args(p)
     case = sub.add_parser("case", help="solve one case and print it as JSON")
     case_sub = case.add_subparsers(dest="case_name", required=True)
@@ -136,6 +139,14 @@ def _out_folder(text: str) -> Path:
 
 def _run_studies(names: list[str], args) -> int:
     studies = [get_study(n) for n in names]  # refuse unknown names before any work
+    if args.tether != "rigid":
+        if args.command == "all":
+            studies = [st for st in studies if args.tether in st.tethers]
+        refused = [st.name for st in studies if args.tether not in st.tethers]
+        if refused:
+            takes = [n for n, st in STUDIES.items() if args.tether in st.tethers]
+            raise ValueError(f"--tether {args.tether}: {', '.join(refused)} take(s) the rigid tether only; "
+                             f"the studies that take it: {', '.join(takes)}")
     scenario = _scenario(args)
     out = _out_folder(args.out)
     with ExitStack() as stack:
@@ -182,11 +193,12 @@ def _run_each(studies, scenario, engine, out, args) -> None:
         start = time.perf_counter()
         if not args.quiet:
             print(f"[{st.name}] {st.title}", file=sys.stderr)
-        output = st.run(StudyContext(scenario, args.quick, engine, st.name, fine=args.fine))
+        ctx = StudyContext(scenario, args.quick, engine, st.name, fine=args.fine, tether=args.tether)
+        output = st.run(ctx)
         engine.end_study()
         manifest = {
             "study": st.name, "title": st.title, "reproduces": st.reproduces,
-            "scenario": scenario.to_dict(), "quick": args.quick, "fine": args.fine,
+            "scenario": scenario.to_dict(), "quick": args.quick, "fine": args.fine, "tether": args.tether,
             "jobs": None if args.scheduler else args.jobs, "scheduler": args.scheduler,
             "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
             "wall_time_s": time.perf_counter() - start,

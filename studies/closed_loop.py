@@ -8,6 +8,13 @@ same case index, so the open loop reproduces that study), and with three times t
 1-sigma errors at the Table 1 lengths (stress).  The open loop flies through an ideal
 brake (as in the dispersion study); the feedback controllers through the rate-limited,
 lagged one.  Sensor errors come from a stream of their own.
+
+``run closed_loop --tether elastic`` (and ``case closed-loop --tether elastic``) makes the
+true system the elastic tether of :mod:`models.elastic`: the nominal is then the elastic
+relay solution (:func:`ocp.problems.relay.solve_relay` with the elastic model, warm-started
+from the rigid one), which the open loop flies, while the feedback controllers keep the
+rigid tether as their internal model (a model mismatch: they estimate, predict and plan
+with five states; the plant has seven).
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from models.scenario import Scenario
 from ocp.problems import closed_loop as cl
 from ocp.problems.controllers import CONTROLLERS, Actuator, Sensors
 from ocp.problems.dispersion import Dispersions, sample
-from ocp.problems.relay import design_length, solve_relay
+from ocp.problems.relay import design_length, options_for, solve_relay
 from studies.plotting import FAILED_STYLE, figure, legend_outside
 from studies.registry import StudyContext, StudyOutput, case_command, converged, study
 
@@ -43,16 +50,22 @@ def _actuator(controller: str) -> Actuator:
 
 
 @lru_cache(maxsize=None)
-def _nominal(scenario: tuple, altitude_km: float, length: str | float):
-    """The nominal run of one case (``length``: metres, or "design"), cached per process."""
+def _nominal(scenario: tuple, altitude_km: float, length: str | float, tether: str = "rigid"):
+    """The nominal run of one case (``length``: metres, or "design") with the ``tether`` plant; the
+    elastic relay solve starts from the rigid one.  Cached per process."""
     problem = DeorbitProblem.circular(Scenario(**dict(scenario)), altitude_km)
     sol = design_length(problem) if length == "design" else solve_relay(problem, float(length))
+    if tether != "rigid" and sol.converged:
+        problem = DeorbitProblem.circular(problem.scenario, altitude_km, tether=tether)
+        options = options_for(problem.model)
+        sol = (design_length(problem, guess=sol, options=options) if length == "design"
+               else solve_relay(problem, float(length), guess=sol, options=options))
     return cl.nominal(problem, sol, PERIOD_S)
 
 
 def _closed_loop_case(scenario: dict, case: dict) -> dict:
     """Rows ``first .. first + count`` of one case's seeded samples under one controller."""
-    nom = _nominal(tuple(sorted(scenario.items())), case["altitude_km"], case["length"])
+    nom = _nominal(tuple(sorted(scenario.items())), case["altitude_km"], case["length"], case["tether"])
     n, rows = case["samples"], slice(case["first"], case["first"] + case["count"])
     d = sample(n, case["seed"], case["case_index"], Dispersions(*case["sigmas"]))[rows]
     s = cl.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom.steps)[rows]
@@ -77,7 +90,7 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
     return record
 
 
-def _cases(n_symbolic: int, n_nmpc: int, disp: Dispersions) -> list[dict]:
+def _cases(n_symbolic: int, n_nmpc: int, disp: Dispersions, tether: str) -> list[dict]:
     """Engine cases: every (group, Table 1 row, controller) split into sample chunks (NMPC: one each)."""
     stress = Dispersions(*(3 * v for v in astuple(disp)))
     groups = (("nominal", "table", disp, 1.0), ("design", "design", disp, 1.0),
@@ -92,7 +105,7 @@ def _cases(n_symbolic: int, n_nmpc: int, disp: Dispersions) -> list[dict]:
                            "length": float(row.length_m) if length == "table" else "design",
                            "samples": n_symbolic, "first": first, "count": min(chunk, n - first),
                            "seed": SEED, "case_index": i, "sigmas": list(astuple(sig)),
-                           "sensor_scale": sensor_scale} for first in range(0, n, chunk)]
+                           "sensor_scale": sensor_scale, "tether": tether} for first in range(0, n, chunk)]
     return cases
 
 
@@ -119,7 +132,7 @@ _LABELS = {"open_loop": "open loop (relay program)", "tracking": "tracking (LQR,
            "nmpc": "shrinking-horizon NMPC"}
 
 
-def _histogram_figure(records: dict, table: pd.DataFrame):
+def _histogram_figure(records: dict, table: pd.DataFrame, tether: str):
     """Entry-angle histograms per Table 1 case and group; NMPC (few samples) as ticks on the floor;
     a controller not run at this resolution is named in the panel."""
     groups = list(dict.fromkeys(table.group))
@@ -163,12 +176,12 @@ def _histogram_figure(records: dict, table: pd.DataFrame):
             if gi == len(groups) - 1:
                 ax.set_xlabel("entry angle, deg")
     fig.legend(loc="outside lower center", ncol=3, fontsize=9)
-    fig.suptitle("Entry angle under dispersions by controller (dotted: nominal; dashed: corridor; "
-                 "angles beyond the axes in the edge bins; red x: case failed)", fontsize=10)
+    fig.suptitle(f"Entry angle under dispersions by controller, {tether} tether (dotted: nominal; dashed: "
+                 "corridor; angles beyond the axes in the edge bins; red x: case failed)", fontsize=10)
     return fig
 
 
-def _history_figure(records: dict):
+def _history_figure(records: dict, tether: str):
     """Set point and length histories of the first samples, 400 km at the Table 1 length."""
     fig, (ax_t, ax_r) = figure(2, 1, width=8, height=3.2)
     for ci, name in enumerate(CONTROLLERS):
@@ -179,7 +192,8 @@ def _history_figure(records: dict):
             ax_t.step(h["t"], h["T"], where="post", color=f"C{ci}", lw=1, alpha=0.8, label=label)
             ax_r.plot(h["t"], np.asarray(h["r"]) / 1e3, color=f"C{ci}", lw=1, alpha=0.8,
                       label=label)
-    ax_t.set(ylabel="tension set point, N", title=f"400 km, first {HISTORY_SAMPLES} samples per controller")
+    ax_t.set(ylabel="tension set point, N",
+             title=f"400 km, {tether} tether, first {HISTORY_SAMPLES} samples per controller")
     ax_r.set(xlabel="time from the start of deployment, s", ylabel="true tether length, km (to the lock)")
     for ax in (ax_t, ax_r):
         ax.grid(alpha=0.3)
@@ -188,11 +202,12 @@ def _history_figure(records: dict):
 
 
 @study("closed_loop", "Closed-loop deployment control under dispersions: tracking and NMPC vs open loop",
-       "Ishkov & Sheynikov 2009, Table 1 cases (the closed loop the paper names as the next step)")
+       "Ishkov & Sheynikov 2009, Table 1 cases (the closed loop the paper names as the next step)",
+       tethers=("rigid", "elastic"))
 def closed_loop(ctx: StudyContext) -> StudyOutput:
     disp = Dispersions()
     n_symbolic, n_nmpc = (2000, 2000) if ctx.fine else (50, 1) if ctx.quick else (500, 1)
-    cases = _cases(n_symbolic, n_nmpc, disp)
+    cases = _cases(n_symbolic, n_nmpc, disp, ctx.tether)
     if not ctx.fine:  # NMPC at default: one sample at 400 km (a march is ~230 solves, ~5 s of CPU)
         cases = [c for c in cases if c["controller"] != "nmpc"
                  or (c["group"] == "nominal" and c["altitude_km"] == 400.0)]
@@ -223,13 +238,17 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
                     f"{nominal.entry_angle_std_deg[(name, 400.0)]:.4f} deg", "not studied")
                    for name in CONTROLLERS if (name, 400.0) in nominal.index]
     return StudyOutput(tables={"closed_loop": table}, verdict=verdict, key_numbers=key_numbers,
-                       figures={"closed_loop_histogram": _histogram_figure(records, table),
-                                "closed_loop_histories": _history_figure(records)},
-                       cases=manifest, summary=_summary(table, n_symbolic, n_nmpc))
+                       figures={"closed_loop_histogram": _histogram_figure(records, table, ctx.tether),
+                                "closed_loop_histories": _history_figure(records, ctx.tether)},
+                       cases=manifest, summary=_summary(table, n_symbolic, n_nmpc, ctx.tether))
 
 
-def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int) -> str:
-    lines = [f"Samples per case: {n_symbolic} (open loop, tracking), {n_nmpc} (NMPC); seed {SEED} (the "
+def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int, tether: str) -> str:
+    plant = ("True system: the rigid tether." if tether == "rigid" else
+             f"True system: the {tether} tether (nominal: its own relay solution); the feedback controllers' "
+             "internal model: the rigid tether.")
+    lines = [plant + f" Samples per case: {n_symbolic} (open loop, tracking), {n_nmpc} (NMPC); seed {SEED} "
+             f"(the "
              f"dispersion study's); control period {PERIOD_S:g} s; failed rows: "
              f"{int((table.status == 'failed').sum())}, not converged: "
              f"{int((table.status == 'not_converged').sum())}."]
@@ -285,6 +304,8 @@ def _case_arguments(parser) -> None:
     parser.add_argument("--sample", type=int, default=0, help="sample row (default 0)")
     parser.add_argument("--stress", type=float, default=1.0,
                         help="multiple of the 1-sigma errors (default 1)")
+    parser.add_argument("--tether", choices=("rigid", "elastic"), default="rigid",
+                        help="tether model of the true system (default rigid; the controllers' is rigid)")
 
 
 def _table1_index(altitude_km: float) -> int:
@@ -305,11 +326,11 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
         "altitude_km": args.altitude_km, "length": "design" if args.length_m is None else args.length_m,
         "controller": args.controller, "samples": args.sample + 1, "first": args.sample, "count": 1,
         "seed": args.seed, "case_index": _table1_index(args.altitude_km), "sigmas": list(astuple(disp)),
-        "sensor_scale": args.stress})
+        "sensor_scale": args.stress, "tether": args.tether})
     times = rec["solve_time_s"]
     gamma = rec["entry_angle_deg"][0]
     return {"status": rec["status"], "reason": rec["reason"], "converged": rec["status"] == "converged",
-            "controller": args.controller, "entry_angle_deg": gamma,
+            "controller": args.controller, "tether": args.tether, "entry_angle_deg": gamma,
             "entry_reached": bool(np.isfinite(gamma)),
             "nominal_entry_angle_deg": rec["nominal_entry_angle_deg"], "length_m": rec["length_m"],
             "max_tension_N": rec["max_set_point"][0], "max_true_tension_N": rec["max_tension"][0],

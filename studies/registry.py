@@ -78,7 +78,8 @@ class StudyContext:
     """What a running study may use: scenario, grid size, case engine, progress.
 
     ``quick`` asks for a small smoke-test grid, ``fine`` for a finer one than the
-    default (studies without a finer grid use their default).
+    default (studies without a finer grid use their default); ``tether`` the true system's
+    tether model (one of the study's :attr:`Study.tethers`).
     """
 
     scenario: Scenario
@@ -86,6 +87,7 @@ class StudyContext:
     engine: Any  # studies.engine.CaseEngine
     study_name: str
     fine: bool = False
+    tether: str = "rigid"
 
     def map(self, fn: Callable[[dict, dict], dict], cases: Iterable[dict], *, desc: str = "") -> list[dict]:
         """Run ``fn(scenario_dict, case)`` for every case through the case engine.
@@ -98,12 +100,14 @@ class StudyContext:
 
 @dataclass(frozen=True)
 class Study:
-    """A registered study: name, one-line title, what of the papers it reproduces."""
+    """A registered study: name, one-line title, what of the papers it reproduces, the tether models
+    ``run --tether`` may give it."""
 
     name: str
     title: str
     reproduces: str
     run: Callable[[StudyContext], StudyOutput]
+    tethers: tuple = ("rigid",)
 
 
 @dataclass(frozen=True)
@@ -131,13 +135,14 @@ STUDIES: dict[str, Study] = {}
 CASE_COMMANDS: dict[str, CaseCommand] = {}
 
 
-def study(name: str, title: str, reproduces: str):
-    """Decorator registering ``run(ctx) -> StudyOutput`` as study ``name``."""
+def study(name: str, title: str, reproduces: str, tethers: tuple = ("rigid",)):
+    """Decorator registering ``run(ctx) -> StudyOutput`` as study ``name`` (``ctx.tether`` one of
+    ``tethers``)."""
 
     def register(run):
         if name in STUDIES:
             raise RuntimeError(f"study {name!r} registered twice")
-        STUDIES[name] = Study(name, title, reproduces, run)
+        STUDIES[name] = Study(name, title, reproduces, run, tuple(tethers))
         return run
 
     return register

@@ -12,13 +12,17 @@ import dataclasses
 import numpy as np
 import pytest
 
+from models.deorbit import DeorbitProblem
+from models.elastic import frequency
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.problems import closed_loop as cl
 from ocp.problems.controllers import Actuator, Sensors, entry_sensitivity, nmpc_problem
 from ocp.problems.dispersion import N_PERTURBATION, SOURCES, Dispersions, evaluate, sample
+from ocp.problems.relay import options_for, solve_relay
 from ocp.problems.release import swing_to_vertical
 from ocp.problems.tether_ocp import relay_guess, tether_data
 from ocp.shooting import multiple_shooting
+from studies.__main__ import main
 
 SEED = 20091
 
@@ -137,3 +141,46 @@ def test_entry_sensitivity_matches_finite_differences(nom, problem_400, relay_40
 def test_bad_controller_name_is_refused(nom):
     with pytest.raises(ValueError, match="controller must be one of"):
         cl.controller("pid", nom)
+
+
+@pytest.fixture(scope="module")
+def elastic_nom(problem_400, relay_400):
+    """The elastic plant's nominal: its own relay solution at L = 31200 m, from the rigid one."""
+    problem = DeorbitProblem.circular(problem_400.scenario, 400.0, tether="elastic")
+    sol = solve_relay(problem, 31200.0, guess=relay_400, options=options_for(problem.model))
+    assert sol.converged
+    return cl.nominal(problem, sol, 10.0)
+
+
+def test_elastic_plant_steps_follow_the_h_sigma_rule(elastic_nom):
+    """h sigma <= STEP_SIGMA at each phase's shortest length and on the swing; phase 1 (h = 9.8 s at
+    sigma = 0.64 rad/s) does need sub-steps."""
+    nom, sc = elastic_nom, elastic_nom.problem.scenario
+    shortest = (sc.r0_m, nom.solution.r_n_m)
+    for phase in (0, 1):
+        assert nom.h[phase] / nom.substeps[phase] * frequency(shortest[phase], sc) <= cl.STEP_SIGMA
+    assert nom.solution.swing_time_s / nom.swing_steps * frequency(31200.0, sc) <= cl.STEP_SIGMA
+    assert nom.substeps[0] > 1 and nom.x.shape[2] == 7 and nom.internal.model.nx == 5
+
+
+def test_elastic_plant_with_zero_error_reproduces_the_elastic_nominal(elastic_nom, relay_400):
+    """The elastic plant's nominal is its own relay solution (2e-4 deg from the rigid one, so the test
+    tells them apart): the open loop flies it to rounding; the feedback controllers, whose model is the
+    rigid tether, to the issue's 1e-4 deg (measured: tracking 2.5e-5, NMPC 8.4e-5 deg)."""
+    nom = elastic_nom
+    nominal = nom.solution.entry.flight_path_angle_deg
+    assert abs(nominal - relay_400.entry.flight_path_angle_deg) > 1.5e-4
+    d, s = _zero(nom)
+    for name, actuator, tol_deg in (("open_loop", Actuator.ideal(), 1e-8), ("tracking", Actuator(), 1e-4),
+                                    ("nmpc", Actuator(), 1e-4)):
+        row = cl.run(nom, name, actuator, d, s)[0]
+        assert abs(row["entry_angle_deg"] - nominal) < tol_deg, name
+        assert row["violations"] == 0
+        assert all(q["success"] for q in row.get("solves", []))
+
+
+def test_tether_elastic_is_refused_by_a_study_that_takes_the_rigid_tether_only(tmp_path, capsys):
+    assert main(["run", "table1", "--tether", "elastic", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--tether elastic" in err[0] and "closed_loop" in err[0]
+    assert not list(tmp_path.iterdir())

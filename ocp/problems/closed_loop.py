@@ -1,17 +1,20 @@
 """Closed-loop deployment: a controller flying the perturbed tether through sensors and a brake.
 
-The true system is the rigid tether (:mod:`models.tether`) on the case's base orbit
-with the perturbations of :mod:`ocp.problems.dispersion` (same vector, same seeded
-samples): capsule mass, r0, V_r0, tension bias and piecewise-constant noise (4
-segments per phase), the length counter's error and the cut-time error.  One run:
+The true system is the rigid tether (:mod:`models.tether`), or the elastic one
+(:mod:`models.elastic`, 7 states), on the case's base orbit with the perturbations of
+:mod:`ocp.problems.dispersion` (same vector, same seeded samples): capsule mass, r0,
+V_r0, tension bias and piecewise-constant noise (4 segments per phase), the length
+counter's error and the cut-time error.  One run:
 
 * **grid**: each nominal relay phase (T1 for t1, T2 for t2) is split into K equal
   control steps, K a multiple of 4 chosen so that no step exceeds the control period
-  (:func:`nominal`); one RK4 step per control step.  The tension noise segment of a
-  step is that of its phase's clock time.
+  (:func:`nominal`); one RK4 step per control step for the rigid plant, for the
+  elastic one enough that h sigma <= :data:`STEP_SIGMA` (7 a step in phase 1 at
+  400 km).  The tension noise segment of a step is that of its phase's clock time.
 * **sensors** (:class:`~ocp.problems.controllers.Sensors`): length ``r - dr + noise``
   (``dr`` the dispersion's counter error) and rate ``V_r + bias + noise``, latest
-  sample at each control step.  **Estimate**: r, V_r are the measurements; theta,
+  sample at each control step (for the elastic plant: the paid-out length and the reel's
+  rate, not the capsule's distance).  **Estimate**: r, V_r are the measurements; theta,
   V_theta are *estimated* by the model from them: predicted over each step with the
   nominal parameters and the mean brake tension, then r and V_r replaced by the new
   measurement (theta enters no measurement; its dynamics are driven by r and V_r).
@@ -34,17 +37,21 @@ segments per phase), the length counter's error and the cut-time error.  One run
 
 :func:`simulate` is written once for symbolic runs (open loop, tracking: one CasADi
 function mapped over all samples, :func:`evaluate`) and numeric ones (NMPC, step by
-step, :func:`march`).  Only the rigid tether is simulated.
+step, :func:`march`).  The controllers' internal model (estimate, gains, NMPC plan, cut)
+is always the rigid tether: with the elastic plant that is a model mismatch, and the
+nominal is the elastic relay solution (the plant's own), which the open loop flies.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from models.tether import THETA, V_R, V_THETA, R
+from models.elastic import frequency
+from models.tether import THETA, V_R, V_THETA, R, rigid
 from ocp.integrators import rk4
 from ocp.problems.controllers import (
     CONTROLLERS,
@@ -69,10 +76,18 @@ OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "ma
            "t", "T", "r")
 
 
+STEP_SIGMA = 1.0
+"""The elastic plant's RK4 step rule: h sigma <= STEP_SIGMA (sigma = sqrt(E S M2 / r) the axial frequency at
+the phase's shortest length; :data:`ocp.problems.relay.ELASTIC_STEPS_PER_PHASE`: about 1 is converged,
+above 2.8 unstable)."""
+
+
 @dataclass(frozen=True)
 class Nominal:
-    """The nominal relay run on the control grid: K steps per phase of h[phase] s; ``x`` (2, K, 5) the
-    state at the start of each step, ``x_lock`` at the lock; ``c`` the chain's nominal numbers."""
+    """The nominal relay run on the control grid: K steps per phase of h[phase] s, each ``substeps[phase]``
+    RK4 steps of the plant; ``x`` (2, K, nx) the plant's state at the start of each step, ``x_lock`` at
+    the lock; ``c`` the chain's nominal numbers; ``internal`` the controllers' (rigid) problem, the plant's
+    own when it is rigid; ``swing_steps`` RK4 steps of the locked swing."""
 
     problem: object
     solution: object
@@ -82,14 +97,25 @@ class Nominal:
     h: tuple
     x: np.ndarray
     x_lock: np.ndarray
+    internal: object
+    substeps: tuple = (1, 1)
+    swing_steps: int = 0
 
     @property
     def lock_time_s(self) -> float:
         return self.solution.deployment_time_s
 
 
+def _steps_for(problem, duration_s: float, shortest_m: float, least: int) -> int:
+    """RK4 steps of the plant over ``duration_s``: ``least``, more if elastic (:data:`STEP_SIGMA`)."""
+    if problem.model.name != "elastic":
+        return least
+    return max(least, int(np.ceil(duration_s * frequency(shortest_m, problem.scenario) / STEP_SIGMA)))
+
+
 def nominal(problem, solution, period_s: float = 10.0, steps: int | None = None) -> Nominal:
-    """The nominal run for a converged relay solution; K from ``period_s`` unless ``steps`` is given."""
+    """The nominal run for a converged relay solution of ``problem`` (rigid or elastic plant); K from
+    ``period_s`` unless ``steps`` is given.  The controllers' internal model is always the rigid tether."""
     if not solution.converged:
         raise ValueError(f"the nominal relay solution is not converged: {solution.reason}")
     t1, t2 = solution.phase1_time_s, solution.phase2_time_s
@@ -97,14 +123,18 @@ def nominal(problem, solution, period_s: float = 10.0, steps: int | None = None)
         steps = NOISE_SEGMENTS * int(np.ceil(max(t1, t2) / (NOISE_SEGMENTS * period_s)))
     if steps % NOISE_SEGMENTS or steps < NOISE_SEGMENTS:
         raise ValueError(f"steps must be a positive multiple of {NOISE_SEGMENTS}, got {steps}")
-    step = rk4(problem.model.deployment, 1)
+    h = (t1 / steps, t2 / steps)
+    sub = (_steps_for(problem, h[0], problem.scenario.r0_m, 1), _steps_for(problem, h[1], solution.r_n_m, 1))
     x, xs = problem.x0, np.zeros((2, steps, problem.model.nx))
-    for phase, (h, tension) in enumerate(((t1 / steps, problem.scenario.T1_N), (t2 / steps, solution.T2_N))):
+    for phase, tension in enumerate((problem.scenario.T1_N, solution.T2_N)):
+        step = rk4(problem.model.deployment, sub[phase])
         for k in range(steps):
             xs[phase, k] = x
-            x = np.asarray(step(x, tension, problem.params, h)[0]).ravel()
+            x = np.asarray(step(x, tension, problem.params, h[phase])[0]).ravel()
+    internal = problem if problem.model.nx == 5 else dataclasses.replace(problem, model=rigid())
     return Nominal(problem, solution, nominal_vector(problem, solution), float(problem.scenario.Tmax_N),
-                   steps, (t1 / steps, t2 / steps), xs, x)
+                   steps, h, xs, x, internal, sub,
+                   _steps_for(problem, solution.swing_time_s, solution.length_m, steps))
 
 
 BIAS_PRIOR, BIAS_WALK = 0.1, 0.003
@@ -134,12 +164,14 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
     tension-bias estimate, the set
     point's start time s and value N of every step, the true length at every step and the lock, m.
     """
-    model = nom.problem.model
+    model = nom.problem.model  # the plant; the estimate uses the internal (rigid) model
     mu, ecc, p_orbit, base_mass, m_capsule, T1, T2, r0, vr0, nu0, t1, t2, ts, r_n, r_e = nom.c
     K, tmax = nom.steps, nom.tmax_N
     mass = m_capsule + d[_IDX["capsule_mass"]]
-    p, p_hat = ca.vertcat(mu, ecc, p_orbit, 1 / mass + 1 / base_mass), ca.DM(nom.problem.params)
-    step = rk4(model.deployment, 1)
+    p = ca.vertcat(mu, ecc, p_orbit, 1 / mass + 1 / base_mass, *nom.problem.params[4:])  # elastic: E S, zeta
+    p_hat = ca.DM(nom.internal.params)
+    steps = [rk4(model.deployment, n) for n in nom.substeps]
+    predict = rk4(nom.internal.model.deployment, 1)
     m = (1 + MAX_STRETCH) * K + 1
     bias_r, bias_v, noise_r, noise_v = -d[_IDX["switch_length"]], s[0], s[1:1 + m], s[1 + m:1 + 2 * m]
 
@@ -148,7 +180,9 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                           x_true[V_R] + bias_v + noise_v[j], x_est[4])
 
     x = ca.vertcat(0, 0, r0 + d[_IDX["r0"]], vr0 + d[_IDX["Vr0"]], nu0)
-    x_hat, b_hat, P = measured(x, ca.DM(nom.problem.x0), 0), 0, BIAS_PRIOR**2
+    if model.nx == 7:  # elastic: static stretch under T1, the capsule moving with the payout (as x0)
+        x = ca.vertcat(x, x[R] * (1 + T1 / p[4]), x[V_R])
+    x_hat, b_hat, P = measured(x, ca.DM(nom.internal.x0), 0), 0, BIAS_PRIOR**2
     tension = set_prev = mean = T1
     h_prev = nom.h[0]
     out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "t": [], "T": [],
@@ -176,9 +210,9 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             u = actuator.set_point(demand, set_prev, h, T1, tmax)
             tension, mean = actuator.respond(tension, u, h)
             true_tension = mean * (1 + bias + noise[min(k * NOISE_SEGMENTS // K, NOISE_SEGMENTS - 1)])
-            x = step(x, true_tension, p, h)[0]
+            x = steps[phase](x, true_tension, p, h)[0]
             if controller.feedback:  # the open loop needs no estimate
-                x_hat, h_prev = step(x_hat, mean, biased(p_hat, b_hat), h)[0], h
+                x_hat, h_prev = predict(x_hat, mean, biased(p_hat, b_hat), h)[0], h
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
             out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
             out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
@@ -195,13 +229,13 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             h = (t1 + t2 - t) / K  # lock at the nominal clock time
         elif phase == 0:
             h = nom.h[1]
-    x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])  # the brake stops the reel at once
+    x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4], x[5:])  # the brake stops the reel at once
     cut = ts
     if controller.feedback:  # cut when the estimated swing returns to the vertical
         x_hat = measured(x, x_hat, phase * K + k + 1)
         x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
-        cut = cut_time(model, x_hat, p_hat, cut, K)
-    x = rk4(model.locked, K)(x, 0, p, cut + d[_IDX["cut_time"]])[0]
+        cut = cut_time(nom.internal.model, x_hat, p_hat, cut, K)
+    x = rk4(model.locked, nom.swing_steps)(x, 0, p, cut + d[_IDX["cut_time"]])[0]
     out["bias_estimate"] = b_hat
     _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, base_mass / (base_mass + mass), r_e)
     out["t"], out["T"], out["r"] = (ca.vertcat(*out[k]) for k in ("t", "T", "r"))
@@ -249,19 +283,23 @@ def march(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.nda
 
 def controller(name: str, nom: Nominal, period_s: float = 10.0):
     """A fresh controller called ``name`` (one of :data:`~ocp.problems.controllers.CONTROLLERS`) for the
-    nominal ``nom``; the NMPC re-solves every ``period_s`` s."""
-    problem, sol = nom.problem, nom.solution
+    nominal ``nom``; the NMPC re-solves every ``period_s`` s.  A feedback controller's model is the rigid
+    tether (``nom.internal``), its references the nominal's first five states (those of the rigid tether
+    at the deployer for an elastic plant) and tensions."""
+    problem, sol = nom.internal, nom.solution
     tensions = (problem.scenario.T1_N, sol.T2_N)
     if name == "open_loop":
         return OpenLoop(*tensions)
-    gradient = entry_sensitivity(problem, nom.x_lock, sol.swing_time_s)
+    x_ref, x_lock = nom.x[:, :, :5], nom.x_lock[:5]
+    gradient = entry_sensitivity(problem, x_lock, sol.swing_time_s)
     if name == "tracking":
-        gains = lqr_gains(problem.model, problem.params, nom.x, tensions, nom.h, problem.mean_motion,
+        gains = lqr_gains(problem.model, problem.params, x_ref, tensions, nom.h, problem.mean_motion,
                           nom.tmax_N, gradient)
-        return Tracking(nom.x, tensions, gains)
+        return Tracking(x_ref, tensions, gains)
     if name == "nmpc":
-        return NMPC(problem, sol.length_m, nom.tmax_N, gradient, nom.x_lock, sol.deployment_time_s,
-                    relay_guess(sol), period_s=period_s)
+        guess = relay_guess(sol)
+        return NMPC(problem, sol.length_m, nom.tmax_N, gradient, x_lock, sol.deployment_time_s,
+                    dataclasses.replace(guess, x=guess.x[:, :5]), period_s=period_s)
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
