@@ -136,6 +136,7 @@ def _histogram_figure(records: dict, table: pd.DataFrame, tether: str):
     """Entry-angle histograms per Table 1 case and group; NMPC (few samples) as ticks on the floor;
     a controller not run at this resolution is named in the panel."""
     groups = list(dict.fromkeys(table.group))
+    labelled: set = set()  # each controller named once, in the first panel that draws it
     fig, axes = figure(len(groups), len(TABLE1), width=15, height=2.6)
     axes = np.asarray(axes).reshape(len(groups), len(TABLE1))
     for gi, group in enumerate(groups):
@@ -158,10 +159,12 @@ def _histogram_figure(records: dict, table: pd.DataFrame, tether: str):
                     counts, _ = np.histogram(np.clip(g, HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1]),
                                              HIST_EDGES_DEG)
                     ax.step(0.5 * (HIST_EDGES_DEG[1:] + HIST_EDGES_DEG[:-1]), counts / g.size, where="mid",
-                            color=color, label=_LABELS[name] if gi == ai == 0 else None)
+                            color=color, label=None if name in labelled else _LABELS[name])
                 else:
+                    label = None if name in labelled else f"{_LABELS[name]} (each sample)"
                     ax.plot(g, np.zeros_like(g), "|", color=color, markersize=14, markeredgewidth=2,
-                            clip_on=False, label=f"{_LABELS[name]} (each sample)" if gi == ai == 0 else None)
+                            clip_on=False, label=label)
+                labelled.add(name)
             ax.axvline(nominal, color="k", lw=0.8, ls=":")
             for edge in CORRIDOR_DEG:
                 ax.axvline(edge, color="k", lw=1, ls="--")
