@@ -96,9 +96,16 @@ scheduler's round trip (milliseconds for Dask) is a small part of each task."""
 
 
 def batches(todo: list[int], case_time_s: float, workers: int) -> list[list[int]]:
-    """``todo`` in consecutive batches of about :data:`TASK_S` of work, at least four per worker."""
-    size = min(max(1, round(TASK_S / max(case_time_s, 1e-6))), max(1, len(todo) // (4 * workers)))
-    return [todo[k:k + size] for k in range(0, len(todo), size)]
+    """``todo`` in consecutive batches of at most :data:`TASK_S` of work that shrink as the work left
+    does (guided self-scheduling: each takes half of the left work's share per worker), so the
+    last tasks are single cases and the workers end together."""
+    largest = max(1, round(TASK_S / max(case_time_s, 1e-6)))
+    out, k = [], 0
+    while k < len(todo):
+        size = min(largest, max(1, (len(todo) - k) // (2 * workers)))
+        out.append(todo[k:k + size])
+        k += size
+    return out
 
 
 class CaseStore:

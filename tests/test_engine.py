@@ -262,8 +262,10 @@ def test_batches_are_sized_from_the_case_time_and_keep_every_worker_busy():
 
     todo = list(range(1000))
     short = batches(todo, TASK_S / 10, workers=2)
+    sizes = [len(b) for b in short]
     assert [i for b in short for i in b] == todo
-    assert {len(b) for b in short[:-1]} == {10}
+    assert max(sizes) == 10 and sizes.count(10) > 80  # about TASK_S per task while much is left
+    assert sizes == sorted(sizes, reverse=True) and sizes[-4:] == [1] * 4  # the tail is single cases
     assert len(batches(todo, 10 * TASK_S, workers=2)) == 1000
     few = batches(list(range(16)), TASK_S / 100, workers=2)
     assert len(few) >= 8 and [i for b in few for i in b] == list(range(16))
