@@ -62,9 +62,19 @@ def test_nmpc_with_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400)
     """The issue's 1e-4 deg through the lagged brake; every solve converged."""
     d, s = _zero(nom)
     row = cl.run(nom, "nmpc", Actuator(), d, s)[0]
-    assert all(q["success"] for q in row["solves"]) and len(row["solves"]) > 100
+    assert all(q["success"] for q in row["solves"])
     assert abs(row["entry_angle_deg"] - relay_400.entry.flight_path_angle_deg) < 1e-4
     assert row["violations"] == 0
+    # re-solves every hold period while the plan holds T1, every period from a lookahead before the switch
+    ctrl = cl.controller("nmpc", nom)
+    t = np.array([q["t_s"] for q in row["solves"]])
+    switch = relay_400.phase1_time_s
+    early, late = t[t < switch - ctrl.lookahead_s - ctrl.hold_period_s], t[t > switch]
+    assert 20 < len(early) < 0.3 * (switch - ctrl.lookahead_s - ctrl.hold_period_s) / ctrl.period_s
+    assert np.all(np.diff(early) >= 0.9 * ctrl.hold_period_s)
+    assert np.sum((t > switch - 100.0) & (t <= switch)) >= 9  # every period before the switch
+    assert np.all(np.diff(late) <= 1.1 * ctrl.period_s)
+    assert late[-1] > switch + relay_400.phase2_time_s - ctrl.min_horizon_s - 2 * ctrl.period_s
 
 
 def test_a_tension_bias_step_is_recovered_by_feedback(nom, relay_400):

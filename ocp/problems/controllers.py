@@ -16,8 +16,9 @@ simulation leads the brake's lag, :meth:`Actuator.lead`).  Three controllers:
   recursion whose terminal cost is the linearised entry angle's error,
   :func:`entry_sensitivity`), the nominal tension divided by ``1 + b`` (the
   estimated bias) as feed-forward;
-* :class:`NMPC`: shrinking-horizon NMPC, re-solving at every ``period_s`` the
-  tension OCP from the estimate to a free lock time with
+* :class:`NMPC`: shrinking-horizon NMPC, re-solving at every ``period_s`` (every
+  ``hold_period_s`` while its plan holds T1 far from the switch) the tension OCP
+  from the estimate to a free lock time with
   :func:`ocp.shooting.multiple_shooting`, warm-started from its previous solution,
   the model's tension scaled by the estimated ``1 + b``: terminal conditions r = L,
   V_r = 0, objective the linearised entry angle's error about the nominal lock
@@ -253,17 +254,23 @@ def nmpc_data(problem, length_m: float, tmax_N: float, gradient, x_lock, x_hat, 
                                final_lower=lower, final_upper=upper, objective_scale=1e-6)
 
 
+HOLD_MARGIN = 0.05
+"""A plan holds the T1 stage while its tension stays below T1 + HOLD_MARGIN (Tmax - T1) (the plans
+creep a few percent above T1 towards the switch)."""
+
+
 @dataclass
 class NMPC:
     """Shrinking-horizon NMPC (module doc).  Numeric only: the simulation marches step by step.
 
     The final time is free, so the lock comes when the plan ends (:meth:`lock_time`):
     at the friction floor T1 a capsule that fell behind cannot catch up with a fixed
-    lock time.  Re-solves at the first control step at least 0.9 ``period_s`` after
-    the last solve while more than ``min_horizon_s`` of the plan remain; in between,
-    after a failed solve (whose answer is discarded) and near the end it plays the
-    last accepted plan.  ``solves`` records each solve's Ipopt status, iterations and
-    wall time.
+    lock time.  Re-solves at the first control step at least 0.9 ``period_s`` after the last solve
+    while more than ``min_horizon_s`` of the plan remain; while the plan holds T1
+    (:data:`HOLD_MARGIN`) for more than ``lookahead_s`` more (the long T1 stage, whose only decision
+    is when it ends) only every ``hold_period_s``.  In between, after a failed solve (whose answer
+    is discarded) and near the end it plays the last accepted plan.  ``solves`` records each solve's
+    Ipopt status, iterations and wall time.
     """
 
     problem: object  # models.deorbit.DeorbitProblem
@@ -275,6 +282,8 @@ class NMPC:
     first_guess: Guess
     period_s: float = 10.0
     min_horizon_s: float = 45.0
+    hold_period_s: float = 60.0
+    lookahead_s: float = 120.0
     options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
     name: str = "nmpc"
     feedback: bool = True
@@ -285,6 +294,7 @@ class NMPC:
         self._plan: ShootingResult | None = None
         self._plan_start = 0.0
         self._last_solve = -np.inf
+        self._hold_until = -np.inf  # when the accepted plan first leaves T1, s from the start
 
     def solve_from(self, x_hat, t: float) -> ShootingResult:
         """One NMPC solve from the estimate at time t (s) (state, then the tension bias), warm-started
@@ -301,7 +311,8 @@ class NMPC:
 
     def command(self, phase, k, t, x_hat):
         t = float(t)
-        due = t - self._last_solve >= 0.9 * self.period_s
+        holding = self._hold_until - t > self.lookahead_s
+        due = t - self._last_solve >= 0.9 * (self.hold_period_s if holding else self.period_s)
         if due and self.lock_time() - t > self.min_horizon_s:
             res = self.solve_from(np.asarray(x_hat).ravel(), t)
             self._last_solve = t
@@ -309,6 +320,9 @@ class NMPC:
                                 "iterations": res.iterations, "wall_time_s": res.wall_time_s})
             if res.success:
                 self._plan, self._plan_start = res, t
+                t1 = self.problem.scenario.T1_N
+                above = np.flatnonzero(res.u[:, 0] > t1 + HOLD_MARGIN * (self.tmax_N - t1))
+                self._hold_until = t + (res.t[above[0]] if above.size else 0.0)
         if self._plan is None:
             raise RuntimeError("NMPC has no plan: the first solve failed")
         plan = self._plan
