@@ -211,9 +211,9 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
     disp = Dispersions()
     n_symbolic, n_nmpc = (2000, 2000) if ctx.fine else (50, 1) if ctx.quick else (500, 1)
     cases = _cases(n_symbolic, n_nmpc, disp, ctx.tether)
-    if not ctx.fine:  # NMPC at default: one sample at 400 km (a march is ~230 solves, ~5 s of CPU)
+    if not ctx.fine:  # NMPC (~80 solves, ~2 s of CPU a march): one sample per Table 1 case, 400 km if quick
         cases = [c for c in cases if c["controller"] != "nmpc"
-                 or (c["group"] == "nominal" and c["altitude_km"] == 400.0)]
+                 or (c["group"] == "nominal" and (not ctx.quick or c["altitude_km"] == 400.0))]
     results = ctx.map(_closed_loop_case, cases, desc="closed_loop")
     records: dict = {}
     for case, rec in zip(cases, results):
@@ -259,8 +259,9 @@ def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int, tether: str) -> 
     for (group, name), part in ok.groupby(["group", "controller"], sort=False):
         lines.append(f"{group}, {name}: corridor " + ", ".join(
             f"{a:.0f} km {f:.3f}" for a, f in zip(part.altitude_km, part.corridor_fraction))
-            + "; sigma " + ", ".join(f"{s:.4f}" for s in part.entry_angle_std_deg)
-            + f" deg; bound violations {int(part.bound_violations.sum())}")
+            + "; sigma " + ", ".join(f"{s:.4f} deg" if np.isfinite(s) else "n/a (one sample)"
+                                     for s in part.entry_angle_std_deg)
+            + f"; bound violations {int(part.bound_violations.sum())}")
     nmpc = ok[ok.controller == "nmpc"]
     if len(nmpc):
         lines.append(f"NMPC solve time per step: median {nmpc.solve_time_s_median.median():.3f} s, "
