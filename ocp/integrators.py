@@ -62,12 +62,13 @@ BLOCK_STEPS = 20
 
 
 @lru_cache(maxsize=None)
-def rk4_fold(f: ca.Function, steps: int) -> ca.Function:
+def rk4_fold(f: ca.Function, steps: int, block_steps: int = BLOCK_STEPS) -> ca.Function:
     """``rk4(f, steps)`` as a mapaccum of a block of a few unrolled steps: same
     ``(x0, u, p, duration) -> (xf, X)``; the block is the largest divisor of ``steps`` up to
-    :data:`BLOCK_STEPS`, so the build cost does not grow with ``steps``."""
+    ``block_steps``, so the build cost does not grow with ``steps`` (``block_steps=1``: the
+    smallest generated C code, for compiling)."""
     _check(steps)
-    block = max(b for b in range(1, min(BLOCK_STEPS, steps) + 1) if steps % b == 0)
+    block = max(b for b in range(1, min(block_steps, steps) + 1) if steps % b == 0)
     one = rk4(f, 1)
     x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x", "u", "p", "h")))
     path = [x]

@@ -13,7 +13,7 @@ solver said so *and* the residual is below the tolerance.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -151,8 +151,7 @@ class RootSolver:
                                 stats["return_status"], "ipopt",
                                 int(stats["iter_count"]) + polished.iterations,
                                 polished.residual_norm, 0.0, polished.jacobian, polished.extra)
-        return RootResult(result.z, result.success, result.status, result.method, result.iterations,
-                          result.residual_norm, time.perf_counter() - start, result.jacobian, result.extra)
+        return replace(result, wall_time_s=time.perf_counter() - start)
 
 
 def _norm(r: np.ndarray) -> float:

@@ -21,7 +21,7 @@ those of :mod:`ocp.problems.release`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import casadi as ca
 import numpy as np
@@ -89,18 +89,6 @@ def phases(model: TetherModel, z, c, steps: int, integrator=None):
     return (x1, x2, x3), (traj1, traj2, traj3)
 
 
-@lru_cache(maxsize=None)
-def rk4_steps(f: ca.Function, steps: int) -> ca.Function:
-    """``rk4(f, steps)`` as a mapaccum of ONE RK4 step (MX): the smallest C code, so that
-    compiling Newton's function (with its Jacobian) takes about 2 s at any step count."""
-    one = rk4(f, 1)
-    x, u, p, h = (ca.SX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x", "u", "p", "h")))
-    chain = ca.Function(f"rk4_step_{f.name()}", [x, u, p, h], [one(x, u, p, h)[0]]).mapaccum(steps)
-    x0, u, p, duration = (ca.MX.sym(n, one.sparsity_in(i)) for i, n in enumerate(("x0", "u", "p", "d")))
-    X = chain(x0, u, p, duration / steps)
-    return ca.Function(f"rk4_steps_{f.name()}_{steps}", [x0, u, p, duration], [X[:, -1], ca.horzcat(x0, X)])
-
-
 def terminal_residuals(x2, x3, length, w_ref) -> list:
     """The BVP's scaled conditions: r = L, V_r = 0, V_theta = 0 at the lock and theta = 0 at the cut."""
     return [(x2[R] - length) / LENGTH_SCALE, x2[V_R] / (w_ref * LENGTH_SCALE), x2[V_THETA] / w_ref, x3[THETA]]
@@ -110,12 +98,13 @@ def terminal_residuals(x2, x3, length, w_ref) -> list:
 def _residual(steps: int, design: bool, model: TetherModel, native: bool) -> ca.Function:
     """residual(z, c) -> (res, X1, X2, X3, T3): the scaled conditions, the three phases'
     trajectories and the swing's tension; for compiling (``native``) the steps are a mapaccum
-    of one RK4 step, otherwise unrolled SX up to :data:`UNROLLED_STEPS` (fastest in the VM)."""
+    of one RK4 step (the smallest C code: about 2 s to compile at any step count), otherwise
+    unrolled SX up to :data:`UNROLLED_STEPS` (fastest in the VM)."""
     idx, nc = layout(model)
     sym = ca.MX if native or steps > UNROLLED_STEPS else ca.SX  # SX symbols would unroll the fold again
     z = sym.sym("z", 5 if design else 4)
     c = sym.sym("c", nc)
-    (_, x2, x3), trajs = phases(model, z, c, steps, rk4_steps if native else None)
+    (_, x2, x3), trajs = phases(model, z, c, steps, partial(rk4_fold, block_steps=1) if native else None)
     length = z[4] * LENGTH_SCALE if design else c[idx["L"]]
     res = terminal_residuals(x2, x3, length, c[idx["w_ref"]])
     if design:
