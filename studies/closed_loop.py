@@ -41,6 +41,8 @@ SEED = 20091  # the dispersion study's seed: the same samples
 PERIOD_S = 10.0
 """Control period, s (the NMPC's re-solve period; the grid's step is at most this)."""
 CHUNK = 500
+REEL_IN_M_S = 1e-3
+"""A payout rate below -REEL_IN_M_S counts as reeling in (m/s)."""
 HISTORY_SAMPLES = 3
 HIST_EDGES_DEG = np.linspace(-1.85, -1.05, 161)
 
@@ -81,7 +83,7 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
         "length_m": nom.solution.length_m,
         "steps_per_phase": nom.steps, "control_step_s": list(nom.h),
         **{k: [float(r[k]) for r in runs] for k in ("entry_angle_deg", "max_set_point", "violations",
-                                                    "saturated", "max_tension")},
+                                                    "saturated", "max_tension", "lock_rate", "min_rate")},
         "solve_time_s": [q["wall_time_s"] for q in solves], "solves": len(solves), "failed_solves": failed,
     }
     if case["first"] == 0:
@@ -111,7 +113,8 @@ def _cases(n_symbolic: int, n_nmpc: int, disp: Dispersions, tether: str) -> list
 
 def _statistics(chunks: list[dict]) -> dict:
     cat = {k: np.concatenate([np.asarray(c[k], dtype=float) for c in chunks])
-           for k in ("entry_angle_deg", "max_set_point", "violations", "saturated", "solve_time_s")}
+           for k in ("entry_angle_deg", "max_set_point", "violations", "saturated", "solve_time_s",
+                     "lock_rate", "min_rate")}
     g = cat["entry_angle_deg"]
     ok = np.isfinite(g)
     times = cat["solve_time_s"]
@@ -123,6 +126,9 @@ def _statistics(chunks: list[dict]) -> dict:
             "max_set_point_N": float(cat["max_set_point"].max()),
             "bound_violations": int(cat["violations"].sum()),
             "saturated_steps_mean": float(cat["saturated"].mean()),
+            "lock_rate_max_m_s": float(np.abs(cat["lock_rate"]).max()),
+            "least_payout_rate_m_s": float(cat["min_rate"].min()),
+            "reel_in_fraction": float(np.mean(cat["min_rate"] < -REEL_IN_M_S)),
             "solves": int(times.size), "failed_solves": int(sum(c.get("failed_solves", 0) for c in chunks)),
             "solve_time_s_median": float(np.median(times)) if times.size else nan,
             "solve_time_s_max": float(np.max(times)) if times.size else nan}
@@ -261,7 +267,9 @@ def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int, tether: str) -> 
             f"{a:.0f} km {f:.3f}" for a, f in zip(part.altitude_km, part.corridor_fraction))
             + "; sigma " + ", ".join(f"{s:.4f} deg" if np.isfinite(s) else "n/a (one sample)"
                                      for s in part.entry_angle_std_deg)
-            + f"; bound violations {int(part.bound_violations.sum())}")
+            + f"; bound violations {int(part.bound_violations.sum())}; largest |payout rate| at the lock "
+            f"{part.lock_rate_max_m_s.max():.2f} m/s; least payout rate "
+            f"{part.least_payout_rate_m_s.min():.2f} m/s (below 0: reeled in)")
     nmpc = ok[ok.controller == "nmpc"]
     if len(nmpc):
         lines.append(f"NMPC solve time per step: median {nmpc.solve_time_s_median.median():.3f} s, "
@@ -338,6 +346,7 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
             "entry_reached": bool(np.isfinite(gamma)),
             "nominal_entry_angle_deg": rec["nominal_entry_angle_deg"], "length_m": rec["length_m"],
             "max_tension_N": rec["max_set_point"][0], "max_true_tension_N": rec["max_tension"][0],
-            "bound_violations": int(rec["violations"][0]), "solves": rec["solves"],
+            "bound_violations": int(rec["violations"][0]), "lock_rate_m_s": rec["lock_rate"][0],
+            "least_payout_rate_m_s": rec["min_rate"][0], "solves": rec["solves"],
             "solve_time_s_median": float(np.median(times)) if times else None,
             "solve_time_s_max": float(np.max(times)) if times else None, "control_period_s": PERIOD_S}

@@ -16,6 +16,7 @@ from models.deorbit import DeorbitProblem
 from models.elastic import frequency
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.problems import closed_loop as cl
+from ocp.problems import controllers as co
 from ocp.problems.controllers import Actuator, Sensors, entry_sensitivity, nmpc_problem
 from ocp.problems.dispersion import N_PERTURBATION, SOURCES, Dispersions, evaluate, sample
 from ocp.problems.relay import options_for, solve_relay
@@ -103,20 +104,22 @@ def test_no_set_point_leaves_its_bounds_even_when_saturated(nom):
 
 
 def test_nmpc_first_solve_equals_the_free_ocp_with_its_objective(nom, problem_400, relay_400):
-    """Zero error: the NMPC's first plan is the free OCP with r = L, V_r = 0 at a free lock, V_theta free,
-    objective the linearised entry miss about the nominal lock, solved directly; its lock state gives the
-    nominal's entry angle through the exact swing and flight (release.swing_to_vertical)."""
+    """Zero error: the NMPC's first plan is the free OCP with V_r = 0 and r <= L + the reserve at a free
+    lock, V_theta free, objective the linearised entry miss about the nominal lock (and, weakly, r - L),
+    solved directly; it locks at L, and its lock state gives the nominal's entry angle through the exact
+    swing and flight (release.swing_to_vertical)."""
     ctrl = cl.controller("nmpc", nom)
     x_hat = np.append(np.asarray(problem_400.x0, dtype=float), 0.0)  # the state, then the bias estimate
     first = ctrl.command(0, 0, 0.0, x_hat)
     plan = ctrl._plan
     options = ctrl.options
     base = tether_data(problem_400, 31200.0, nom.tmax_N, options)
-    free = np.array([0, 1, 0, 0, 0], dtype=bool)  # V_theta
+    lower, upper = base.final_lower.copy(), base.final_upper.copy()
+    lower[V_THETA], upper[V_THETA] = -np.inf, np.inf
+    lower[R], upper[R] = base.state_lower[R], 31200.0 + co.LENGTH_RESERVE_M
     g = entry_sensitivity(problem_400, nom.x_lock, relay_400.swing_time_s)
     data = dataclasses.replace(base, problem=nmpc_problem(problem_400.model), objective_scale=1e-6,
-                               final_lower=np.where(free, -np.inf, base.final_lower),
-                               final_upper=np.where(free, np.inf, base.final_upper),
+                               final_lower=lower, final_upper=upper,
                                q=[*g, *nom.x_lock, relay_400.deployment_time_s, problem_400.mean_motion])
     direct = multiple_shooting(data.problem, options.shooting()).solve(data, relay_guess(relay_400))
     assert direct.success and plan.success
@@ -124,11 +127,72 @@ def test_nmpc_first_solve_equals_the_free_ocp_with_its_objective(nom, problem_40
     np.testing.assert_allclose(plan.x, direct.x, rtol=1e-6, atol=1e-6)
     assert first == pytest.approx(direct.u[0, 0])
     end = direct.x[-1]
-    assert end[R] == pytest.approx(31200.0) and abs(end[V_R]) < 1e-8
+    assert end[R] == pytest.approx(31200.0, abs=2.0) and abs(end[V_R]) < 1e-8  # r = L costs nothing here
     cut = swing_to_vertical(problem_400, end, relay_400.swing_time_s)
     assert cut.converged
     nominal = relay_400.entry.flight_path_angle_deg
     assert cut.cut.entry.flight_path_angle_deg == pytest.approx(nominal, abs=1e-4)
+
+
+def test_nmpc_objective_is_the_documented_sum(nom, problem_400):
+    """phi = miss^2 + TIME_WEIGHT (w dt)^2 + SPIN_WEIGHT (V_theta / w)^2 + LENGTH_WEIGHT (dr / 10 km)^2 at a
+    lock 500 m long, 30 s late and spinning, against the sum written out."""
+    ctrl = cl.controller("nmpc", nom)
+    w, t_nom = problem_400.mean_motion, ctrl.nominal_lock_s
+    xf = ctrl.x_lock.copy()
+    xf[R] += 500.0
+    xf[V_THETA] = 0.1 * w
+    phi = float(nmpc_problem(problem_400.model).objective(xf, t_nom + 30.0, [*ctrl.gradient, *ctrl.x_lock,
+                                                                             t_nom, w]))
+    miss = ctrl.gradient @ (xf - ctrl.x_lock)
+    expected = (miss**2 + co.TIME_WEIGHT * (30.0 * w) ** 2 + co.SPIN_WEIGHT * 0.1**2
+                + co.LENGTH_WEIGHT * (500.0 / 1e4) ** 2)
+    assert phi == pytest.approx(expected, rel=1e-12)
+    assert co.LENGTH_WEIGHT * (500.0 / 1e4) ** 2 > 1e-3 * expected  # the length term is not lost in it
+
+
+def test_the_reel_reserve_keeps_a_late_replan_feasible(nom, problem_400, monkeypatch):
+    """A state from which r = L with V_r = 0 cannot be reached under Tmax: the NMPC's estimate at t = 2021.7 s
+    of sample 18 (400 km, 1 sigma), whose re-plan was infeasible while r = L was imposed (V_r 26.8 m/s,
+    2.66 km short of L, 280 s before the nominal lock).  With the reserve the plan locks beyond L, within
+    the reserve, and still hits the nominal entry angle; without it (reserve 0) the same solve fails."""
+    ctrl = cl.controller("nmpc", nom)
+    x_hat = np.array([-0.927591, -3.53816e-4, 28535.96, 26.77263, 2.287302, -0.0251128])
+    plan = ctrl.solve_from(x_hat, 2021.716)
+    assert plan.success
+    assert 31200.0 < plan.x[-1, R] <= 31200.0 + co.LENGTH_RESERVE_M and abs(plan.x[-1, V_R]) < 1e-8
+    assert abs(np.degrees(ctrl.gradient @ (plan.x[-1] - ctrl.x_lock))) < 1e-3
+    monkeypatch.setattr(co, "LENGTH_RESERVE_M", 0.0)
+    assert not cl.controller("nmpc", nom).solve_from(x_hat, 2021.716).success
+
+
+def test_lock_rate_and_reel_in_follow_the_plant(nom, relay_400, problem_400):
+    """The payout rate at the lock against an independent integration (scipy's DOP853 at rtol 1e-10 of the
+    same rigid equations): -10 % on the T2 stage leaves the capsule paying out when the open loop locks on
+    the clock, +10 % stops it early and the brake then reels it in (a passive deployer cannot).  With zero
+    error the controllers lock at rest (the relay ends at V_r = 0)."""
+    from scipy.integrate import solve_ivp
+
+    f = problem_400.model.deployment
+    t1, t2 = relay_400.phase1_time_s, relay_400.phase2_time_s
+    x_switch = solve_ivp(lambda t, x: np.asarray(f(x, problem_400.scenario.T1_N, problem_400.params)).ravel(),
+                         (0, t1), np.asarray(problem_400.x0, dtype=float).ravel(), method="DOP853",
+                         rtol=1e-10, atol=1e-9).y[:, -1]
+    d, s = _zero(nom, 3)
+    d[:, SOURCES["T2_bias"][0]] = [-0.10, 0.0, 0.10]
+    out = cl.evaluate(nom, cl.controller("open_loop", nom), Actuator.ideal(), d, s)
+    for i, bias in enumerate((-0.10, 0.0, 0.10)):
+        tension = (1 + bias) * relay_400.T2_N
+        v_lock = solve_ivp(lambda t, x: np.asarray(f(x, tension, problem_400.params)).ravel(), (0, t2),
+                           x_switch, method="DOP853", rtol=1e-10, atol=1e-9).y[V_R, -1]
+        assert out["lock_rate"][i] == pytest.approx(v_lock, abs=2e-3)  # RK4 at 2 s steps: about 1e-4 m/s
+    assert out["lock_rate"][0] > 1.0 and abs(out["lock_rate"][1]) < 1e-3 and out["min_rate"][2] < -1.0
+    assert out["min_rate"][0] > 0 and out["min_rate"][1] > -1e-3
+    d, s = _zero(nom)
+    # the NMPC through the lagged brake: its plan locks at rest, the lag and the last plan's 45 s leave 8 cm/s
+    for name, actuator, tol in (("tracking", Actuator.ideal(), 1e-3), ("nmpc", Actuator(), 0.1)):
+        row = cl.run(nom, name, actuator, d, s)[0]
+        assert abs(row["lock_rate"]) < tol and row["min_rate"] > -1e-3
 
 
 def test_entry_sensitivity_matches_finite_differences(nom, problem_400, relay_400):

@@ -34,6 +34,11 @@ counter's error and the cut-time error.  One run:
   clock (V_r set to 0).  The open loop cuts at the nominal swing time plus the error;
   a feedback controller cuts when the *estimated* swing returns to the vertical (two
   Newton steps on theta_hat(ts) = 0 from the nominal ts) plus the error.
+* **what the rigid plant lets pass**: the payout rate is not held at V_r >= 0 (a brake
+  that stops the reel early and then pulls the tether in, which a passive deployer
+  cannot) and the lock stops the reel at once whatever its rate (a snatch whose load
+  the rigid tether does not see).  Both are measured, not hidden: the least payout rate
+  and the rate at the lock are outputs of every run.
 
 :func:`simulate` is written once for symbolic runs (open loop, tracking: one CasADi
 function mapped over all samples, :func:`evaluate`) and numeric ones (NMPC, step by
@@ -73,7 +78,7 @@ _IDX = {k: v[0] for k, v in SOURCES.items()}
 MAX_STRETCH = 3
 """A numeric controller's phase 1 may last up to this many times the nominal's (its lock time is free)."""
 OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "bias_estimate",
-           "t", "T", "r")
+           "lock_rate", "min_rate", "t", "T", "r")
 
 
 STEP_SIGMA = 1.0
@@ -161,7 +166,10 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
     Symbolic (SX) or numeric inputs.  Returns the entries of :data:`OUTPUTS`: entry
     cos(gamma) (> 1: no entry) and speed m/s, largest set point N, set points outside
     [T1, Tmax], steps where the demand was clipped, largest true tension N, the final
-    tension-bias estimate, the set
+    tension-bias estimate, the true payout rate when the brake locks (m/s; the plant stops it at
+    once, so a rate above zero is a snatch whose load the rigid tether does not see) and the least
+    payout rate at the ends of the control steps (m/s; below zero the brake reeled the tether in,
+    which a passive deployer cannot), the set
     point's start time s and value N of every step, the true length at every step and the lock, m.
     """
     model = nom.problem.model  # the plant; the estimate uses the internal (rigid) model
@@ -185,8 +193,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
     x_hat, b_hat, P = measured(x, ca.DM(nom.internal.x0), 0), 0, BIAS_PRIOR**2
     tension = set_prev = mean = T1
     h_prev = nom.h[0]
-    out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "t": [], "T": [],
-           "r": [x[R]]}
+    out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "min_rate": np.inf,
+           "t": [], "T": [], "r": [x[R]]}
     t, h = 0.0, nom.h[0]
     for phase in (0, 1):
         bias = d[_IDX[("T1_bias", "T2_bias")[phase]]]
@@ -220,6 +228,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             out["t"].append(t)
             out["T"].append(u)
             out["r"].append(x[R])
+            out["min_rate"] = ca.fmin(out["min_rate"], x[V_R])
             t, set_prev = t + h, u
         if phase == 0 and not controller.feedback:  # the relay: switch when the counter reads r_n
             newton, t = rk4(model.deployment, NEWTON_STEPS), t1
@@ -229,6 +238,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             h = (t1 + t2 - t) / K  # lock at the nominal clock time
         elif phase == 0:
             h = nom.h[1]
+    out["lock_rate"] = x[V_R]
     x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4], x[5:])  # the brake stops the reel at once
     cut = ts
     if controller.feedback:  # cut when the estimated swing returns to the vertical
@@ -260,7 +270,8 @@ def _results(values: dict) -> dict:
     out["entry_reached"] = reached
     out["entry_angle_deg"] = np.where(reached, -np.degrees(np.arccos(np.clip(cos_e, -1, 1))), np.nan)
     out["v_e"] = np.where(reached, out["v_e"].ravel(), np.nan)
-    for k in ("max_set_point", "violations", "saturated", "max_tension", "bias_estimate"):
+    for k in ("max_set_point", "violations", "saturated", "max_tension", "bias_estimate", "lock_rate",
+              "min_rate"):
         out[k] = out[k].ravel()
     return out
 

@@ -20,9 +20,10 @@ simulation leads the brake's lag, :meth:`Actuator.lead`).  Three controllers:
   ``hold_period_s`` while its plan holds T1 far from the switch) the tension OCP
   from the estimate to a free lock time with
   :func:`ocp.shooting.multiple_shooting`, warm-started from its previous solution,
-  the model's tension scaled by the estimated ``1 + b``: terminal conditions r = L,
-  V_r = 0, objective the linearised entry angle's error about the nominal lock
-  (:func:`nmpc_problem`), i.e. the nominal's entry angle, not the largest theta_K.
+  the model's tension scaled by the estimated ``1 + b``: terminal conditions V_r = 0
+  and r <= L + :data:`LENGTH_RESERVE_M` (the reel's reserve), objective the linearised
+  entry angle's error about the nominal lock and, weakly, r - L (:func:`nmpc_problem`),
+  i.e. the nominal's entry angle, not the largest theta_K.
 
 Documented choices (not from the papers): :class:`Actuator` (rate limit of the set
 point 0.2 N/s, first-order brake lag 1 s) and :class:`Sensors` (1 Hz samples).
@@ -198,6 +199,16 @@ TIME_WEIGHT = 1e-6
 """Weight of the lock-time term of the NMPC objective (rad^2 per (w dt)^2): a regulariser only."""
 SPIN_WEIGHT = 1e-4
 """Weight of V_theta at the lock in the NMPC objective (rad^2 per (V_theta / w)^2): a regulariser only."""
+LENGTH_WEIGHT = 1e-6
+"""Weight of the lock length's departure from L in the NMPC objective (rad^2 per (10 km)^2): a regulariser
+only (1 km weighs as a 0.006 deg miss)."""
+LENGTH_RESERVE_M = 2000.0
+"""Tether on the reel beyond the design length L, m (a documented choice, about 6 % of L at 400 km): the
+NMPC may lock anywhere short of L + LENGTH_RESERVE_M.  With r = L imposed, 8 % of its re-plans were
+infeasible at the 1-sigma errors (400 km, 20 samples); with the reserve none, and the entry-angle sigma
+fell from 0.19 to 0.05 of the open loop's, because the lock length is a second lever on the entry angle
+(the open loop and the tracking law lock where the clock finds them: within +-100 m of L at 1 sigma,
+up to 7.6 km beyond it at 3 sigma)."""
 
 
 def cut_time(model: TetherModel, x_lock, p, swing_time_guess_s, steps: int = STEPS):
@@ -226,22 +237,26 @@ def entry_sensitivity(problem, x_lock, swing_time_s: float) -> np.ndarray:
 @lru_cache(maxsize=None)
 def nmpc_problem(model: TetherModel) -> OptimalControlProblem:
     """The NMPC's OCP: the model's deployment dynamics and the objective
-    ``miss^2 + TIME_WEIGHT (w (t_f - t_nom))^2 + SPIN_WEIGHT (V_theta(t_f) / w)^2``, ``miss = g . (x(t_f) -
-    x_lock)`` the entry angle's error (rad) linearised about the nominal lock (:func:`entry_sensitivity`);
-    ``q = (g, x_lock, t_nom s, w rad/s)``.  The terminal values r = L, V_r = 0 are bounds of the data."""
+    ``miss^2 + TIME_WEIGHT (w (t_f - t_nom))^2 + SPIN_WEIGHT (V_theta(t_f) / w)^2 + LENGTH_WEIGHT ((r(t_f) -
+    L) / 10 km)^2``, ``miss = g . (x(t_f) - x_lock)`` the entry angle's error (rad) linearised about the
+    nominal lock (:func:`entry_sensitivity`; it holds the lock length's effect too), ``L`` the nominal lock's
+    length; ``q = (g, x_lock, t_nom s, w rad/s)``.  V_r = 0 and r <= L + :data:`LENGTH_RESERVE_M` at the
+    lock are bounds of the data."""
     nx = model.nx
     xf, tf, q = ca.SX.sym("xf", nx), ca.SX.sym("tf"), ca.SX.sym("q", 2 * nx + 2)
     w = q[-1]
     miss = ca.dot(q[:nx], xf - q[nx:2 * nx])
-    phi = miss**2 + TIME_WEIGHT * (w * (tf - q[-2])) ** 2 + SPIN_WEIGHT * (xf[V_THETA] / w) ** 2
+    phi = (miss**2 + TIME_WEIGHT * (w * (tf - q[-2])) ** 2 + SPIN_WEIGHT * (xf[V_THETA] / w) ** 2
+           + LENGTH_WEIGHT * ((xf[R] - q[nx + R]) / LENGTH_SCALE) ** 2)
     objective = ca.Function("entry_miss", [xf, tf, q], [phi], ["xf", "tf", "q"], ["phi"])
     return OptimalControlProblem(model.deployment, objective)
 
 
 def nmpc_data(problem, length_m: float, tmax_N: float, gradient, x_lock, x_hat, params,
               nominal_remaining_s: float, options: TetherOCPOptions):
-    """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, r = L and V_r = 0 at the
-    free final time, V_theta free) for the NMPC: start at the estimate ``x_hat`` with the model's
+    """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, V_r = 0 at the free final
+    time; there r <= L + :data:`LENGTH_RESERVE_M` instead of r = L, V_theta free) for the NMPC: start at
+    the estimate ``x_hat`` with the model's
     ``params``, objective :func:`nmpc_problem` aiming at the nominal entry angle (its ``gradient`` at the
     nominal ``x_lock``) and, weakly, at the nominal remaining time (s)."""
     base = tether_data(problem, length_m, tmax_N, options)
@@ -249,6 +264,7 @@ def nmpc_data(problem, length_m: float, tmax_N: float, gradient, x_lock, x_hat, 
     x0 = np.asarray(x_hat, dtype=float).ravel()
     lower, upper = base.final_lower.copy(), base.final_upper.copy()
     lower[V_THETA], upper[V_THETA] = -np.inf, np.inf
+    lower[R], upper[R] = base.state_lower[R], length_m + LENGTH_RESERVE_M
     return dataclasses.replace(base, problem=nmpc_problem(problem.model), q=q, initial_state=x0,
                                initial_lower=x0, initial_upper=x0, params=np.asarray(params).ravel(),
                                final_lower=lower, final_upper=upper, objective_scale=1e-6)
@@ -270,7 +286,9 @@ class NMPC:
     (:data:`HOLD_MARGIN`) for more than ``lookahead_s`` more (the long T1 stage, whose only decision
     is when it ends) only every ``hold_period_s``.  In between, after a failed solve (whose answer
     is discarded) and near the end it plays the last accepted plan.  ``solves`` records each solve's
-    Ipopt status, iterations and wall time.
+    Ipopt status, iterations and wall time.  Its plan holds V_r >= 0 at its nodes only and knows
+    neither the brake's lag nor its rate limit, so the flown payout can dip below zero after a
+    tension drop (-0.78 m/s for 20 s on the 300 km case's first sample).
     """
 
     problem: object  # models.deorbit.DeorbitProblem
