@@ -243,8 +243,9 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
                             "not studied"))
         lines += [f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
                   f"({sensitivity[dominant].mean():.3f} deg).",
-                  "Realisation: switch on the length counter (r_n + error), lock at the nominal clock time, "
-                  "cut at the nominal time + error; tension noise piecewise constant on "
+                  "Realisation: switch on the length counter (r_n + error), lock at the nominal clock time "
+                  "or where the reel stops on the T2 stage (a brake cannot reel in), cut at the nominal time "
+                  "+ error; tension noise piecewise constant on "
                   f"{NOISE_SEGMENTS} segments per phase."]
     return StudyOutput(tables={"dispersion_stats": stats_table, "dispersion_sensitivity": sensitivity},
                        verdict=verdict, key_numbers=key_numbers,

@@ -50,8 +50,9 @@ def test_open_loop_equals_the_dispersion_chain(nom):
 @pytest.mark.parametrize("name, actuator, tol_deg", [
     ("open_loop", Actuator.ideal(), 1e-6), ("tracking", Actuator.ideal(), 1e-6),
     # the issue's target: the lagged, rate-limited brake rounds the T1 -> T2 step (2.6e-4 deg with a
-    # terminal weight on the states alone); the lead and the entry-angle terminal cost remove it
-    ("tracking", Actuator(), 1e-5)])
+    # terminal weight on the states alone); the lead and the entry-angle terminal cost remove it, but the
+    # reel then comes to rest (passive brake) just before the clock's lock: 2.0e-5 deg
+    ("tracking", Actuator(), 5e-5)])
 def test_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400, name, actuator, tol_deg):
     d, s = _zero(nom)
     out = cl.evaluate(nom, cl.controller(name, nom), actuator, d, s)
@@ -166,28 +167,37 @@ def test_the_reel_reserve_keeps_a_late_replan_feasible(nom, problem_400, monkeyp
     assert not cl.controller("nmpc", nom).solve_from(x_hat, 2021.716).success
 
 
-def test_lock_rate_and_reel_in_follow_the_plant(nom, relay_400, problem_400):
-    """The payout rate at the lock against an independent integration (scipy's DOP853 at rtol 1e-10 of the
-    same rigid equations): -10 % on the T2 stage leaves the capsule paying out when the open loop locks on
-    the clock, +10 % stops it early and the brake then reels it in (a passive deployer cannot).  With zero
-    error the controllers lock at rest (the relay ends at V_r = 0)."""
+def test_the_passive_brake_stops_the_reel_where_scipy_finds_v_r_zero(nom, relay_400, problem_400):
+    """The T2 stage against an independent integration (scipy's DOP853 at rtol 1e-10 of the same rigid
+    equations, with an event at V_r = 0): -10 % on its tension leaves the capsule paying out at the clock's
+    lock (a snatch at the scipy rate); +10 % stops the reel before the clock, where V_r reaches zero, and
+    the lock holds it there (the rigid equations alone would reel the tether back in, which a brake
+    cannot); with zero error the reel comes to rest at the clock."""
     from scipy.integrate import solve_ivp
 
-    f = problem_400.model.deployment
+    f, prm, sc = problem_400.model.deployment, problem_400.params, problem_400.scenario
     t1, t2 = relay_400.phase1_time_s, relay_400.phase2_time_s
-    x_switch = solve_ivp(lambda t, x: np.asarray(f(x, problem_400.scenario.T1_N, problem_400.params)).ravel(),
-                         (0, t1), np.asarray(problem_400.x0, dtype=float).ravel(), method="DOP853",
-                         rtol=1e-10, atol=1e-9).y[:, -1]
+
+    def rhs(tension):
+        return lambda t, x: np.asarray(f(x, tension, prm)).ravel()
+
+    x_switch = solve_ivp(rhs(sc.T1_N), (0, t1), np.asarray(problem_400.x0, dtype=float).ravel(),
+                         method="DOP853", rtol=1e-10, atol=1e-9).y[:, -1]
     d, s = _zero(nom, 3)
     d[:, SOURCES["T2_bias"][0]] = [-0.10, 0.0, 0.10]
     out = cl.evaluate(nom, cl.controller("open_loop", nom), Actuator.ideal(), d, s)
-    for i, bias in enumerate((-0.10, 0.0, 0.10)):
-        tension = (1 + bias) * relay_400.T2_N
-        v_lock = solve_ivp(lambda t, x: np.asarray(f(x, tension, problem_400.params)).ravel(), (0, t2),
-                           x_switch, method="DOP853", rtol=1e-10, atol=1e-9).y[V_R, -1]
-        assert out["lock_rate"][i] == pytest.approx(v_lock, abs=2e-3)  # RK4 at 2 s steps: about 1e-4 m/s
-    assert out["lock_rate"][0] > 1.0 and abs(out["lock_rate"][1]) < 1e-3 and out["min_rate"][2] < -1.0
-    assert out["min_rate"][0] > 0 and out["min_rate"][1] > -1e-3
+    stops = lambda t, x: x[V_R]  # noqa: E731
+    stops.terminal, stops.direction = True, -1
+    ref = [solve_ivp(rhs((1 + b) * relay_400.T2_N), (0, t2), x_switch, method="DOP853", rtol=1e-10,
+                     atol=1e-9, events=stops) for b in (-0.10, 0.0, 0.10)]
+    assert ref[0].y[V_R, -1] > 1.0 and out["lock_rate"][0] == pytest.approx(ref[0].y[V_R, -1], abs=2e-3)
+    assert out["r"][-1, 0] == pytest.approx(ref[0].y[R, -1], abs=0.1)
+    assert abs(out["lock_rate"][1]) < 1e-3 and out["r"][-1, 1] == pytest.approx(31200.0, abs=0.1)
+    t_stop = ref[2].t_events[0][0]
+    assert t_stop < t2 - 30.0  # the +10 % brake stops the reel half a minute early or more
+    assert out["lock_rate"][2] == 0.0 and out["min_rate"][2] >= 0.0
+    # the stop sits at the end of its 2 s step: within a h^2 / 2 of the event's length
+    assert out["r"][-1, 2] == pytest.approx(ref[2].y_events[0][0][R], abs=0.5)
     d, s = _zero(nom)
     # the NMPC through the lagged brake: its plan locks at rest, the lag and the last plan's 45 s leave 8 cm/s
     for name, actuator, tol in (("tracking", Actuator.ideal(), 1e-3), ("nmpc", Actuator(), 0.1)):

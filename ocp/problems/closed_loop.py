@@ -34,11 +34,12 @@ counter's error and the cut-time error.  One run:
   clock (V_r set to 0).  The open loop cuts at the nominal swing time plus the error;
   a feedback controller cuts when the *estimated* swing returns to the vertical (two
   Newton steps on theta_hat(ts) = 0 from the nominal ts) plus the error.
-* **what the rigid plant lets pass**: the payout rate is not held at V_r >= 0 (a brake
-  that stops the reel early and then pulls the tether in, which a passive deployer
-  cannot) and the lock stops the reel at once whatever its rate (a snatch whose load
-  the rigid tether does not see).  Both are measured, not hidden: the least payout rate
-  and the rate at the lock are outputs of every run.
+* **passive brake**: on the T2 stage the reel stops where V_r would turn negative and
+  the lock holds it (:func:`ocp.problems.dispersion.passive_step`, as in the dispersion
+  chain); the clock's lock then finds it at rest.  What the rigid plant still lets pass:
+  a lock on the clock stops a moving reel at once (a snatch whose load the rigid tether
+  does not see), and on the T1 stage a start with V_r0 < 0 moves inwards.  Both are
+  measured, not hidden: the rate at the lock and the least payout rate are outputs.
 
 :func:`simulate` is written once for symbolic runs (open loop, tracking: one CasADi
 function mapped over all samples, :func:`evaluate`) and numeric ones (NMPC, step by
@@ -70,7 +71,14 @@ from ocp.problems.controllers import (
     entry_sensitivity,
     lqr_gains,
 )
-from ocp.problems.dispersion import N_PERTURBATION, NEWTON_STEPS, NOISE_SEGMENTS, SOURCES, nominal_vector
+from ocp.problems.dispersion import (
+    N_PERTURBATION,
+    NEWTON_STEPS,
+    NOISE_SEGMENTS,
+    SOURCES,
+    nominal_vector,
+    passive_step,
+)
 from ocp.problems.release import cut_entry
 from ocp.problems.tether_ocp import relay_guess
 
@@ -178,8 +186,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
     mass = m_capsule + d[_IDX["capsule_mass"]]
     p = ca.vertcat(mu, ecc, p_orbit, 1 / mass + 1 / base_mass, *nom.problem.params[4:])  # elastic: E S, zeta
     p_hat = ca.DM(nom.internal.params)
-    steps = [rk4(model.deployment, n) for n in nom.substeps]
-    predict = rk4(nom.internal.model.deployment, 1)
+    step1, step2, stopped = rk4(model.deployment, nom.substeps[0]), passive_step(model, nom.substeps[1]), 0
+    predict, predict_held = rk4(nom.internal.model.deployment, 1), rk4(nom.internal.model.locked, 1)
     m = (1 + MAX_STRETCH) * K + 1
     bias_r, bias_v, noise_r, noise_v = -d[_IDX["switch_length"]], s[0], s[1:1 + m], s[1 + m:1 + 2 * m]
 
@@ -211,6 +219,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
                     H = p_hat[3] * mean * h_prev  # -dV_r / db over the last step, m/s
                     P = P + BIAS_WALK**2
                     gain = P * H / (H**2 * P + 2 * RATE_NOISE**2)
+                    gain = gain * (1 - stopped)  # a stopped reel says nothing of the brake
                     b_hat, P = b_hat + gain * (v_predicted - x_hat[V_R]), (1 - gain * H) * P
             demand = controller.command(phase, k, t, ca.vertcat(x_hat, b_hat))
             if controller.feedback:  # a mean tension over the step: the set point that gives it
@@ -218,9 +227,15 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             u = actuator.set_point(demand, set_prev, h, T1, tmax)
             tension, mean = actuator.respond(tension, u, h)
             true_tension = mean * (1 + bias + noise[min(k * NOISE_SEGMENTS // K, NOISE_SEGMENTS - 1)])
-            x = steps[phase](x, true_tension, p, h)[0]
-            if controller.feedback:  # the open loop needs no estimate
-                x_hat, h_prev = predict(x_hat, mean, biased(p_hat, b_hat), h)[0], h
+            was_stopped = stopped
+            if phase:  # the T2 stage: the reel stops where V_r would turn negative (passive_step)
+                x, stopped = step2(x, true_tension, p, h, stopped)
+            else:
+                x = step1(x, true_tension, p, h)[0]
+            if controller.feedback:  # the open loop needs no estimate; the deployer knows its reel stopped
+                held = predict_held(ca.vertcat(x_hat[:V_R], 0, x_hat[V_R + 1:]), 0, p_hat, h)[0]
+                x_hat = ca.if_else(was_stopped, held, predict(x_hat, mean, biased(p_hat, b_hat), h)[0])
+                h_prev = h
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
             out["max_tension"] = ca.fmax(out["max_tension"], true_tension)
             out["violations"] += (u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))
@@ -230,6 +245,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             out["r"].append(x[R])
             out["min_rate"] = ca.fmin(out["min_rate"], x[V_R])
             t, set_prev = t + h, u
+            if not controller.symbolic and phase and float(stopped):  # the lock holds the stopped reel now
+                break
         if phase == 0 and not controller.feedback:  # the relay: switch when the counter reads r_n
             newton, t = rk4(model.deployment, NEWTON_STEPS), t1
             for _ in range(2):

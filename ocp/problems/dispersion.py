@@ -12,6 +12,9 @@ the paper does not describe one):
   RK4, backwards when negative); ``dr_switch`` is the counter's error;
 * **lock** at the nominal lock time t1 + t2 (a clock, not a length): the brake
   stops the reel at once, so ``V_r`` is set to 0 at whatever length was reached;
+  earlier if the reel stops by itself on the T2 stage (:func:`passive_step`: a brake
+  cannot reel the tether in, so where ``V_r`` would turn negative the reel stops and
+  the lock holds it);
 * **cut** at the nominal cut time t1 + t2 + ts plus a timing error;
 * **tensions** ``T = T_nom (1 + bias + noise_k)``: a per-sample relative bias of
   each stage, plus a relative noise that is piecewise constant on
@@ -103,6 +106,25 @@ N_NOMINAL = 15
 
 
 @lru_cache(maxsize=None)
+def passive_step(model: TetherModel, steps: int) -> ca.Function:
+    """(x, T, p, h, stopped) -> (x, stopped): ``steps`` RK4 steps of the deployment over h s under a brake
+    that can only resist payout.  Where V_r would end the step below zero the reel has stopped: V_r := 0
+    and the lock holds it (``stopped`` 1), and later steps are the locked swing's.  The stop is placed at
+    the end of its step, so the length keeps the step's reel-in, at most (dV_r/dt) h^2 / 2 (0.2 m at 400
+    km, 2 s steps)."""
+    x, u, p, h, stopped = (ca.SX.sym("x", model.nx), ca.SX.sym("T"), ca.SX.sym("p", model.n_params),
+                           ca.SX.sym("h"), ca.SX.sym("stopped"))
+    deployed = rk4(model.deployment, steps)(x, u, p, h)[0]
+    held = rk4(model.locked, steps)(x, 0, p, h)[0]
+    stops = deployed[V_R] < 0
+    at_rest = ca.vertcat(deployed[:V_R], 0, deployed[V_R + 1:])
+    x_next = ca.if_else(stopped, held, ca.if_else(stops, at_rest, deployed))
+    outputs = [x_next, ca.fmax(stopped, stops)]
+    return ca.Function(f"passive_step_{model.name}_{steps}", [x, u, p, h, stopped], outputs,
+                       ["x", "T", "p", "h", "stopped"], ["xf", "stopped_f"])
+
+
+@lru_cache(maxsize=None)
 def open_loop_chain(model: TetherModel, steps_per_phase: int) -> ca.Function:
     """F(d, c) -> (cos_gamma_e, v_e, release_radius): the perturbed open-loop chain.
 
@@ -134,9 +156,11 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int) -> ca.Function:
         dt = (r_n + d[idx["switch_length"]] - x[R]) / x[V_R]
         x = newton(x, tension1[-1], p, dt)[0]
         t_switch = t_switch + dt
-    duration2 = t1 + t2 - t_switch  # the lock fires at the nominal clock time
+    h2 = (t1 + t2 - t_switch) / steps_per_phase  # the lock fires at the nominal clock time
+    step2, stopped = passive_step(model, 1), 0
     for tension in tension2:
-        x = seg(x, tension, p, duration2 / NOISE_SEGMENTS)[0]
+        for _ in range(steps_per_phase // NOISE_SEGMENTS):
+            x, stopped = step2(x, tension, p, h2, stopped)
     x = ca.vertcat(x[0], x[1], x[2], 0, x[4])  # the brake stops the reel at once
     x = swing(x, 0, p, ts + d[idx["cut_time"]])[0]
     radius, _, _, cos_e, v_e = cut_entry(model)(x, p, fraction, r_e)
