@@ -163,6 +163,15 @@ def frequency(length_m, scenario) -> float:
     return float(np.sqrt(scenario.tether_axial_stiffness_N * scenario.inverse_reduced_mass / length_m))
 
 
+def snatch_tension(rate_m_s, length_m, scenario):
+    """Peak tension when a reel paying out at ``rate_m_s`` is stopped at once at length r, N (array-wise):
+    the capsule's reduced mass 1/M2 arrested by the tether's spring E S / r, undamped and without the
+    taut tension already carried, ``v sqrt(E S / (r M2)) = v E S / (r sigma)``; 0 for a reel at rest."""
+    stiffness = scenario.tether_axial_stiffness_N / np.asarray(length_m, dtype=float)
+    rate = np.maximum(np.asarray(rate_m_s, dtype=float), 0.0)
+    return rate * np.sqrt(stiffness / scenario.inverse_reduced_mass)
+
+
 def elastic_parameters(scenario, orbit) -> np.ndarray:
     """p = (mu, e, p_orbit, M2, ES, zeta) of one case."""
     return np.append(tether.rigid_parameters(scenario, orbit),

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from models.deorbit import DeorbitProblem
+from models.elastic import snatch_tension
 from models.ishkov2009 import TABLE1
 from models.scenario import Scenario
 from ocp.problems import closed_loop as cl
@@ -80,10 +81,12 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
         "reason": f"{failed} of {len(solves)} NMPC solves failed (the last plan was flown)" if failed
         else "converged",
         "nominal_entry_angle_deg": nom.solution.entry.flight_path_angle_deg,
-        "length_m": nom.solution.length_m,
+        "length_m": nom.solution.length_m, "tmax_N": nom.tmax_N,
         "steps_per_phase": nom.steps, "control_step_s": list(nom.h),
         **{k: [float(r[k]) for r in runs] for k in ("entry_angle_deg", "max_set_point", "violations",
                                                     "saturated", "max_tension", "lock_rate", "min_rate")},
+        "snatch_tension": snatch_tension([r["lock_rate"] for r in runs], [r["r"][-1] for r in runs],
+                                         nom.problem.scenario).tolist(),
         "solve_time_s": [q["wall_time_s"] for q in solves], "solves": len(solves), "failed_solves": failed,
     }
     if case["first"] == 0:
@@ -114,7 +117,7 @@ def _cases(n_symbolic: int, n_nmpc: int, disp: Dispersions, tether: str) -> list
 def _statistics(chunks: list[dict]) -> dict:
     cat = {k: np.concatenate([np.asarray(c[k], dtype=float) for c in chunks])
            for k in ("entry_angle_deg", "max_set_point", "violations", "saturated", "solve_time_s",
-                     "lock_rate", "min_rate")}
+                     "lock_rate", "min_rate", "snatch_tension")}
     g = cat["entry_angle_deg"]
     ok = np.isfinite(g)
     times = cat["solve_time_s"]
@@ -127,6 +130,8 @@ def _statistics(chunks: list[dict]) -> dict:
             "bound_violations": int(cat["violations"].sum()),
             "saturated_steps_mean": float(cat["saturated"].mean()),
             "lock_rate_max_m_s": float(np.abs(cat["lock_rate"]).max()),
+            "snatch_tension_max_N": float(cat["snatch_tension"].max()),
+            "snatch_over_tmax_fraction": float(np.mean(cat["snatch_tension"] > chunks[0]["tmax_N"])),
             "least_payout_rate_m_s": float(cat["min_rate"].min()),
             "reel_in_fraction": float(np.mean(cat["min_rate"] < -REEL_IN_M_S)),
             "solves": int(times.size), "failed_solves": int(sum(c.get("failed_solves", 0) for c in chunks)),
@@ -267,9 +272,11 @@ def _summary(table: pd.DataFrame, n_symbolic: int, n_nmpc: int, tether: str) -> 
             f"{a:.0f} km {f:.3f}" for a, f in zip(part.altitude_km, part.corridor_fraction))
             + "; sigma " + ", ".join(f"{s:.4f} deg" if np.isfinite(s) else "n/a (one sample)"
                                      for s in part.entry_angle_std_deg)
-            + f"; bound violations {int(part.bound_violations.sum())}; largest |payout rate| at the lock "
-            f"{part.lock_rate_max_m_s.max():.2f} m/s; least payout rate "
-            f"{part.least_payout_rate_m_s.min():.2f} m/s (below 0: reeled in)")
+            + f"; bound violations {int(part.bound_violations.sum())}; payout rate at the lock up to "
+            f"{part.lock_rate_max_m_s.max():.2f} m/s (snatch tension up to "
+            f"{part.snatch_tension_max_N.max():.1f} N, above Tmax in "
+            f"{part.snatch_over_tmax_fraction.max():.3f} of the samples at worst); least payout rate "
+            f"{part.least_payout_rate_m_s.min():.2f} m/s")
     nmpc = ok[ok.controller == "nmpc"]
     if len(nmpc):
         lines.append(f"NMPC solve time per step: median {nmpc.solve_time_s_median.median():.3f} s, "
@@ -347,6 +354,7 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
             "nominal_entry_angle_deg": rec["nominal_entry_angle_deg"], "length_m": rec["length_m"],
             "max_tension_N": rec["max_set_point"][0], "max_true_tension_N": rec["max_tension"][0],
             "bound_violations": int(rec["violations"][0]), "lock_rate_m_s": rec["lock_rate"][0],
-            "least_payout_rate_m_s": rec["min_rate"][0], "solves": rec["solves"],
+            "least_payout_rate_m_s": rec["min_rate"][0], "snatch_tension_N": rec["snatch_tension"][0],
+            "solves": rec["solves"],
             "solve_time_s_median": float(np.median(times)) if times else None,
             "solve_time_s_max": float(np.max(times)) if times else None, "control_period_s": PERIOD_S}

@@ -76,3 +76,26 @@ def test_inertial_state_of_capsule_on_vertical():
     assert r == pytest.approx(radius - s * length, rel=1e-14)
     assert v == pytest.approx(w * (radius - s * length), rel=1e-14)
     assert g == pytest.approx(0.0, abs=1e-15)
+
+
+def test_snatch_tension_is_the_elastic_arrest_of_a_moving_capsule():
+    """A reel stopped at once while the capsule pays out at 5 m/s on the 31.2 km undamped elastic tether: the
+    peak of the elastic model's own tension over the first half period (DOP853 of eq. (1) on the locked
+    reel) against v sqrt(E S / (r M2)).  The state is chosen with no radial pull (V_theta = -omega,
+    3 cos^2 theta = 1 on a circular orbit), so the spring alone arrests the capsule; the slow swing terms
+    move the peak by under 0.5 %."""
+    from models.deorbit import DeorbitProblem
+    from models.elastic import locked_tension, snatch_tension
+    from models.scenario import Scenario
+
+    problem = DeorbitProblem.circular(Scenario(tether_damping_ratio=0.0), 400.0, tether="elastic")
+    sc, p, f = problem.scenario, problem.params, problem.model.locked
+    length, v = 31200.0, 5.0
+    x0 = np.array([np.arccos(1 / np.sqrt(3)), -problem.mean_motion, length, 0.0, 0.0, length, v])
+    sigma = np.sqrt(sc.tether_axial_stiffness_N * sc.inverse_reduced_mass / length)
+    sol = solve_ivp(lambda t, x: np.asarray(f(x, 0.0, p)).ravel(), (0, np.pi / sigma), x0, method="DOP853",
+                    rtol=1e-10, atol=1e-9, dense_output=True)
+    t = np.linspace(0, np.pi / sigma, 2001)
+    peak = max(float(locked_tension()(sol.sol(ti), p)) for ti in t)
+    assert peak == pytest.approx(float(snatch_tension(v, length, sc)), rel=5e-3)
+    assert snatch_tension(-1.0, length, sc) == 0.0  # a reel at rest or stopped by itself: no snatch
