@@ -73,7 +73,8 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
     d = sample(n, case["seed"], case["case_index"], Dispersions(*case["sigmas"]))[rows]
     s = cl.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom.steps)[rows]
     s = s * case["sensor_scale"]
-    runs = cl.run(nom, case["controller"], _actuator(case["controller"]), d, s, PERIOD_S)
+    runs = cl.run(nom, case["controller"], _actuator(case["controller"]), d, s, PERIOD_S,
+                  case.get("lock_rate_max_m_s", 0.0))
     solves = [q for r in runs for q in r.get("solves", [])]
     failed = sum(not q["success"] for q in solves)
     record = {
@@ -325,6 +326,9 @@ def _case_arguments(parser) -> None:
                         help="multiple of the 1-sigma errors (default 1)")
     parser.add_argument("--tether", choices=("rigid", "elastic"), default="rigid",
                         help="tether model of the true system (default rigid; the controllers' is rigid)")
+    parser.add_argument("--lock-rate-max", type=float, default=0.0,
+                        help="NMPC: largest payout rate at its lock, m/s (default 0: at rest; above 0 it may "
+                        "snatch-lock, as the open loop's clock does)")
 
 
 def _table1_index(altitude_km: float) -> int:
@@ -340,12 +344,17 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
         problem.check_length(args.length_m)
     if not 0 <= args.stress <= 5 or args.sample < 0:
         raise ValueError(f"stress must be in [0, 5] and sample >= 0, got {args.stress}, {args.sample}")
+    if not 0 <= args.lock_rate_max <= 100:
+        raise ValueError(f"--lock-rate-max must be in [0, 100] m/s, got {args.lock_rate_max}")
+    if args.lock_rate_max and args.controller != "nmpc":
+        raise ValueError(f"--lock-rate-max is an NMPC setting; controller {args.controller!r} locks on the "
+                         "clock")
     disp = Dispersions(*(args.stress * v for v in astuple(Dispersions())))
     rec = _closed_loop_case(scenario.to_dict(), {
         "altitude_km": args.altitude_km, "length": "design" if args.length_m is None else args.length_m,
         "controller": args.controller, "samples": args.sample + 1, "first": args.sample, "count": 1,
         "seed": args.seed, "case_index": _table1_index(args.altitude_km), "sigmas": list(astuple(disp)),
-        "sensor_scale": args.stress, "tether": args.tether})
+        "sensor_scale": args.stress, "tether": args.tether, "lock_rate_max_m_s": args.lock_rate_max})
     times = rec["solve_time_s"]
     gamma = rec["entry_angle_deg"][0]
     return {"status": rec["status"], "reason": rec["reason"], "converged": rec["status"] == "converged",

@@ -165,6 +165,11 @@ def test_the_reel_reserve_keeps_a_late_replan_feasible(nom, problem_400, monkeyp
     assert abs(np.degrees(ctrl.gradient @ (plan.x[-1] - ctrl.x_lock))) < 1e-3
     monkeypatch.setattr(co, "LENGTH_RESERVE_M", 0.0)
     assert not cl.controller("nmpc", nom).solve_from(x_hat, 2021.716).success
+    # at r = L a lock with the reel still paying out (a snatch, --lock-rate-max) is reachable again
+    snatch = cl.controller("nmpc", nom, lock_rate_max_m_s=30.0).solve_from(x_hat, 2021.716)
+    assert snatch.success and snatch.x[-1, R] == pytest.approx(31200.0) and 0.1 < snatch.x[-1, V_R] <= 30.0
+    with pytest.raises(ValueError, match="lock_rate_max_m_s"):
+        cl.controller("nmpc", nom, lock_rate_max_m_s=-1.0)
 
 
 def test_the_passive_brake_stops_the_reel_where_scipy_finds_v_r_zero(nom, relay_400, problem_400):

@@ -309,11 +309,12 @@ def march(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.nda
     return {k: (v[0] if k not in ("t", "T", "r") else v.ravel()) for k, v in res.items()}
 
 
-def controller(name: str, nom: Nominal, period_s: float = 10.0):
+def controller(name: str, nom: Nominal, period_s: float = 10.0, lock_rate_max_m_s: float = 0.0):
     """A fresh controller called ``name`` (one of :data:`~ocp.problems.controllers.CONTROLLERS`) for the
-    nominal ``nom``; the NMPC re-solves every ``period_s`` s.  A feedback controller's model is the rigid
-    tether (``nom.internal``), its references the nominal's first five states (those of the rigid tether
-    at the deployer for an elastic plant) and tensions."""
+    nominal ``nom``; the NMPC re-solves every ``period_s`` s and may lock at up to ``lock_rate_max_m_s``
+    (m/s).  A feedback controller's model is the rigid tether (``nom.internal``), its references the
+    nominal's first five states (those of the rigid tether at the deployer for an elastic plant) and
+    tensions."""
     problem, sol = nom.internal, nom.solution
     tensions = (problem.scenario.T1_N, sol.T2_N)
     if name == "open_loop":
@@ -327,7 +328,8 @@ def controller(name: str, nom: Nominal, period_s: float = 10.0):
     if name == "nmpc":
         guess = relay_guess(sol)
         return NMPC(problem, sol.length_m, nom.tmax_N, gradient, x_lock, sol.deployment_time_s,
-                    dataclasses.replace(guess, x=guess.x[:, :5]), period_s=period_s)
+                    dataclasses.replace(guess, x=guess.x[:, :5]), period_s=period_s,
+                    lock_rate_max_m_s=lock_rate_max_m_s)
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
@@ -335,11 +337,11 @@ _CHAINS: dict = {}  # (id(nominal), controller name, actuator) -> (nominal, chai
 
 
 def run(nom: Nominal, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray,
-        period_s: float = 10.0) -> list[dict]:
+        period_s: float = 10.0, lock_rate_max_m_s: float = 0.0) -> list[dict]:
     """Closed-loop runs of rows of ``d`` and ``s``: one mapped chain (open loop, tracking; built once per
-    process for a nominal, name and actuator) or one march per row (NMPC, with its ``solves``); one dict of
-    :data:`OUTPUTS`-derived values per row."""
-    ctrl = controller(name, nom, period_s)
+    process for a nominal, name and actuator) or one march per row (NMPC, with its ``solves``; locks at up to
+    ``lock_rate_max_m_s``); one dict of :data:`OUTPUTS`-derived values per row."""
+    ctrl = controller(name, nom, period_s, lock_rate_max_m_s)
     if ctrl.symbolic:
         key = (id(nom), name, actuator)
         if key not in _CHAINS or _CHAINS[key][0] is not nom:
@@ -348,6 +350,6 @@ def run(nom: Nominal, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarra
         return [{k: (v[:, i] if v.ndim == 2 else v[i]) for k, v in out.items()} for i in range(d.shape[0])]
     rows = []
     for i in range(d.shape[0]):
-        ctrl = controller(name, nom, period_s)
+        ctrl = controller(name, nom, period_s, lock_rate_max_m_s)
         rows.append({**march(nom, ctrl, actuator, d[i], s[i]), "solves": ctrl.solves})
     return rows

@@ -38,7 +38,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from models.tether import THETA, V_THETA, R, TetherModel
+from models.tether import THETA, V_R, V_THETA, R, TetherModel
 from ocp.integrators import rk4
 from ocp.problem import Guess, OptimalControlProblem
 from ocp.problems.relay import LENGTH_SCALE
@@ -253,18 +253,19 @@ def nmpc_problem(model: TetherModel) -> OptimalControlProblem:
 
 
 def nmpc_data(problem, length_m: float, tmax_N: float, gradient, x_lock, x_hat, params,
-              nominal_remaining_s: float, options: TetherOCPOptions):
+              nominal_remaining_s: float, options: TetherOCPOptions, lock_rate_max_m_s: float = 0.0):
     """The free OCP's data (:func:`ocp.problems.tether_ocp.tether_data`: bounds, V_r = 0 at the free final
-    time; there r <= L + :data:`LENGTH_RESERVE_M` instead of r = L, V_theta free) for the NMPC: start at
-    the estimate ``x_hat`` with the model's
-    ``params``, objective :func:`nmpc_problem` aiming at the nominal entry angle (its ``gradient`` at the
-    nominal ``x_lock``) and, weakly, at the nominal remaining time (s)."""
+    time; there r <= L + :data:`LENGTH_RESERVE_M` instead of r = L, V_theta free, and V_r up to
+    ``lock_rate_max_m_s`` if above 0: a snatch-lock) for the NMPC: start at the estimate ``x_hat`` with the
+    model's ``params``, objective :func:`nmpc_problem` aiming at the nominal entry angle (its ``gradient``
+    at the nominal ``x_lock``) and, weakly, at the nominal remaining time (s)."""
     base = tether_data(problem, length_m, tmax_N, options)
     q = [*gradient, *x_lock, max(nominal_remaining_s, 0.0), problem.mean_motion]
     x0 = np.asarray(x_hat, dtype=float).ravel()
     lower, upper = base.final_lower.copy(), base.final_upper.copy()
     lower[V_THETA], upper[V_THETA] = -np.inf, np.inf
     lower[R], upper[R] = base.state_lower[R], length_m + LENGTH_RESERVE_M
+    upper[V_R] = lock_rate_max_m_s
     return dataclasses.replace(base, problem=nmpc_problem(problem.model), q=q, initial_state=x0,
                                initial_lower=x0, initial_upper=x0, params=np.asarray(params).ravel(),
                                final_lower=lower, final_upper=upper, objective_scale=1e-6)
@@ -288,7 +289,9 @@ class NMPC:
     is discarded) and near the end it plays the last accepted plan.  ``solves`` records each solve's
     Ipopt status, iterations and wall time.  Its plan holds V_r >= 0 at its nodes only and knows
     neither the brake's lag nor its rate limit, so the flown payout can dip below zero after a
-    tension drop (-0.78 m/s for 20 s on the 300 km case's first sample).
+    tension drop (-0.78 m/s for 20 s on the 300 km case's first sample).  ``lock_rate_max_m_s`` > 0
+    lets it lock with the reel still paying out (a snatch, as the open loop's clock lock does); the
+    default 0 locks at rest.
     """
 
     problem: object  # models.deorbit.DeorbitProblem
@@ -302,12 +305,15 @@ class NMPC:
     min_horizon_s: float = 45.0
     hold_period_s: float = 60.0
     lookahead_s: float = 120.0
+    lock_rate_max_m_s: float = 0.0
     options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
     name: str = "nmpc"
     feedback: bool = True
     symbolic: bool = False
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.lock_rate_max_m_s) and self.lock_rate_max_m_s >= 0):
+            raise ValueError(f"lock_rate_max_m_s must be finite and >= 0, got {self.lock_rate_max_m_s}")
         self.solves: list[dict] = []
         self._plan: ShootingResult | None = None
         self._plan_start = 0.0
@@ -319,7 +325,7 @@ class NMPC:
         from the previous one."""
         params = np.asarray(biased(self.problem.params, x_hat[5])).ravel()
         data = nmpc_data(self.problem, self.length_m, self.tmax_N, self.gradient, self.x_lock, x_hat[:5],
-                         params, self.nominal_lock_s - t, self.options)
+                         params, self.nominal_lock_s - t, self.options, self.lock_rate_max_m_s)
         guess = self._plan if self._plan is not None else self.first_guess
         return multiple_shooting(data.problem, self.options.shooting()).solve(data, guess)
 
