@@ -291,7 +291,9 @@ class NMPC:
     neither the brake's lag nor its rate limit, so the flown payout can dip below zero after a
     tension drop (-0.78 m/s for 20 s on the 300 km case's first sample).  ``lock_rate_max_m_s`` > 0
     lets it lock with the reel still paying out (a snatch, as the open loop's clock lock does); the
-    default 0 locks at rest.
+    default 0 locks at rest.  Ipopt stops at 50 iterations: the successful re-plans of 60 samples at 3x
+    the errors (400 km, 4290 solves) took at most 27, the failed ones up to 500 and 1.1 s; capped, the
+    same 61 fail and the longest solve is 0.07 s.
     """
 
     problem: object  # models.deorbit.DeorbitProblem
@@ -306,7 +308,8 @@ class NMPC:
     hold_period_s: float = 60.0
     lookahead_s: float = 120.0
     lock_rate_max_m_s: float = 0.0
-    options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3, ipopt={"tol": 1e-6})
+    options: TetherOCPOptions = TetherOCPOptions(intervals=12, substeps=3,
+                                                 ipopt={"tol": 1e-6, "max_iter": 50})
     name: str = "nmpc"
     feedback: bool = True
     symbolic: bool = False
