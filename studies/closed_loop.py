@@ -196,6 +196,33 @@ def _histogram_figure(records: dict, table: pd.DataFrame, tether: str):
     return fig
 
 
+def _snatch_figure(records: dict, tether: str, altitude_km: float = 400.0):
+    """Snatch tension at the lock per controller (fraction of samples at or below), nominal and stress
+    errors at one Table 1 case, against Tmax; a stopped reel (no snatch) counts at 0 N."""
+    groups = [g for g in ("nominal", "stress") if any((g, altitude_km, n) in records for n in CONTROLLERS)]
+    fig, axes = figure(1, len(groups), width=5 * len(groups), height=3.4)
+    axes = np.atleast_1d(axes)
+    for ax, group in zip(axes, groups):
+        tmax = np.nan
+        for ci, name in enumerate(CONTROLLERS):
+            chunks = [c for c in records.get((group, altitude_km, name), []) if "snatch_tension" in c]
+            if not chunks:
+                ax.text(0.98, 0.05 + 0.07 * ci, f"not run: {name}", transform=ax.transAxes, ha="right")
+                continue
+            tmax = chunks[0]["tmax_N"]
+            v = np.sort(np.concatenate([c["snatch_tension"] for c in chunks]))
+            ax.step(np.r_[0, v], np.arange(v.size + 1) / v.size, where="post", color=f"C{ci}",
+                    label=f"{_LABELS[name]} ({v.size} sample{'s' * (v.size > 1)})")
+        ax.axvline(tmax, color="k", lw=1, ls="--", label="Tmax")
+        ax.set(xlabel="snatch tension at the lock, N", xlim=(0, None), ylim=(0, 1.05),
+               title=f"{group} errors, {altitude_km:.0f} km ({tether})")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("fraction of samples at or below")
+    entries = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels())}
+    fig.legend(entries.values(), entries.keys(), loc="outside lower center", ncol=4, fontsize=9)
+    return fig
+
+
 def _history_figure(records: dict, tether: str):
     """Set point and length histories of the first samples, 400 km at the Table 1 length."""
     fig, (ax_t, ax_r) = figure(2, 1, width=8, height=3.2)
@@ -254,7 +281,8 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
                    for name in CONTROLLERS if (name, 400.0) in nominal.index]
     return StudyOutput(tables={"closed_loop": table}, verdict=verdict, key_numbers=key_numbers,
                        figures={"closed_loop_histogram": _histogram_figure(records, table, ctx.tether),
-                                "closed_loop_histories": _history_figure(records, ctx.tether)},
+                                "closed_loop_histories": _history_figure(records, ctx.tether),
+                                "closed_loop_snatch": _snatch_figure(records, ctx.tether)},
                        cases=manifest, summary=_summary(table, n_symbolic, n_nmpc, ctx.tether))
 
 
