@@ -102,7 +102,7 @@ def _force(x, p):
 def _xdot(x, tension_cmd, p, locked: bool):
     p_rigid = p[:4]
     if locked:  # the deployer holds r: V_r = 0
-        x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU], x[RS], x[VS])
+        x = tether.reel_at_rest(x)
     force, _ = _force(x, p)
     a_theta, a_s, w = tether.accelerations(_capsule(x), force, p_rigid)
     if locked:
@@ -137,7 +137,7 @@ def tension() -> ca.Function:
 def locked_tension() -> ca.Function:
     """T(x, p): the tension on the locked swing (the elastic tension at V_r = 0), N."""
     x, p = ca.SX.sym("x", NX), ca.SX.sym("p", NP)
-    x_locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU], x[RS], x[VS])
+    x_locked = tether.reel_at_rest(x)
     return ca.Function("elastic_locked_tension", [x, p], [_force(x_locked, p)[0]], ["x", "p"], ["T"])
 
 

@@ -57,6 +57,11 @@ PARAM_NAMES = ("mu", "e", "p_orbit", "M2")
 THETA, V_THETA, R, V_R, NU = range(5)
 
 
+def reel_at_rest(x):
+    """The state with the reel stopped, V_r = 0 (a tether state of this module or one that extends it)."""
+    return ca.vertcat(x[:V_R], 0, x[V_R + 1:])
+
+
 def rates(x, p):
     """omega, d(omega)/dt and k = 1 + e cos nu for state x and parameters p."""
     mu, e, p_orbit = p[0], p[1], p[2]
@@ -92,7 +97,7 @@ def locked_dynamics() -> ca.Function:
     The tether holds whatever tension keeps r fixed; :func:`locked_tension` gives it.
     """
     x, u, p = ca.SX.sym("x", 5), ca.SX.sym("u", 1), ca.SX.sym("p", 4)
-    x_locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU])
+    x_locked = reel_at_rest(x)
     a_theta, _, w = accelerations(x_locked, 0, p)
     xdot = ca.vertcat(x[V_THETA], a_theta, 0, 0, w)
     return ca.Function("tether_locked", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
@@ -102,7 +107,7 @@ def locked_dynamics() -> ca.Function:
 def locked_tension() -> ca.Function:
     """T(x, p): tension that keeps the tether length fixed (dV_r/dt = 0), N."""
     x, p = ca.SX.sym("x", 5), ca.SX.sym("p", 4)
-    x_locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[NU])
+    x_locked = reel_at_rest(x)
     _, a_r_free, _ = accelerations(x_locked, 0, p)
     return ca.Function("tether_locked_tension", [x, p], [a_r_free / p[3]], ["x", "p"], ["T"])
 

@@ -57,7 +57,7 @@ import casadi as ca
 import numpy as np
 
 from models.elastic import frequency
-from models.tether import THETA, V_R, V_THETA, R, rigid
+from models.tether import THETA, V_R, V_THETA, R, reel_at_rest, rigid
 from ocp.integrators import rk4
 from ocp.problems.controllers import (
     CONTROLLERS,
@@ -233,7 +233,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
             else:
                 x = step1(x, true_tension, p, h)[0]
             if controller.feedback:  # the open loop needs no estimate; the deployer knows its reel stopped
-                held = predict_held(ca.vertcat(x_hat[:V_R], 0, x_hat[V_R + 1:]), 0, p_hat, h)[0]
+                held = predict_held(x_hat, 0, p_hat, h)[0]  # the locked swing holds r whatever V_r reads
                 x_hat = ca.if_else(was_stopped, held, predict(x_hat, mean, biased(p_hat, b_hat), h)[0])
                 h_prev = h
             out["max_set_point"] = ca.fmax(out["max_set_point"], u)
@@ -256,11 +256,11 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator) -> dict:
         elif phase == 0:
             h = nom.h[1]
     out["lock_rate"] = x[V_R]
-    x = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4], x[5:])  # the brake stops the reel at once
+    x = reel_at_rest(x)  # the brake stops the reel at once
     cut = ts
     if controller.feedback:  # cut when the estimated swing returns to the vertical
         x_hat = measured(x, x_hat, phase * K + k + 1)
-        x_hat = ca.vertcat(x_hat[THETA], x_hat[V_THETA], x_hat[R], 0, x_hat[4])
+        x_hat = reel_at_rest(x_hat)
         cut = cut_time(nom.internal.model, x_hat, p_hat, cut, K)
     x = rk4(model.locked, nom.swing_steps)(x, 0, p, cut + d[_IDX["cut_time"]])[0]
     out["bias_estimate"] = b_hat

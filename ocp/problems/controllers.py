@@ -38,7 +38,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from models.tether import THETA, V_R, V_THETA, R, TetherModel
+from models.tether import THETA, V_R, V_THETA, R, TetherModel, reel_at_rest
 from ocp.integrators import rk4
 from ocp.problem import Guess, OptimalControlProblem
 from ocp.problems.relay import LENGTH_SCALE
@@ -227,7 +227,7 @@ def entry_sensitivity(problem, x_lock, swing_time_s: float) -> np.ndarray:
     differentiated by CasADi."""
     model, sc = problem.model, problem.scenario
     x = ca.SX.sym("x", model.nx)
-    locked = ca.vertcat(x[THETA], x[V_THETA], x[R], 0, x[4])
+    locked = reel_at_rest(x)
     x_cut = rk4(model.locked, STEPS)(locked, 0, problem.params, cut_time(model, locked, problem.params,
                                                                           swing_time_s))[0]
     gamma = -ca.acos(cut_entry(model)(x_cut, problem.params, sc.capsule_fraction, sc.interface_radius)[3])

@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from models.deorbit import DeorbitProblem
-from models.tether import V_R, R, TetherModel
+from models.tether import V_R, R, TetherModel, reel_at_rest
 from ocp.integrators import rk4
 from ocp.problems.release import cut_entry
 
@@ -117,8 +117,7 @@ def passive_step(model: TetherModel, steps: int) -> ca.Function:
     deployed = rk4(model.deployment, steps)(x, u, p, h)[0]
     held = rk4(model.locked, steps)(x, 0, p, h)[0]
     stops = deployed[V_R] < 0
-    at_rest = ca.vertcat(deployed[:V_R], 0, deployed[V_R + 1:])
-    x_next = ca.if_else(stopped, held, ca.if_else(stops, at_rest, deployed))
+    x_next = ca.if_else(stopped, held, ca.if_else(stops, reel_at_rest(deployed), deployed))
     outputs = [x_next, ca.fmax(stopped, stops)]
     return ca.Function(f"passive_step_{model.name}_{steps}", [x, u, p, h, stopped], outputs,
                        ["x", "T", "p", "h", "stopped"], ["xf", "stopped_f"])
@@ -161,7 +160,7 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int) -> ca.Function:
     for tension in tension2:
         for _ in range(steps_per_phase // NOISE_SEGMENTS):
             x, stopped = step2(x, tension, p, h2, stopped)
-    x = ca.vertcat(x[0], x[1], x[2], 0, x[4])  # the brake stops the reel at once
+    x = reel_at_rest(x)  # the brake stops the reel at once
     x = swing(x, 0, p, ts + d[idx["cut_time"]])[0]
     radius, _, _, cos_e, v_e = cut_entry(model)(x, p, fraction, r_e)
     return ca.Function(f"dispersion_chain_{model.name}_{steps_per_phase}", [d, c], [cos_e, v_e, radius],
