@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from models.scenario import Scenario  # noqa: E402
 from ocp.problems import closed_loop_chain as cl  # noqa: E402
 from ocp.problems import closed_loop_compiled as cc  # noqa: E402
+from ocp.problems import closed_loop_nominal as cln  # noqa: E402
 from ocp.problems.controllers import Actuator, Sensors  # noqa: E402
 from ocp.problems.monte_carlo import Dispersions, sample  # noqa: E402
 from studies import closed_loop as study  # noqa: E402
@@ -32,7 +33,7 @@ def main() -> None:
     argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()  # --help says what it times
     nom = study._nominal(tuple(sorted(Scenario().to_dict().items())), 400.0, 31200.0)
     d = sample(200, study.SEED, 3, Dispersions())
-    s = cl.sensor_noise(200, study.SEED, 3, Sensors(), nom.steps)
+    s = cln.sensor_noise(200, study.SEED, 3, Sensors(), nom)
     print(f"load average {os.getloadavg()[0]:.2f}; 200 samples, {nom.steps} steps per phase")
     for name in ("open_loop", "tracking"):
         t0 = time.process_time()

@@ -30,8 +30,8 @@ from models.deorbit import DeorbitProblem
 from models.elastic import snatch_tension
 from models.ishkov2009 import TABLE1
 from models.scenario import Scenario
-from ocp.problems import closed_loop_chain as cl
 from ocp.problems import closed_loop_compiled as cc
+from ocp.problems import closed_loop_nominal as cln
 from ocp.problems.controllers import CONTROLLERS, TRACKING_DESIGNS, Actuator, Sensors
 from ocp.problems.mission import Orbit
 from ocp.problems.monte_carlo import LOCK_RULES, Dispersions, MonteCarlo, sample
@@ -100,7 +100,7 @@ def _nominal(scenario: tuple, altitude_km: float, length: str | float, tether: s
         sol = (design_length(problem, guess=sol, options=options) if length == "design"
                else solve_relay(problem, float(length), guess=sol, options=options))
     own = 4 * int(np.ceil(max(sol.phase1_time_s, sol.phase2_time_s) / (4 * PERIOD_S))) if sol.converged else 4
-    return cl.nominal(problem, sol, PERIOD_S, steps=max(STEPS, own))
+    return cln.nominal(problem, sol, PERIOD_S, steps=max(STEPS, own))
 
 
 def _closed_loop_case(scenario: dict, case: dict) -> dict:
@@ -109,7 +109,7 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
                    tuple(case["orbit"]) if case.get("orbit") else None)
     n, rows = case["samples"], slice(case["first"], case["first"] + case["count"])
     d = sample(n, case["seed"], case["case_index"], Dispersions(*case["sigmas"]))[rows]
-    s = cl.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom.steps)[rows]
+    s = cln.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom)[rows]
     s = s * case["sensor_scale"]
     runs = cc.run(nom, case["controller"], Actuator(), d, s, PERIOD_S, case.get("lock_rate_max_m_s", 0.0),
                   case.get("lock_rule", "rest"))

@@ -17,6 +17,7 @@ from models.elastic import frequency
 from models.tether import THETA, V_R, V_THETA, R
 from ocp.problems import closed_loop_chain as cl
 from ocp.problems import closed_loop_compiled as cc
+from ocp.problems import closed_loop_nominal as cln
 from ocp.problems import controllers as co
 from ocp.problems.controllers import Actuator, Sensors, entry_sensitivity, nmpc_problem
 from ocp.problems.monte_carlo import (
@@ -39,11 +40,11 @@ SEED = 20091
 
 @pytest.fixture(scope="module")
 def nom(problem_400, relay_400):
-    return cl.nominal(problem_400, relay_400, 10.0)
+    return cln.nominal(problem_400, relay_400, 10.0)
 
 
 def _zero(nom, n=1):
-    width = cl.sensor_noise(1, 0, 0, Sensors(), nom.steps).shape[1]
+    width = cln.sensor_noise(1, 0, 0, Sensors(), nom).shape[1]
     return np.zeros((n, N_PERTURBATION)), np.zeros((n, width))
 
 
@@ -52,7 +53,7 @@ def test_open_loop_equals_the_dispersion_chain(nom, rule):
     """Through the ideal brake the closed loop's open loop is the dispersion chain (same samples, swing and
     counter errors included, same RK4 arithmetic): to rounding."""
     d = sample(40, SEED, 3, Dispersions())
-    s = cl.sensor_noise(40, SEED, 3, Sensors(), nom.steps)
+    s = cln.sensor_noise(40, SEED, 3, Sensors(), nom)
     out = cl.evaluate(nom, cl.controller("open_loop", nom, actuator=Actuator.ideal()), Actuator.ideal(), d, s,
                       lock_rule=rule)
     c = nominal_vector(nom.problem, nom.solution)  # stage ends at the BVP's 60 steps: its r_n
@@ -77,7 +78,7 @@ def test_the_open_loop_needs_its_switch_lead_through_the_brake(nom, relay_400):
     """Without the lead the lagged brake's missing impulse moves the entry angle by more than the issue's
     1e-4 deg (the lead is what the zero-error test above checks)."""
     d, s = _zero(nom)
-    ctrl = dataclasses.replace(cl.controller("open_loop", nom), lead_m=0.0)
+    ctrl = dataclasses.replace(cl.controller("open_loop", nom), lead_m=np.zeros(nom.stages))
     out = cl.evaluate(nom, ctrl, Actuator(), d, s)
     assert abs(out["entry_angle_deg"][0] - relay_400.entry.flight_path_angle_deg) > 1e-4
 
@@ -105,7 +106,7 @@ def test_the_default_lock_rule_never_stops_a_moving_reel(nom):
     """3x the errors, 30 samples: at rest every controller locks with the reel stopped (at most 0.1 m/s,
     the issue's bound; measured 0); the clock variant stops reels still paying out at metres per second."""
     d = sample(30, SEED, 3, Dispersions().scaled(3))
-    s = 3 * cl.sensor_noise(30, SEED, 3, Sensors(), nom.steps)
+    s = 3 * cln.sensor_noise(30, SEED, 3, Sensors(), nom)
     for name in ("open_loop", "tracking", "tracking_entry"):
         rest = cc.run(nom, name, Actuator(), d, s)
         assert max(r["lock_rate"] for r in rest) <= 0.1, name
@@ -119,7 +120,7 @@ def test_the_filter_is_consistent_without_swing_errors(nom):
     theta and V_theta errors stay within the filter's 3-sigma in at least 99 % of the estimated steps
     (30 samples, every other error at its 1-sigma, tracking law)."""
     d = sample(30, SEED, 3, Dispersions().without_swing())
-    s = cl.sensor_noise(30, SEED, 3, Sensors(), nom.steps)
+    s = cln.sensor_noise(30, SEED, 3, Sensors(), nom)
     out = cl.evaluate(nom, cl.controller("tracking", nom), Actuator(), d, s)
     active = out["active"] > 0
     for name in ("theta", "V_theta"):
@@ -145,7 +146,7 @@ def test_a_tension_bias_step_is_recovered_by_feedback(nom, relay_400):
 
 def test_no_set_point_leaves_its_bounds_even_when_saturated(nom):
     d = sample(30, SEED, 3, Dispersions().scaled(3))
-    s = 3 * cl.sensor_noise(30, SEED, 3, Sensors(), nom.steps)
+    s = 3 * cln.sensor_noise(30, SEED, 3, Sensors(), nom)
     out = cl.evaluate(nom, cl.controller("tracking", nom), Actuator(), d, s)
     assert out["saturated"].sum() > 0  # the law did ask for more than the brake can give
     assert out["violations"].sum() == 0
@@ -249,7 +250,7 @@ def elastic_nom(problem_400, relay_400):
     problem = DeorbitProblem.circular(problem_400.scenario, 400.0, tether="elastic")
     sol = solve_relay(problem, 31200.0, guess=relay_400, options=options_for(problem.model))
     assert sol.converged
-    return cl.nominal(problem, sol, 10.0)
+    return cln.nominal(problem, sol, 10.0)
 
 
 def test_elastic_plant_steps_follow_the_h_sigma_rule(elastic_nom):
@@ -258,8 +259,8 @@ def test_elastic_plant_steps_follow_the_h_sigma_rule(elastic_nom):
     nom, sc = elastic_nom, elastic_nom.problem.scenario
     shortest = (sc.r0_m, nom.solution.r_n_m)
     for phase in (0, 1):
-        assert nom.h[phase] / nom.substeps[phase] * frequency(shortest[phase], sc) <= cl.STEP_SIGMA
-    assert nom.solution.swing_time_s / nom.swing_steps * frequency(31200.0, sc) <= cl.STEP_SIGMA
+        assert nom.h[phase] / nom.substeps[phase] * frequency(shortest[phase], sc) <= cln.STEP_SIGMA
+    assert nom.solution.swing_time_s / nom.swing_steps * frequency(31200.0, sc) <= cln.STEP_SIGMA
     assert nom.substeps[0] > 1 and nom.x.shape[2] == 7 and nom.internal.model.nx == 5
 
 
@@ -291,7 +292,7 @@ def test_the_compiled_march_equals_the_unrolled_chain(nom, name, rule):
     """closed_loop_compiled (one step function, mapaccum, C) against closed_loop.simulate unrolled into one
     expression: the same arithmetic in the same order, so to rounding (measured 0.0 on 20 samples)."""
     d = sample(20, SEED, 3, Dispersions().scaled(3))
-    s = 3 * cl.sensor_noise(20, SEED, 3, Sensors(), nom.steps)
+    s = 3 * cln.sensor_noise(20, SEED, 3, Sensors(), nom)
     new = cc.evaluate(nom, name, Actuator(), d, s, rule)
     ref = cl.evaluate(nom, cl.controller(name, nom), Actuator(), d, s, lock_rule=rule)
     for key in ("entry_angle_deg", "lock_rate", "lock_tension", "lock_time", "max_tension", "T", "r",
@@ -306,7 +307,7 @@ def test_the_compiled_rti_nmpc_equals_its_python_march(nom):
     against the same algorithm marched in Python through closed_loop.simulate.  Passed at 0.0 with the
     earlier closed-form QP (commit 'WIP: RTI NMPC compiled'); with qrqp the compiled sample aborts."""
     d = sample(1, SEED, 3, Dispersions())
-    s = cl.sensor_noise(1, SEED, 3, Sensors(), nom.steps)
+    s = cln.sensor_noise(1, SEED, 3, Sensors(), nom)
     new = cc.evaluate(nom, "nmpc_rti", Actuator(), d, s)
     ctrl = cl.controller("nmpc_rti", nom)
     ref = cl.march(nom, ctrl, Actuator(), d[0], s[0])
@@ -323,7 +324,7 @@ def test_a_samples_time_history_is_its_flight_to_the_lock(nom):
     length at its last step within one step's payout of the lock length, and the filter's columns only
     for a controller that runs the filter."""
     d = sample(3, SEED, 3, Dispersions())
-    s = cl.sensor_noise(3, SEED, 3, Sensors(), nom.steps)
+    s = cln.sensor_noise(3, SEED, 3, Sensors(), nom)
     for name in ("open_loop", "tracking"):
         for run in cc.run(nom, name, Actuator(), d, s):
             h = cc.history(run, name != "open_loop")["columns"]

@@ -15,8 +15,6 @@ where :func:`~ocp.problems.nmpc_rti.schedule` says, short-circuited elsewhere). 
 
 from __future__ import annotations
 
-import dataclasses
-
 import casadi as ca
 import numpy as np
 
@@ -25,6 +23,7 @@ from ocp.jit import compiled
 from ocp.problems import closed_loop_chain as cl
 from ocp.problems import estimator as ekf
 from ocp.problems import nmpc_rti as rti
+from ocp.problems.closed_loop_nominal import BASE, plant_parameters
 from ocp.problems.controllers import Actuator, Sensors
 from ocp.problems.monte_carlo import (
     N_PERTURBATION,
@@ -56,22 +55,22 @@ def _carry_layout(nx: int, kind: str) -> dict:
     return out
 
 
-def _step(nom, kind: str, phase: int, actuator: Actuator, first: bool = False) -> ca.Function:
-    """One control step (module doc): (carry, h, mult, reading noise (2), x_ref (4), gain (4), re-plan flag,
-    constants) -> (carry, history (8)).  ``mult`` the true tension's 1 + bias + noise of the step; the
-    constants: the plant's and the model's parameters, T1, Tmax, the stage's nominal tension, the rate bias,
-    the readings' variances, the NMPC's data."""
+def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca.Function:
+    """One control step of stage ``i`` (module doc): (carry, h, mult, reading noise (2), x_ref (4), gain (4),
+    re-plan flag, the stage's nominal tension, constants) -> (carry, history (8)).  ``mult`` the true
+    tension's 1 + bias + noise of the step; the constants: the plant's and the model's parameters, T1, Tmax,
+    the rate bias, the readings' variances, the NMPC's data."""
     model, internal = nom.problem.model, nom.internal.model
+    hold, final = nom.plan[i].hold, i == nom.stages - 1
     lay, feedback = _carry_layout(model.nx, kind), kind != "open_loop"
     sym = ca.MX if kind == "rti" else ca.SX
     nc, npar = lay["plan"].stop, len(nom.problem.params)
     carry, h, mult, noise = sym.sym("carry", nc), sym.sym("h"), sym.sym("mult"), sym.sym("noise", 2)
-    x_ref, gain, flag = sym.sym("x_ref", 4), sym.sym("gain", 4), sym.sym("flag")
-    const = sym.sym("const", npar + 10 + (rti.NQ if kind == "rti" else 0))
+    x_ref, gain, flag, T_nom = sym.sym("x_ref", 4), sym.sym("gain", 4), sym.sym("flag"), sym.sym("T_nom")
+    const = sym.sym("const", npar + 9 + (rti.NQ if kind == "rti" else 0))
     p, p_hat = const[:npar], const[npar:npar + 4]
-    T1, tmax, T_nom, bias_v, variances = (const[npar + 4], const[npar + 5], const[npar + 6], const[npar + 7],
-                                          const[npar + 8:npar + 10])
-    qn = const[npar + 10:]
+    T1, tmax, bias_v, variances = const[npar + 4], const[npar + 5], const[npar + 6], const[npar + 7:npar + 9]
+    qn = const[npar + 9:]
     c = {k: carry[s] for k, s in lay.items()}
     x, z, P = c["x"], c["z"], ca.reshape(c["P"], ekf.NE, ekf.NE)
     stopped, t = c["stopped"], c["t"]
@@ -83,115 +82,131 @@ def _step(nom, kind: str, phase: int, actuator: Actuator, first: bool = False) -
     running = 1 - stopped
     hist = [running, z[THETA] - x[THETA], ca.sqrt(P[0, 0]), z[V_THETA] - x[V_THETA], ca.sqrt(P[1, 1])]
     plan, solves, failed = c["plan"], c["solves"], c["failed"]
-    if kind == "open_loop":
-        demand = T_nom
-    elif kind == "tracking":
-        demand = T_nom / (1 + z[ekf.BIAS]) + ca.dot(gain, z[:4] - x_ref)
+    if hold:  # the brake holds the line: the set point stays, the line's tension is the locked swing's
+        u = demand = c["set_prev"]
+        tension, mean = c["tension"], 0
+        x, true_tension = cl.hold_step(model, nom.substeps[i])(x, p, h)
+        dt = h
     else:
-        due = flag * (plan[-1] - t > rti.MIN_HORIZON_S)
-        solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(z, plan, t, qn)
-        new = ca.if_else(due, ca.vertcat(*solved), ca.vertcat(plan, 0), True)
-        plan, solves, failed = new[:NPLAN], solves + due, failed + new[NPLAN]
-        demand = rti.plan_tension(plan, t)
-    if feedback:
-        demand = actuator.lead(demand, c["tension"], h)
-    u = actuator.set_point(demand, c["set_prev"], h, T1, tmax)
-    tension, mean = actuator.respond(c["tension"], u, h)
-    true_tension = mean * mult
-    if phase:
-        x, stopped, dt = passive_step(model, nom.substeps[1])(x, true_tension, p, h, stopped)
-    else:
-        x, dt = brake_step(model, nom.substeps[0])(x, true_tension, p, h), h
+        if kind == "open_loop":
+            demand = T_nom
+        elif kind == "tracking":
+            demand = T_nom / (1 + z[ekf.BIAS]) + ca.dot(gain, z[:4] - x_ref)
+        else:
+            due = flag * (plan[-1] - t > rti.MIN_HORIZON_S)
+            solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(z, plan, t, qn)
+            new = ca.if_else(due, ca.vertcat(*solved), ca.vertcat(plan, 0), True)
+            plan, solves, failed = new[:NPLAN], solves + due, failed + new[NPLAN]
+            demand = rti.plan_tension(plan, t)
+        if feedback:
+            demand = actuator.lead(demand, c["tension"], h)
+        u = actuator.set_point(demand, c["set_prev"], h, T1, tmax)
+        tension, mean = actuator.respond(c["tension"], u, h)
+        true_tension = mean * mult
+        if final:
+            x, stopped, dt = passive_step(model, nom.substeps[i])(x, true_tension, p, h, stopped)
+        else:
+            x, dt = brake_step(model, nom.substeps[i])(x, true_tension, p, h), h
     if feedback:
         qb = settings.bias_walk**2
-        zf, Pf = ekf.predict(internal)(z, P, mean, p_hat, dt, qb)
+        zf, Pf = ekf.predict(cl.held(internal) if hold else internal)(z, P, mean, p_hat, dt, qb)
         Pf = Pf + ekf.process_noise(settings, mean, p_hat[3], dt, qb)
         zf = ca.if_else(stopped, reel_at_rest(zf), zf)
         z, P = ca.if_else(running, zf, z), ca.if_else(running, Pf, P)
     keep = lambda key, value: ca.if_else(running, value, c[key])  # noqa: E731
+    counts = 0 if hold else 1
     out = {"x": x, "z": z, "P": ca.vec(P), "tension": tension, "set_prev": u, "stopped": stopped, "t": t + dt,
            "last_tension": keep("last_tension", true_tension),
            "max_set_point": keep("max_set_point", ca.fmax(c["max_set_point"], u)),
            "max_tension": keep("max_tension", ca.fmax(c["max_tension"], true_tension)),
-           "violations": c["violations"] + running * ((u < T1 * (1 - 1e-12)) + (u > tmax * (1 + 1e-12))),
-           "saturated": c["saturated"] + running * ((demand < T1 * (1 - 1e-9))
-                                                    + (demand > tmax * (1 + 1e-9))),
+           "violations": c["violations"] + counts * running * ((u < T1 * (1 - 1e-12))
+                                                               + (u > tmax * (1 + 1e-12))),
+           "saturated": c["saturated"] + counts * running * ((demand < T1 * (1 - 1e-9))
+                                                             + (demand > tmax * (1 + 1e-9))),
            "min_rate": ca.fmin(c["min_rate"], x[V_R]), "solves": solves, "failed": failed, "plan": plan}
     history = ca.vertcat(t, u, x[R], *hist)
-    return ca.Function(f"closed_loop_step_{kind}_{model.name}_{phase}{'_first' * first}",
-                       [carry, h, mult, noise, x_ref, gain, flag, const],
+    return ca.Function(f"closed_loop_step_{kind}_{model.name}_{i}{'_first' * first}",
+                       [carry, h, mult, noise, x_ref, gain, flag, T_nom, const],
                        [ca.vertcat(*(out[k] for k in lay)), history])
 
 
 def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest") -> ca.Function:
     """F(d, s, q) -> :data:`ocp.problems.closed_loop_chain.OUTPUTS` of one sample for controller
-    ``name``; ``q``: :func:`parameters` (nominal numbers, so one function serves every case on the same
-    grid)."""
+    ``name``; ``q``: :func:`parameters` (nominal numbers, so one function serves every case of the same
+    structure)."""
     check_lock_rule(lock_rule)
     kind = KINDS[name]
     if kind == "rti" and lock_rule != "rest":
         raise ValueError("the compiled NMPC locks at rest only (lock_rule 'rest')")
-    model, K = nom.problem.model, nom.steps
-    d, s = ca.MX.sym("d", N_PERTURBATION), ca.MX.sym("s", cl.sensor_width(K))
+    model, K, n = nom.problem.model, nom.steps, nom.stages
+    d, s = ca.MX.sym("d", N_PERTURBATION), ca.MX.sym("s", 1 + 2 * nom.readings)
     layout = {**cl._layout(nom), "qn": rti.NQ if kind == "rti" else 0}
     q = ca.MX.sym("q", sum(layout.values()))
     parts, at = {}, 0
     for key, size in layout.items():
         parts[key], at = q[at:at + size], at + size
-    _, _, _, _, _, T1, T2, r0, vr0, nu0, t1, t2, _, r_n, _ = ca.vertsplit(parts["c"])
-    tmax, seg, m = parts["tmax"], K // NOISE_SEGMENTS, (1 + cl.MAX_STRETCH) * K + 1
-    sym = dataclasses.replace(nom, c=ca.vertsplit(parts["c"]), h=(parts["h"][0], parts["h"][1]), tmax_N=tmax,
-                              extra_params=parts["extra"])
-    p, p_hat = cl.plant_parameters(sym, d)
+    sym = cl.symbolic_nominal(nom, parts)
+    base = dict(zip(BASE, sym.c))
+    T1, program, tmax, seg, m = base["T1"], parts["program"], parts["tmax"], K // NOISE_SEGMENTS, nom.readings
+    p, p_hat = plant_parameters(sym, d)
     settings, sensors = ekf.EstimatorSettings(), Sensors()
-    x = initial_state(d, r0, vr0, nu0)
+    x = initial_state(d, base["r0"], base["Vr0"], base["nu0"])
     if model.nx == 7:
         x = ca.vertcat(x, x[R] * (1 + T1 / p[4]), x[V_R])
     counter, lay = Counter(d, x[R]), _carry_layout(model.nx, kind)
-    init = {"x": x, "z": ca.vertcat(0, 0, r0, vr0, nu0, 0), "P": ca.vec(ca.DM(settings.prior())),
-            "tension": T1,
-            "set_prev": T1, "last_tension": T1, "max_set_point": T1, "stopped": 0, "t": 0, "max_tension": 0,
-            "violations": 0, "saturated": 0, "min_rate": ca.inf, "solves": 0, "failed": 0,
-            "plan": rti.nominal_plan(T1, T2, t1, t2) if kind == "rti" else ca.MX(0, 1)}
+    init = {"x": x, "z": ca.vertcat(0, 0, base["r0"], base["Vr0"], base["nu0"], 0),
+            "P": ca.vec(ca.DM(settings.prior())), "tension": T1, "set_prev": T1, "last_tension": T1,
+            "max_set_point": T1, "stopped": 0, "t": 0, "max_tension": 0, "violations": 0, "saturated": 0,
+            "min_rate": ca.inf, "solves": 0, "failed": 0,
+            "plan": rti.nominal_plan(T1, program[K], *sym.durations) if kind == "rti" else ca.MX(0, 1)}
     carry = ca.vertcat(*(init[k] for k in lay))
-    x_ref, gains = ca.reshape(parts["x_ref"], 4, 2 * K), ca.reshape(parts["gains"], 4, 2 * K)
+    x_ref, gains = ca.reshape(parts["x_ref"], 4, n * K), ca.reshape(parts["gains"], 4, n * K)
     variances = ca.DM(ekf.measurement_variances(sensors, settings))
+    const = ca.vertcat(p, p_hat, T1, tmax, s[0], variances, parts["qn"])
     stretch = REST_STRETCH if lock_rule == "rest" else 1
     flags = rti.schedule(nom.h, K, stretch, nom.solution.phase1_time_s) if kind == "rti" else None
-    h, histories, j = parts["h"][0], [], 0
-    for phase in (0, 1):
-        steps = K * (stretch if phase else 1)
-        bias = d[_IDX[("T1_bias", "T2_bias")[phase]]]
-        noise = [d[i] for i in SOURCES[("T1_noise", "T2_noise")[phase]]]
+    histories, j, t_end, set_point = [], 0, 0, "T1"
+    for i, stage in enumerate(nom.plan):
+        final = i == n - 1
+        h = cl.stage_start_h(sym, i, carry[lay["t"]], kind == "open_loop", lock_rule) if i else sym.h[0]
+        if kind != "open_loop" and not stage.hold and stage.set_point != set_point:  # b: this set point's
+            z, P = ekf.switch_reset(carry[lay["z"]], ca.reshape(carry[lay["P"]], ekf.NE, ekf.NE), settings)
+            carry[lay["z"]], carry[lay["P"]] = z, ca.vec(P)
+        set_point = stage.set_point if not stage.hold else set_point
+        if stage.hold:
+            carry[lay["x"]], carry[lay["z"]] = reel_at_rest(carry[lay["x"]]), reel_at_rest(carry[lay["z"]])
+        steps = K * (stretch if final else 1)
+        bias = d[_IDX[f"{stage.set_point}_bias"]]
+        noise = [d[e] for e in SOURCES[f"{stage.set_point}_noise"]]
         mults = ca.horzcat(*[1 + bias + noise[min(k // seg, NOISE_SEGMENTS - 1)] for k in range(steps)])
         readings = ca.vertcat(s[1 + m + j:1 + m + j + steps].T, s[1 + j:1 + j + steps].T)
-        cols = [ca.horzcat(a[:, phase * K:(phase + 1) * K], ca.MX.zeros(4, steps - K))
-                for a in (x_ref, gains)]
-        const = ca.vertcat(p, p_hat, T1, tmax, (T1, T2)[phase],
-                           s[0], variances, parts["qn"])
-        flag = ca.DM(flags[phase]).T if flags else ca.DM.zeros(1, steps)
-        args = [ca.repmat(h, 1, steps), mults, readings, cols[0], cols[1], flag, ca.repmat(const, 1, steps)]
-        first = 1 if kind == "rti" and phase == 0 else 0
+        cols = [ca.horzcat(a[:, i * K:(i + 1) * K], ca.MX.zeros(4, steps - K)) for a in (x_ref, gains)]
+        tensions = ca.horzcat(program[i * K:(i + 1) * K].T, ca.repmat(program[(i + 1) * K - 1], 1, steps - K))
+        flag = ca.DM(flags[i]).T if flags else ca.DM.zeros(1, steps)
+        args = [ca.repmat(h, 1, steps), mults, readings, cols[0], cols[1], flag, tensions,
+                ca.repmat(const, 1, steps)]
+        first = 1 if kind == "rti" and i == 0 else 0
         if first:
-            carry, hist0 = _step(nom, kind, phase, actuator, True)(carry, *(a[:, 0] for a in args))
+            carry, hist0 = _step(nom, kind, i, actuator, True)(carry, *(a[:, 0] for a in args))
             histories.append(hist0)
-        carries, hist = _step(nom, kind, phase, actuator).mapaccum(steps - first)(carry, *(a[:, first:]
-                                                                                           for a in args))
+        carries, hist = _step(nom, kind, i, actuator).mapaccum(steps - first)(carry, *(a[:, first:]
+                                                                                      for a in args))
         carry = carries[:, -1]
         histories.append(hist)
         j += steps
-        if phase == 0 and kind == "open_loop":  # the relay: switch when the counter reads r_n - lead
-            r_hist = ca.horzcat(*histories)[2, :]
+        if final:
+            break
+        t_end = t_end + sym.durations[i]
+        if kind == "open_loop":  # the counter's walk segments as the chain's; a switch on the counter
+            r_hist = hist[2, :]
             for b in range(1, NOISE_SEGMENTS):
                 counter.start_segment(r_hist[b * seg - 1])
-            xs, dt = switch(model, carry[lay["x"]], carry[lay["last_tension"]], p, counter,
-                            r_n - parts["lead"])
-            carry[lay["x"]], carry[lay["t"]] = xs, t1 + dt
-            histories[-1][2, -1] = xs[R]
-            h = parts["h"][1] if lock_rule == "rest" else (t1 + t2 - carry[lay["t"]]) / K
-        elif phase == 0:
-            z, P = ekf.switch_reset(carry[lay["z"]], ca.reshape(carry[lay["P"]], ekf.NE, ekf.NE), settings)
-            carry[lay["z"]], carry[lay["P"]], h = z, ca.vec(P), parts["h"][1]
+            if stage.by_length:
+                xs, dt = switch(model, carry[lay["x"]], carry[lay["last_tension"]], p, counter,
+                                sym.ends[i] - parts["lead"][i])
+                carry[lay["x"]], carry[lay["t"]] = xs, t_end + dt
+                histories[-1][2, -1] = xs[R]
+            counter.start_segment(carry[lay["x"]][R])
     c = {k: carry[sl] for k, sl in lay.items()}
     hist = ca.horzcat(*histories)
     out = {key: c[key] for key in ("max_set_point", "violations", "saturated", "max_tension", "min_rate")}
@@ -221,7 +236,7 @@ _FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule) -> compi
 def function(nom, name: str, actuator: Actuator, lock_rule: str = "rest") -> ca.Function:
     """The compiled :func:`sample_function` (built and compiled once per process and key; the library is
     cached on disk, :mod:`ocp.jit`)."""
-    key = (nom.problem.model.name, nom.steps, nom.substeps, nom.swing_steps, KINDS[name], actuator, lock_rule)
+    key = (nom.problem.model.name, nom.structure, KINDS[name], actuator, lock_rule)
     if key not in _FUNCTIONS:
         _FUNCTIONS[key] = compiled(sample_function(nom, name, actuator, lock_rule)).function
     return _FUNCTIONS[key]

@@ -1,25 +1,25 @@
 """Deployment controllers behind one interface, and the sensor and actuator models they work through.
 
 A controller maps the estimate to a tension command:
-``command(phase, k, t, x_hat) -> T`` (N), called at every control step ``k`` of
-deployment ``phase`` (0: the relay's T1 stage, 1: its T2 stage) at time ``t`` (s
+``command(stage, k, t, x_hat) -> T`` (N), called at every control step ``k`` of the
+law's payout ``stage`` (the relay's: 0 its T1 stage, 1 its T2 stage) at time ``t`` (s
 from the start).  ``x_hat`` is the estimate of :mod:`ocp.problems.closed_loop_chain`: the
 five states (length and rate measured, the in-plane angle and its rate *estimated*
-by the model from them), then the T2 stage's relative tension bias.  The open loop
+by the model from them), then the stage's relative tension bias.  The open loop
 commands a set point; a feedback controller the mean tension over the step (the
 simulation leads the brake's lag, :meth:`Actuator.lead`).  Three controllers:
 
-* :class:`OpenLoop`: the relay program (T1, then T2; the switch fires on the length
-  counter, ahead of r_n by the brake's known delay, :meth:`Actuator.impulse_lead_s`) flown
+* :class:`OpenLoop`: the law's program (the relay's: T1, then T2; a switch fires on the length
+  counter, ahead of its length by the brake's known delay, :meth:`Actuator.impulse_lead_s`) flown
   unchanged, the baseline of :mod:`ocp.problems.monte_carlo`;
-* :class:`Tracking`: time-varying LQR about the nominal relay trajectory, gains from
+* :class:`Tracking`: time-varying LQR about the law's nominal trajectory, gains from
   the CasADi Jacobians of the RK4 step along it (finite-horizon discrete Riccati
   recursion, :func:`lqr_gains`), the nominal tension divided by ``1 + b`` (the
   estimated bias) as feed-forward.  Two terminal designs (:data:`TRACKING_DESIGNS`):
   ``"terminal"`` (default) weighs the linearised entry-angle error (:func:`entry_sensitivity`),
   V_r and V_theta at the nominal lock; ``"entry"`` (the earlier design, for comparison) the entry
   angle and, weakly, the four states.  Beyond its horizon (the reel still paying out at the
-  nominal lock time) the law holds T2 / (1 + b) until the reel stops (braking at Tmax instead
+  nominal lock time) the law holds its last tension / (1 + b) until the reel stops (braking at Tmax instead
   put the entry-only design's lock tension above Tmax in 24 % of the samples at 400 km);
 * :class:`NMPC`: shrinking-horizon NMPC, re-solving at every ``period_s`` (every
   ``hold_period_s`` while its plan holds T1 far from the switch) the tension OCP
@@ -149,44 +149,46 @@ class Sensors:
 
 @dataclass
 class OpenLoop:
-    """The relay program: T1 in phase 0, T2 in phase 1 (the switch on the counter, in the simulation, when
-    it reads ``r_n - lead_m``: the brake's delay times the nominal payout rate at the switch)."""
+    """The law's program (the nominal mean tension of each control step, stages K long; the last beyond it); a
+    stage the law ends on its length ends when the counter reads that length less ``lead_m[i]``."""
 
-    T1: float
-    T2: float
-    lead_m: float = 0.0
+    program: object
+    steps: int
+    lead_m: object = ()
     name: str = "open_loop"
     feedback: bool = False
     symbolic: bool = True
 
-    def command(self, phase, k, t, x_hat):
-        return self.T1 if phase == 0 else self.T2
+    def command(self, stage, k, t, x_hat):
+        return self.program[stage * self.steps + min(k, self.steps - 1)]
 
 
 @dataclass
 class Tracking:
-    """T = T_nom + K_k (x_hat - x_nom,k) on the first four states; gains from :func:`lqr_gains`.
+    """T = T_nom / (1 + b) + K_k (x_hat - x_nom,k) on the first four states; gains from :func:`lqr_gains`.
 
-    Feedback acts in phase 1 only: in phase 0 the nominal tension is the friction
-    floor T1, where feedback can only add tension, so it saturates on every step that
-    asks for less (measured at 400 km: entry-angle sigma 0.055 deg with it, 0.0096
-    without, open loop 0.036); the T2 stage has authority both ways and corrects the
-    state that phase 0 left.
+    ``T_nom`` the law's program (:class:`OpenLoop`).  Feedback acts in the last stage only: before it the
+    law flies the friction floor T1 (the relay's T1 stage), where feedback can only add tension, so it
+    saturates on every step that asks for less (measured at 400 km: entry-angle sigma 0.055 deg with it,
+    0.0096 without, open loop 0.036); the last stage has authority both ways and corrects the state that
+    the stages before it left.
     """
 
-    nominal_x: object  # (4, 2K) casadi matrix: the nominal's first four states, column phase K + k
-    nominal_T: tuple
-    gains: object  # (4, 2K) casadi matrix, N per state unit
+    nominal_x: object  # (4, stages K) casadi matrix: the nominal's first four states, column stage K + k
+    program: object
+    gains: object  # (4, stages K) casadi matrix, N per state unit
+    steps: int
     name: str = "tracking"
     feedback: bool = True
     symbolic: bool = True
 
-    def command(self, phase, k, t, x_hat):
-        K = self.nominal_x.shape[1] // 2
+    def command(self, stage, k, t, x_hat):
+        K = self.steps
+        feed_forward = self.program[stage * K + min(k, K - 1)] / (1 + x_hat[5])
         if k >= K:  # beyond the horizon: hold the nominal (bias-corrected) until the reel stops
-            return self.nominal_T[phase] / (1 + x_hat[5])
-        err = x_hat[:4] - self.nominal_x[:, phase * K + k]
-        return self.nominal_T[phase] / (1 + x_hat[5]) + ca.dot(self.gains[:, phase * K + k], err)
+            return feed_forward
+        err = x_hat[:4] - self.nominal_x[:, stage * K + k]
+        return feed_forward + ca.dot(self.gains[:, stage * K + k], err)
 
 
 @lru_cache(maxsize=None)
@@ -207,10 +209,11 @@ one control step at Tmax (control weight 1 on (T / Tmax)^2); ``entry``: the earl
 only, 1 on the four scaled states)."""
 
 
-def lqr_gains(model: TetherModel, p, nominal_x, nominal_T, steps_h, w: float, tmax: float, gradient,
+def lqr_gains(model: TetherModel, p, nominal_x, program, steps_h, w: float, tmax: float, gradient,
               entry_weight: float = 1e10, terminal_weight: float = 1.0,
               control_weight: float = 1.0, rate_weight: float = 0.0, spin_weight: float = 0.0) -> np.ndarray:
-    """Finite-horizon discrete LQR gains (2, K, 4) along the nominal's phase 1 (phase 0: zero), N per unit.
+    """Finite-horizon discrete LQR gains (stages, K, 4) along the nominal's last stage (before it: zero), N
+    per unit; ``program`` (stages, K) the nominal tension per step, N, ``steps_h`` each stage's step, s.
 
     Scaled states (theta, V_theta / w, r / 10 km, V_r / (10 km w)), tension / Tmax;
     no running state cost, control weight ``control_weight``; terminal cost ``entry_weight`` times the
@@ -223,16 +226,15 @@ def lqr_gains(model: TetherModel, p, nominal_x, nominal_T, steps_h, w: float, tm
     g = np.asarray(gradient)[:4] / scale
     S = entry_weight * np.outer(g, g) + terminal_weight * np.eye(4)
     S = S + np.diag([0.0, spin_weight, 0.0, rate_weight])
-    gains = np.zeros((2, nominal_x.shape[1], 4))
-    for phase in (1,):  # phase 0 flies the floor T1 (see Tracking)
-        for k in reversed(range(nominal_x.shape[1])):
-            A, B = (np.asarray(m) for m in jac(nominal_x[phase, k], nominal_T[phase], p, steps_h[phase]))
-            A = scale[:, None] * A[:4, :4] / scale[None, :]  # nu is not fed back
-            B = scale[:, None] * B[:4] * tmax
-            G = np.linalg.solve(control_weight + B.T @ S @ B, B.T @ S @ A)  # u_scaled = -G x_scaled
-            S = A.T @ S @ (A - B @ G)
-            S = 0.5 * (S + S.T)
-            gains[phase, k] = -(G.ravel() * scale) * tmax
+    gains = np.zeros((*nominal_x.shape[:2], 4))
+    for k in reversed(range(nominal_x.shape[1])):  # the stages before the last fly the floor T1 (Tracking)
+        A, B = (np.asarray(m) for m in jac(nominal_x[-1, k], program[-1, k], p, steps_h[-1]))
+        A = scale[:, None] * A[:4, :4] / scale[None, :]  # nu is not fed back
+        B = scale[:, None] * B[:4] * tmax
+        G = np.linalg.solve(control_weight + B.T @ S @ B, B.T @ S @ A)  # u_scaled = -G x_scaled
+        S = A.T @ S @ (A - B @ G)
+        S = 0.5 * (S + S.T)
+        gains[-1, k] = -(G.ravel() * scale) * tmax
     return gains
 
 

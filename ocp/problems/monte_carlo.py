@@ -358,18 +358,6 @@ def nominal_vector(problem: DeorbitProblem, sol, steps_per_phase: int = 60) -> n
                            [float(e[R]) for e in ends]])
 
 
-def relay_vector(problem: DeorbitProblem, sol) -> np.ndarray:
-    """The relay program's numbers for :mod:`ocp.problems.closed_loop_chain` (which flies the relay law only):
-    mu, e, p_orbit, base mass, capsule mass, T1, T2, r0, Vr0, nu0, t1, t2, ts, r_n, interface radius."""
-    law = getattr(sol, "law", RELAY)
-    if law.name != "relay":
-        raise ValueError(f"the closed loop flies the relay law only, got law {law.name!r}")
-    s, o = problem.scenario, problem.orbit
-    return np.array([s.mu_earth_m3_s2, o.eccentricity, o.focal_parameter, s.base_mass_kg, s.capsule_mass_kg,
-                     s.T1_N, sol.T2_N, s.r0_m, s.Vr0_m_s, problem.nu0, sol.phase1_time_s,
-                     sol.phase2_time_s, sol.swing_time_s, sol.r_n_m, s.interface_radius])
-
-
 def run_chain(model: TetherModel, perturbations: np.ndarray, c: np.ndarray, steps_per_phase: int,
               lock_rule: str = "rest", law: laws.TensionLaw | None = None) -> dict:
     """Every output of :data:`CHAIN_OUTPUTS` per row (a vector one, ``x_cut`` or ``p``, as rows), plus
