@@ -33,8 +33,9 @@ from models.scenario import Scenario
 from ocp.problems import closed_loop_compiled as cc
 from ocp.problems import closed_loop_nominal as cln
 from ocp.problems.controllers import CONTROLLERS, TRACKING_DESIGNS, Actuator, Sensors
+from ocp.problems.laws import TensionLaw, law_from_dict
 from ocp.problems.mission import Orbit
-from ocp.problems.monte_carlo import LOCK_RULES, Dispersions, MonteCarlo, sample
+from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, MonteCarlo, sample, std_interval
 from ocp.problems.relay import design_length, options_for, solve_relay
 from studies import closed_loop_figures as figs
 from studies.runner.registry import StudyContext, StudyOutput, case_command, converged, records_table, study
@@ -86,27 +87,30 @@ GROUPS = {  # group: (lengths, error multiple, lock rule, controllers)
 
 
 @lru_cache(maxsize=None)
-def _nominal(scenario: tuple, altitude_km: float, length: str | float, tether: str = "rigid", orbit=None):
+def _nominal(scenario: tuple, altitude_km: float, length: str | float, tether: str = "rigid", orbit=None,
+             law: TensionLaw = RELAY):
     """The nominal run of one case (``length``: metres, or "design"; ``orbit``: a mission's Orbit fields, not
-    ``altitude_km``) with the ``tether`` plant (its relay solve starts from the rigid one)."""
+    ``altitude_km``) under ``law`` with the ``tether`` plant (its solve starts from the rigid one)."""
     def make(scen, kind):
         return Orbit(*orbit).problem(scen, kind) if orbit else DeorbitProblem.circular(scen, altitude_km,
                                                                                        tether=kind)
     problem = make(Scenario(**dict(scenario)), "rigid")
-    sol = design_length(problem) if length == "design" else solve_relay(problem, float(length))
+    sol = (design_length(problem, law=law) if length == "design"
+           else solve_relay(problem, float(length), law=law))
     if tether != "rigid" and sol.converged:
         problem = make(problem.scenario, tether)
         options = options_for(problem.model)
-        sol = (design_length(problem, guess=sol, options=options) if length == "design"
-               else solve_relay(problem, float(length), guess=sol, options=options))
-    own = 4 * int(np.ceil(max(sol.phase1_time_s, sol.phase2_time_s) / (4 * PERIOD_S))) if sol.converged else 4
+        sol = (design_length(problem, guess=sol, options=options, law=law) if length == "design"
+               else solve_relay(problem, float(length), guess=sol, options=options, law=law))
+    own = 4 * int(np.ceil(max(sol.stage_times_s) / (4 * PERIOD_S))) if sol.converged else 4
     return cln.nominal(problem, sol, PERIOD_S, steps=max(STEPS, own))
 
 
 def _closed_loop_case(scenario: dict, case: dict) -> dict:
     """Rows ``first .. first + count`` of one case's seeded samples under one controller."""
+    law = law_from_dict(case["law"]) if case.get("law") else RELAY
     nom = _nominal(tuple(sorted(scenario.items())), case["altitude_km"], case["length"], case["tether"],
-                   tuple(case["orbit"]) if case.get("orbit") else None)
+                   tuple(case["orbit"]) if case.get("orbit") else None, law)
     n, rows = case["samples"], slice(case["first"], case["first"] + case["count"])
     d = sample(n, case["seed"], case["case_index"], Dispersions(*case["sigmas"]))[rows]
     s = cln.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom)[rows]
@@ -174,13 +178,6 @@ def _cases(quick: bool, fine: bool, tether: str) -> list[dict]:
     return cases
 
 
-def _bootstrap_std(g: np.ndarray, seed: int) -> tuple[float, float]:
-    """The 95 % percentile-bootstrap interval of the standard deviation (SETTINGS.bootstrap resamples)."""
-    rng = np.random.default_rng(seed)
-    stds = g[rng.integers(0, g.size, (SETTINGS.bootstrap, g.size))].std(axis=1)
-    return float(np.percentile(stds, 2.5)), float(np.percentile(stds, 97.5))
-
-
 def _statistics(chunks: list[dict]) -> dict:
     cat = {k: np.concatenate([np.asarray(c.get(k, []), dtype=float) for c in chunks])
            for k in ("entry_angle_deg", "max_set_point", "violations", "saturated", "solve_time_s",
@@ -191,7 +188,7 @@ def _statistics(chunks: list[dict]) -> dict:
     ok = np.isfinite(g)
     n, nan = g.size, float("nan")
     enough = ok.sum() >= SETTINGS.min_samples
-    low, high = _bootstrap_std(g[ok], SEED) if enough else (nan, nan)
+    low, high = std_interval(g[ok], SEED, SETTINGS.bootstrap) if enough else (nan, nan)
     tmax, breaking = chunks[0]["tmax_N"], chunks[0]["breaking_load_N"]
     steps = cat["estimated_steps"].sum()
     return {"samples": n, "no_entry": int((~ok).sum()),
@@ -304,7 +301,6 @@ def _targets(ok: pd.DataFrame) -> str:
     enough = ok[ok.samples >= SETTINGS.min_samples]
     feedback = enough[enough.controller.isin(("tracking", "tracking_entry", "nmpc"))
                       & enough.group.isin(("nominal", "design"))]
-    table1 = feedback
 
     def verdict(flag):
         return "not measured" if flag is None else "met" if flag else "NOT met"
@@ -320,7 +316,7 @@ def _targets(ok: pd.DataFrame) -> str:
 
     return "Targets: " + "; ".join([
         f"feedback corridor 1.000 in every Table 1 case (1-sigma errors): "
-        f"{verdict(None if table1.empty else bool(table1.corridor_fraction.eq(1.0).all()))}",
+        f"{verdict(None if feedback.empty else bool(feedback.corridor_fraction.eq(1.0).all()))}",
         f"payout rate at the lock <= {LOCK_RATE_OK_M_S} m/s in 99 % of samples (feedback, 1-sigma): "
         f"{verdict(None if feedback.empty else bool(feedback.lock_rate_ok_fraction.ge(0.99).all()))}",
         "lock peak tension below Tmax in 99 % (feedback, 1-sigma): "
@@ -357,9 +353,11 @@ def _table1_index(altitude_km: float) -> int:
 def case_closed_loop(args, scenario: Scenario) -> dict:
     mission = args.mission
     own = not mission.paper_grid and args.altitude_km is None  # the mission's own orbit, length, errors
-    if own and mission.law.name != "relay":
-        raise ValueError(f"the closed loop flies the relay law only; mission {mission.name!r} has law "
-                         f"{mission.law.name!r} (--law relay replaces it)")
+    if own:
+        cln.check_law(mission.law)
+        if args.controller in ("nmpc", "nmpc_rti") and mission.law.name != "relay":
+            raise ValueError(f"--controller {args.controller} plans the relay law only; mission "
+                             f"{mission.name!r} has law {mission.law.name!r} (--law relay replaces it)")
     altitude_km = 400.0 if args.altitude_km is None else args.altitude_km
     length = args.length_m if args.length_m is not None or not own else mission.length_m
     if length is not None:
@@ -376,7 +374,7 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
     first, count = (0, args.samples) if args.samples else (args.sample, 1)
     rec = _closed_loop_case(scenario.to_dict(), {
         "altitude_km": altitude_km, "length": "design" if length is None else length,
-        "orbit": list(astuple(mission.orbit)) if own else None,
+        "orbit": list(astuple(mission.orbit)) if own else None, "law": mission.law.to_dict() if own else None,
         "controller": args.controller, "samples": first + count, "first": first, "count": count,
         "seed": seed, "case_index": 0 if own else _table1_index(altitude_km), "sigmas": list(astuple(disp)),
         "sensor_scale": args.stress, "tether": args.tether, "lock_rate_max_m_s": args.lock_rate_max,

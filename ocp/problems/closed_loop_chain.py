@@ -96,7 +96,7 @@ def hold_step(model: TetherModel, steps: int) -> ca.Function:
 @lru_cache(maxsize=None)
 def held(model: TetherModel) -> TetherModel:
     """The model whose deployment is its locked swing: the filter's prediction through a hold."""
-    return dataclasses.replace(model, name=f"{model.name}_held", deployment=model.locked)
+    return model._replace(name=f"{model.name}_held", deployment=model.locked)
 
 
 def finish(nom: Nominal, x, z, P, d, s, last_tension, t, j: int, lock_rule: str, feedback: bool,

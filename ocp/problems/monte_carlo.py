@@ -386,3 +386,9 @@ def sample(n: int, seed: int, case_index: int, disp: Dispersions) -> np.ndarray:
     """n x N_PERTURBATION Gaussian perturbations from a seeded numpy Generator."""
     rng = np.random.default_rng([seed, case_index])
     return rng.standard_normal((n, N_PERTURBATION)) * disp.sigma_vector()
+
+
+def std_interval(g: np.ndarray, seed: int, resamples: int = 1000) -> tuple[float, float]:
+    """The 95 % percentile-bootstrap interval of the standard deviation of ``g`` (``resamples`` draws)."""
+    stds = g[np.random.default_rng(seed).integers(0, g.size, (resamples, g.size))].std(axis=1)
+    return float(np.percentile(stds, 2.5)), float(np.percentile(stds, 97.5))
