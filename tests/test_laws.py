@@ -151,6 +151,16 @@ def test_a_law_defined_in_a_test_runs_through_the_bvp(problem_400, relay_400):
         gamma, _ = evaluate(problem_400.model, np.zeros((1, N_PERTURBATION)),
                             nominal_vector(problem_400, decayed), 60, law=decayed.law)
         assert gamma[0] == pytest.approx(decayed.entry.flight_path_angle_deg, abs=1e-9)
+        # and through the closed loop (its open loop flies a length-dependent law as its program in time)
+        from ocp.problems import closed_loop_compiled as cc
+        from ocp.problems import closed_loop_nominal as cln
+        from ocp.problems.controllers import Actuator
+
+        nom = cln.nominal(problem_400, decayed, 10.0, steps=216)
+        zero = np.zeros((1, N_PERTURBATION)), np.zeros((1, cln.sensor_width(nom)))
+        for name, actuator, tol in (("open_loop", Actuator.ideal(), 2e-5), ("tracking", Actuator(), 1e-4)):
+            row = cc.run(nom, name, actuator, *zero)[0]
+            assert row["entry_angle_deg"] == pytest.approx(decayed.entry.flight_path_angle_deg, abs=tol), name
     finally:
         laws.LAWS.pop("test_decay")
 

@@ -99,6 +99,13 @@ def held(model: TetherModel) -> TetherModel:
     return model._replace(name=f"{model.name}_held", deployment=model.locked)
 
 
+def switch_predict(predict: ca.Function, settings: ekf.EstimatorSettings, z, P, tension, p_hat, dt):
+    """The filter's prediction over a switch's time shift dt s (either sign) at the brake's set point, N."""
+    qb = settings.bias_walk**2
+    z, P = predict(z, P, tension, p_hat, dt, qb)
+    return z, P + ekf.process_noise(settings, tension, p_hat[3], dt, qb)
+
+
 def finish(nom: Nominal, x, z, P, d, s, last_tension, t, j: int, lock_rule: str, feedback: bool,
            sensors: Sensors, settings: ekf.EstimatorSettings) -> dict:
     """The end of a run from the state ``x`` and the estimate (z, P) at the end of the last stage, time t s,
@@ -235,8 +242,11 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
         if final:
             break
         t_end = t_end + nom.durations[i]
-        if stage.by_length and not controller.feedback:  # the open loop: when the counter reads the end
-            x, dt = switch(model, x, true_tension, p, counter, nom.ends[i] - controller.lead_m[i])
+        if nom.on_counter(i, controller.feedback):  # the stage ends when the counter reads its end
+            lead = controller.lead_m[i] if not controller.feedback else 0
+            x, dt = switch(model, x, true_tension, p, counter, nom.ends[i] - lead)
+            if controller.feedback:  # the filter follows over dt at the brake's set point
+                z, P = switch_predict(predict, settings, z, P, set_prev, p_hat, dt)
             t, out["r"][-1] = t_end + dt, x[R]  # the next stage starts at the switch
         counter.start_segment(x[R])
     out.update(finish(nom, x, z, P, d, s, last_tension, t, j, lock_rule, controller.feedback, sensors,

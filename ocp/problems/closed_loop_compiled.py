@@ -197,16 +197,22 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
         if final:
             break
         t_end = t_end + sym.durations[i]
-        if kind == "open_loop":  # the counter's walk segments as the chain's; a switch on the counter
-            r_hist = hist[2, :]
-            for b in range(1, NOISE_SEGMENTS):
-                counter.start_segment(r_hist[b * seg - 1])
-            if stage.by_length:
-                xs, dt = switch(model, carry[lay["x"]], carry[lay["last_tension"]], p, counter,
-                                sym.ends[i] - parts["lead"][i])
-                carry[lay["x"]], carry[lay["t"]] = xs, t_end + dt
-                histories[-1][2, -1] = xs[R]
-            counter.start_segment(carry[lay["x"]][R])
+        if kind == "rti":  # it flies the relay law: no switch on the counter
+            continue
+        r_hist = hist[2, :]  # the counter's walk segments as the chain's; a switch on the counter
+        for b in range(1, NOISE_SEGMENTS):
+            counter.start_segment(r_hist[b * seg - 1])
+        if nom.on_counter(i, kind != "open_loop"):
+            xs, dt = switch(model, carry[lay["x"]], carry[lay["last_tension"]], p, counter,
+                            sym.ends[i] - parts["lead"][i])
+            carry[lay["x"]], carry[lay["t"]] = xs, t_end + dt
+            if kind != "open_loop":
+                z, P = cl.switch_predict(ekf.predict(nom.internal.model), settings, carry[lay["z"]],
+                                         ca.reshape(carry[lay["P"]], ekf.NE, ekf.NE), carry[lay["set_prev"]],
+                                         p_hat, dt)
+                carry[lay["z"]], carry[lay["P"]] = z, ca.vec(P)
+            histories[-1][2, -1] = xs[R]
+        counter.start_segment(carry[lay["x"]][R])
     c = {k: carry[sl] for k, sl in lay.items()}
     hist = ca.horzcat(*histories)
     out = {key: c[key] for key in ("max_set_point", "violations", "saturated", "max_tension", "min_rate")}

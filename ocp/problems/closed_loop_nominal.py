@@ -6,8 +6,8 @@ The closed loop (:mod:`ocp.problems.closed_loop_chain`) flies the law of the sol
 
 * a **payout** stage before the last: the brake holds the law's nominal tension program (the mean of the
   law's tension over each step of the nominal flight: the law sampled at the control rate); a stage the
-  law ends on the length counter ends there in the open loop (the switch, led by the brake's delay), on
-  the clock for a feedback controller;
+  law ends on the length counter ends there (:meth:`Nominal.on_counter`; the open loop's switch led by the
+  brake's delay), except that a feedback controller enters the last stage on the clock;
 * a **hold** stage: the brake stops the reel and holds the line (the locked swing) for its time;
 * the **last** stage: a payout stage flown until the reel stops under the brake (the lock, the paper's
   end condition), so the closed loop takes laws that bring the reel to rest at the lock (their conditions
@@ -93,6 +93,12 @@ class Nominal:
     def readings(self) -> int:
         """Sensor samples a run may take: K per stage, MAX_STRETCH K in the last, one more at the cut."""
         return (self.stages - 1 + MAX_STRETCH) * self.steps + 1
+
+    def on_counter(self, i: int, feedback: bool) -> bool:
+        """Whether stage ``i`` ends when the length counter reads its end length: a stage the law ends by
+        length, for the open loop; for a feedback controller only before the stage that enters its tracked
+        last stage, which it enters on the clock (its reference is indexed by time)."""
+        return self.plan[i].by_length and (not feedback or i + 2 < self.stages)
 
     @property
     def structure(self) -> tuple:
