@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 
 from models.tether import V_R, R
 from ocp.problems import monte_carlo as D
+from ocp.problems.law_tabulated import Tabulated
 from ocp.problems.laws import Ramp, TwoStage
 from ocp.problems.relay import solve_relay
 
@@ -49,6 +50,26 @@ def test_every_law_flies_its_own_nominal(problem_400, law):
     assert out["lock_rate"][0] == 0.0
     shifted = D.run_chain(problem_400.model, _only(T2_bias=0.05), c, 60, law=law)
     assert abs(shifted["entry_angle_deg"][0] - sol.entry.flight_path_angle_deg) > 1e-3  # T2 biased
+
+
+@pytest.mark.parametrize("variable", ["t", "r"])
+def test_a_tabulated_law_flies_its_own_nominal_and_locks_at_its_end(problem_400, relay_400, variable):
+    """The relay's program sampled into a T(t) or a T(r) table: neither brings the reel to rest (T(r) locks
+    it at 5.7 m/s), so under either lock rule the chain locks it at the table's nominal end, as its BVP
+    does, and flies that solution to 1e-9 deg; the locked reel keeps no payout rate through the swing."""
+    k = relay_400.trajectory["lock_index"]
+    points = relay_400.trajectory["t" if variable == "t" else "x"][:k + 1]
+    law = Tabulated(variable, tuple(points if variable == "t" else points[:, R]),
+                    tuple(relay_400.trajectory["T"][:k + 1]))
+    sol = solve_relay(problem_400, 31200.0, law=law)
+    assert sol.converged, sol.reason
+    assert np.all(sol.trajectory["x"][k + 1:, V_R] == 0.0)  # the swing after the lock
+    c = D.nominal_vector(problem_400, sol)
+    for rule in D.LOCK_RULES:
+        out = D.run_chain(problem_400.model, np.zeros((1, D.N_PERTURBATION)), c, 60, rule, law=law)
+        assert abs(out["entry_angle_deg"][0] - sol.entry.flight_path_angle_deg) < 1e-9, rule
+        assert out["lock_rate"][0] == pytest.approx(sol.lock_miss["lock_miss_V_r_m_s"], abs=1e-9)
+        assert out["lock_time"][0] == pytest.approx(sol.deployment_time_s, abs=1e-6)
 
 
 def test_the_rest_rule_locks_where_scipy_finds_the_reel_at_rest(problem_400, relay_400, c):

@@ -4,7 +4,7 @@ For a solution of :mod:`ocp.problems.relay` the nominal program is its law's (:m
 the relay: T1 until r_n, T2 until the reel comes to rest at L, cut after the swing ts), flown
 unchanged by a system whose tensions, capsule mass, initial state and length counter deviate from the
 nominal ones.  The open-loop realisation (a choice of this package; the paper gives only the nominal),
-written for the relay law (other laws: :func:`open_loop_chain`):
+written for the relay law (any law: :func:`open_loop_chain`):
 
 * **start** at ``(theta0 + d_theta0, d_V_theta0, r0 + d_r0, max(V_r0 + d_V_r0, 0), nu0)``:
   the libration left by the first (stabilisation) stage, the length and the rate;
@@ -219,10 +219,10 @@ def brake_step(model: TetherModel, steps: int, f: ca.Function | None = None) -> 
     """(x, T, p, h) -> x: ``steps`` RK4 steps of the T1 stage's deployment over h s under a brake that cannot
     reel in: a V_r below zero at the end is set to 0 (the reel holds; it keeps the step's reel-in, at most
     (dV_r/dt) h^2 / 2).  ``f``: a law stage's dynamics ``(x, u, p)`` instead of the model's (u then its
-    input, not T)."""
+    input, not T; its state may carry the stage's clock after the tether's)."""
     f = model.deployment if f is None else f
-    x, u, p, h = (ca.SX.sym("x", model.nx), ca.SX.sym("T", f.size1_in(1)), ca.SX.sym("p", model.n_params),
-                  ca.SX.sym("h"))
+    x, u, p, h = (ca.SX.sym("x", f.size1_in(0)), ca.SX.sym("T", f.size1_in(1)),
+                  ca.SX.sym("p", model.n_params), ca.SX.sym("h"))
     xf = rk4(f, steps)(x, u, p, h)[0]
     xf = ca.if_else(xf[V_R] < 0, reel_at_rest(xf), xf)
     return ca.Function(f"brake_step_{model.name}_{steps}", [x, u, p, h], [xf], ["x", "T", "p", "h"], ["xf"])
@@ -236,7 +236,7 @@ def passive_step(model: TetherModel, steps: int, f: ca.Function | None = None) -
     is returned with ``stopped`` 1 and ``dt = tau``; once stopped the state is held as it is (the lock:
     its swing is the caller's) and ``dt = 0``; otherwise ``dt = h``.  ``f`` as in :func:`brake_step`."""
     f = model.deployment if f is None else f
-    x, u, p, h, stopped = (ca.SX.sym("x", model.nx), ca.SX.sym("T", f.size1_in(1)),
+    x, u, p, h, stopped = (ca.SX.sym("x", f.size1_in(0)), ca.SX.sym("T", f.size1_in(1)),
                            ca.SX.sym("p", model.n_params), ca.SX.sym("h"), ca.SX.sym("stopped"))
     flow = rk4(f, steps)
     deployed = flow(x, u, p, h)[0]
@@ -276,8 +276,10 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int, lock_rule: str = "
     stage flies the law's own stage dynamics (its tension inside, times ``1 + bias + noise`` of its set
     point) for its nominal duration in ``steps_per_phase`` RK4 steps; a stage that the law ends on the
     length counter ends when the counter reads its nominal end length (:func:`switch`); a hold stage
-    holds the locked line for its time; the last stage ends by ``lock_rule`` (module doc).
-    ``d``: perturbation vector (layout :data:`SOURCES`); ``c``: :func:`nominal_vector`.
+    holds the locked line for its time; the last stage ends by ``lock_rule`` (module doc), or, for a law
+    that does not bring the reel to rest (no V_r = 0 among its conditions: the tabulated law), at its
+    nominal end as its BVP does (a moving reel locked at once).  A stage on its own clock (T(t)) carries
+    it as one more state.  ``d``: perturbation vector (layout :data:`SOURCES`); ``c``: :func:`nominal_vector`.
     ``cos_gamma_e > 1`` means the capsule's perigee is above the interface; ``lock_rate`` the
     payout rate the lock stopped at once (m/s; 0 at rest), ``lock_length`` m, ``lock_time`` s.
     """
@@ -288,9 +290,10 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int, lock_rule: str = "
     check_lock_rule(lock_rule)
     law = laws.law_of(law_key)
     stages = law.stages()
-    if any(st.uses_time for st in stages) or stages[-1].tension is None:
-        raise ValueError(f"the open-loop chain flies laws whose stages depend on the state and that end in a "
-                         f"payout stage; law {law.name!r} does not")
+    if any(st.uses_time and st.by_length for st in stages) or stages[-1].tension is None:
+        raise ValueError(f"the open-loop chain flies laws that end in a payout stage, none ending by length "
+                         f"on its own clock; law {law.name!r} does not")
+    rule = lock_rule if "V_r" in law.conditions else "clock"  # a law not flown to rest locks at its end
     nz, nq = len(law.unknowns), len(law.params())
     d, c = ca.SX.sym("d", N_PERTURBATION), ca.SX.sym("c", N_BASE + nz + nq + len(stages))
     mu, ecc, p_orbit, base_mass, m_capsule, T1, r0, vr0, nu0, ts, r_e, w_ref = ca.vertsplit(c[:N_BASE])
@@ -311,6 +314,7 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int, lock_rule: str = "
         f = laws.stage_dynamics(law_key, model, i)[0]  # the law's one discretisation of this stage
         mults = [1 + d[_IDX[f"{stage.set_point}_bias"]] + d[j] for j in SOURCES[f"{stage.set_point}_noise"]]
         x_start = x
+        x = ca.vertcat(x, 0) if stage.uses_time else x  # the stage's clock, from 0
 
         def control(k):
             return ca.vertcat(x_start, z, q, T1, mults[min(k // per_segment, NOISE_SEGMENTS - 1)])
@@ -321,20 +325,21 @@ def open_loop_chain(model: TetherModel, steps_per_phase: int, lock_rule: str = "
                 x = step(x, control(k), p, duration / steps_per_phase)
                 if (k + 1) % per_segment == 0 and k + 1 < steps_per_phase:
                     counter.start_segment(x[R])
-            t = t + duration
+            t, x = t + duration, x[:model.nx]
             if stage.by_length:  # ends when the counter reads the stage's nominal end length
                 x, dt = switch(model, x, control(steps_per_phase - 1), p, counter, ends_r[i], f)
                 t = t + dt
             counter.start_segment(x[R])
             continue
-        h = duration / steps_per_phase if lock_rule == "rest" else (t_nominal - t) / steps_per_phase
+        h = duration / steps_per_phase if rule == "rest" else (t_nominal - t) / steps_per_phase
         step, stopped = passive_step(model, 1, f), 0
-        for k in range((REST_STRETCH if lock_rule == "rest" else 1) * steps_per_phase):
+        for k in range((REST_STRETCH if rule == "rest" else 1) * steps_per_phase):
             x, stopped, dt = step(x, control(k), p, h, stopped)
             t = t + dt
+        x = x[:model.nx]
     lock_rate = x[V_R]
     x = reel_at_rest(x)  # a reel still moving is stopped at once
-    swing = ts + d[_IDX["cut_time"]] + (0 if lock_rule == "rest" else t_nominal - t)
+    swing = ts + d[_IDX["cut_time"]] + (0 if rule == "rest" else t_nominal - t)
     x_lock_r = x[R]
     x = rk4(model.locked, steps_per_phase)(x, 0, p, swing)[0]
     radius, _, _, cos_e, v_e = cut_entry(model)(x, p, fraction, r_e)

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from models.entry import EntryConditions
-from models.tether import NU, THETA, V_R, V_THETA, R, TetherModel
+from models.tether import NU, THETA, V_R, V_THETA, R, TetherModel, reel_at_rest
 from ocp.integrators import rk4, rk4_fold
 from ocp.problems import laws
 from ocp.problems.laws import LENGTH_SCALE, Relay, TensionLaw, condition_residuals, flight, stage_duration
@@ -97,7 +97,8 @@ def phases(model: TetherModel, z, c, steps: int, integrator=None, law: TensionLa
     nz = len(law.unknowns)
     ends, trajs, tensions = flight(law, model, z[:nz], c[idx["law"]], c[idx["x0"]], p, c[idx["T1"]], w_ref,
                                    steps, integrator)
-    x_cut, swing = integrator(model.locked, steps)(ends[-1], 0, p, z[nz - 1] / w_ref)
+    # the lock stops the reel: a law that locks it moving (T(t), T(r)) keeps no stale payout rate at the cut
+    x_cut, swing = integrator(model.locked, steps)(reel_at_rest(ends[-1]), 0, p, z[nz - 1] / w_ref)
     tensions.append(model.locked_tension.map(steps + 1)(swing, p))
     return ends + [x_cut], trajs + [swing], tensions
 
