@@ -121,10 +121,11 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
     failed = sum(not q["success"] for q in solves)
     lock_length = [float(r["r"][-1]) for r in runs]
     snatch = snatch_tension([r["lock_rate"] for r in runs], lock_length, nom.problem.scenario)
+    unflown = int(np.sum(~np.isfinite(lock_length)))  # not flown: a non-finite state, not a missed entry
     record = {
-        "status": "not_converged" if failed else "converged",
+        "status": "not_converged" if failed or unflown else "converged",
         "reason": f"{failed} of {len(solves)} NMPC solves failed (the last plan was flown)" if failed
-        else "converged",
+        else f"{unflown} of {len(runs)} samples not flown (a non-finite state)" if unflown else "converged",
         "nominal_entry_angle_deg": nom.solution.entry.flight_path_angle_deg,
         "length_m": nom.solution.length_m, "tmax_N": nom.tmax_N,
         "breaking_load_N": SETTINGS.breaking_load_N(nom.problem.scenario),

@@ -112,6 +112,11 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
         "solver_status": sol.solve.status, "iterations": sol.solve.iterations,
         "residual_norm": sol.solve.residual_norm, "plant": case.get("plant", "paper"),
     }
+    unflown = 0 if massive else int(np.sum(~np.isfinite(out["lock_length"])))
+    if unflown:  # a sample the chain could not fly is not a sample whose perigee stays up
+        record.update(status="not_converged", reason=f"{unflown} of {len(gamma)} samples not flown (a "
+                      "non-finite state: a start at a non-positive length, or a reel stalled before a "
+                      "switch)")
     if massive:
         record["flight_status"] = out["status"]
         if first == 0:

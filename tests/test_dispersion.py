@@ -186,3 +186,22 @@ def test_massive_plant_rows_reproduce_the_plants_own_flights(problem_400, relay_
         ref = mf.fly(problem_400, s, options)
         assert out["status"][j] == "converged"
         assert abs(out["entry_angle_deg"][j] - ref.entry.flight_path_angle_deg) < 1e-9
+
+
+def test_a_sample_the_chain_cannot_fly_marks_its_chunk_not_converged():
+    """A start too short for T1 to pay out (the reel stalls before its switch, whose counter Newton step
+    then divides by V_r = 0) or at a negative length gives a non-finite state: the chunk says so instead
+    of counting those samples as entries that stayed up (issue 22's yes2 file had 59 of 2000)."""
+    from dataclasses import astuple
+
+    from models.scenario import Scenario
+    from studies.dispersion import _dispersion_case
+
+    disp = D.Dispersions(r0_m=900.0)  # about 1 in 10 samples starts below 330 m, where T1 holds the reel
+    case = {"altitude_km": 400.0, "length_m": 31200.0, "sigmas": list(astuple(disp)), "samples": 100,
+            "seed": 1, "case_index": 0}
+    rec = _dispersion_case(Scenario(r0_m=1500.0).to_dict(), case)
+    unflown = ~np.isfinite(rec["lock_length_m"])
+    assert rec["status"] == "not_converged" and f"{unflown.sum()} of 100 samples not flown" in rec["reason"]
+    starts = 1500.0 + D.sample(100, 1, 0, disp)[:, D.SOURCES["r0"][0]]
+    assert unflown.sum() >= 2 and np.all(starts[unflown] < 400.0) and np.all(starts[~unflown] > 400.0)

@@ -136,6 +136,8 @@ length_m = 31200.0
      "mission [monte_carlo]: MonteCarlo.corridor_deg must be an interval -90 < lo < hi < 0"),
     ("[monte_carlo]\nsamples = 0", "mission [monte_carlo]: MonteCarlo.samples must be in [1, 1e6], got 0"),
     ("[orbit2]\nx = 1", "unknown section(s) or key(s) orbit2"),
+    ("[scenario]\nr0_m = 400.0\n[errors]\nr0_m = 100.0",
+     "mission key 'errors.r0_m' = 100 must be below a quarter of 'scenario.r0_m' = 400"),
     ("[scenario]\ncapsule_mass_kg = -1.0",
      "scenario key 'capsule_mass_kg' = -1.0 is outside its valid range"),
 ])
@@ -190,9 +192,9 @@ def test_readme_mission_example_runs_and_prints_what_it_says(capsys):
     section = readme.split("### Missions and tension laws", 1)[1].split("\n### ", 1)[0]
     [block] = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     exec(compile(block, "README.md: missions", "exec"), {})
-    t2, gamma = (float(v) for v in capsys.readouterr().out.split())
-    said = re.search(r"# ([\d.]+) N, (-[\d.]+) deg", block)
-    assert f"{t2:.3f}" == said.group(1) and f"{gamma:.3f}" == said.group(2)
+    t2, dispersion, loop = (float(v) for v in capsys.readouterr().out.split())
+    said = re.search(r"# ([\d.]+) N, ([\d.]+) deg, ([\d.]+) deg", block)
+    assert (f"{t2:.3f}", f"{dispersion:.4f}", f"{loop:.4f}") == said.groups()
 
 
 def test_case_dispersion_runs_the_missions_monte_carlo(capsys):
@@ -206,11 +208,9 @@ def test_case_dispersion_runs_the_missions_monte_carlo(capsys):
     assert out["corridor_deg"] == [-1.8, -1.3] and out["seed"] == 20091
 
 
-def test_case_closed_loop_runs_the_missions_relay_monte_carlo(capsys):
-    """case closed-loop --mission: the mission's orbit, length, errors and seed; the relay law only (the
-    yes2 two-stage law is refused, naming the replacement); --samples N prints n with the interval."""
-    code, _, err = _case(capsys, "closed-loop", "--mission", "yes2")
-    assert code == 2 and "flies the relay law only" in err and "--law relay" in err
+def test_case_closed_loop_runs_the_missions_monte_carlo_under_another_law(capsys):
+    """case closed-loop --mission: the mission's orbit, length, errors and seed; --law replaces its law
+    (here the relay from 3.4 km at rest: YES2's second stage); --samples N prints n with the interval."""
     code, out, _ = _case(capsys, "closed-loop", "--mission", "yes2", "--law", "relay", "--set", "r0_m=3400",
                          "--set", "Vr0_m_s=0", "--controller", "tracking", "--samples", "30")
     assert code == 0 and out["samples"] == 30 and out["length_m"] == 30000.0 and out["seed"] == 20091

@@ -220,6 +220,12 @@ def from_dict(data: dict, base: Path | None = None, origin: str = "mission") -> 
     mission = Mission(str(data.get("name", origin)), str(data.get("description", "")), orbit, scenario,
                       None if design else length, law, errors, mc, dict(tables["sources"]), set_keys,
                       bool(data.get("paper_grid", False)), descent)
+    for key, what in (("r0_m", "start length"), ("capsule_mass_kg", "capsule mass")):
+        sigma, value = getattr(errors, key), getattr(scenario, key)
+        if 4 * sigma >= value:
+            raise ValueError(f"mission key 'errors.{key}' = {sigma:g} must be below a quarter of "
+                             f"'scenario.{key}' = {value:g}: a 4-sigma sample would have a non-positive "
+                             f"{what}")
     problem = mission.problem()
     if length is not None:
         if isinstance(length, bool) or not isinstance(length, (int, float)):
