@@ -85,7 +85,8 @@ class RelayOptions:
 
 
 def phases(model: TetherModel, z, c, steps: int, integrator=None, law: TensionLaw = RELAY):
-    """Symbolic chain: (end states, trajectories, tensions) of the law's stages and, last, the swing.
+    """Symbolic chain: (end states, trajectories, tensions) of the law's stages and, last, the swing from
+    the lock, which stops the reel (a law locking it moving, T(t) or T(r), keeps no payout rate in it).
 
     ``z`` the law's scaled unknowns (``ts w`` last), ``c`` the numbers of :func:`layout`;
     ``integrator`` ``(f, steps) -> F(x0, u, p, duration) -> (xf, X)``, by default unrolled RK4 up
@@ -97,7 +98,6 @@ def phases(model: TetherModel, z, c, steps: int, integrator=None, law: TensionLa
     nz = len(law.unknowns)
     ends, trajs, tensions = flight(law, model, z[:nz], c[idx["law"]], c[idx["x0"]], p, c[idx["T1"]], w_ref,
                                    steps, integrator)
-    # the lock stops the reel: a law that locks it moving (T(t), T(r)) keeps no stale payout rate at the cut
     x_cut, swing = integrator(model.locked, steps)(reel_at_rest(ends[-1]), 0, p, z[nz - 1] / w_ref)
     tensions.append(model.locked_tension.map(steps + 1)(swing, p))
     return ends + [x_cut], trajs + [swing], tensions
