@@ -53,8 +53,7 @@ laws.key(RELAY)
 
 
 def layout(model: TetherModel, law: TensionLaw = RELAY) -> tuple[dict, int]:
-    """Layout of the numbers ``c`` handed to the residual: p, x0, the scalars, the law's numbers;
-    (index map, size)."""
+    """(index map, size) of the numbers ``c`` handed to the residual: p, x0, the scalars, the law's."""
     nx, n_p = model.nx, model.n_params
     c = {"p": slice(0, n_p), "x0": slice(n_p, n_p + nx)}  # then the scalars, then the law's numbers
     scalars = ("T1", "L", "s", "r_e", "cos_t", "sin_t", "w_ref")
