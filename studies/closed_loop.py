@@ -20,11 +20,10 @@ controllers keep the rigid tether as their internal model.
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass
+from dataclasses import astuple
 from functools import lru_cache
 
 import numpy as np
-import pandas as pd
 
 from models.deorbit import DeorbitProblem
 from models.elastic import snatch_tension
@@ -32,51 +31,27 @@ from models.ishkov2009 import TABLE1
 from models.scenario import Scenario
 from ocp.problems import closed_loop_compiled as cc
 from ocp.problems import closed_loop_nominal as cln
-from ocp.problems.controllers import CONTROLLERS, TRACKING_DESIGNS, Actuator, Sensors
+from ocp.problems.controllers import CONTROLLERS, Actuator, Sensors
 from ocp.problems.laws import TensionLaw, law_from_dict
 from ocp.problems.mission import Orbit
-from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, MonteCarlo, sample, std_interval
+from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, sample
 from ocp.problems.relay import design_length, options_for, solve_relay
 from studies import closed_loop_figures as figs
+from studies.closed_loop_statistics import (
+    CORRIDOR_DEG,
+    PERIOD_S,
+    SEED,
+    SETTINGS,
+    statistics,
+    summary,
+    targets,
+)
 from studies.runner.registry import StudyContext, StudyOutput, case_command, converged, records_table, study
 
-
-@dataclass(frozen=True)
-class Settings:
-    """The study's settings.  ``monte_carlo``: corridor, samples per case at default resolution, seed
-    (the dispersion study's); ``fine_samples``, ``quick_samples``; ``nmpc_samples`` (default: the 400 km
-    nominal case only, a Python march of about 3 s a sample) and ``nmpc_fine_samples`` (every nominal
-    case); ``period_s`` the control period; ``breaking_strength_Pa`` 3.0 GPa (Dyneema SK75 fibre, about
-    3.5 GPa, less a braid's derating: a documented choice) and ``fibre_modulus_Pa`` 100 GPa (the
-    scenario's E S is this modulus on the fibre's cross-section), so the breaking load is
-    ``strength * E S / modulus``; ``bootstrap`` resamples of each sigma's 95 % interval;
-    ``min_samples``: no statistic is stated on fewer."""
-
-    monte_carlo: MonteCarlo = MonteCarlo(samples=200)
-    fine_samples: int = 2000
-    quick_samples: int = 30
-    nmpc_samples: int = 30
-    nmpc_fine_samples: int = 200
-    period_s: float = 10.0
-    breaking_strength_Pa: float = 3.0e9
-    fibre_modulus_Pa: float = 1.0e11
-    bootstrap: int = 1000
-    min_samples: int = 30
-
-    def breaking_load_N(self, scenario: Scenario) -> float:
-        return self.breaking_strength_Pa * scenario.tether_axial_stiffness_N / self.fibre_modulus_Pa
-
-
-SETTINGS = Settings()
-CORRIDOR_DEG = SETTINGS.monte_carlo.corridor_deg
-SEED = SETTINGS.monte_carlo.seed
-PERIOD_S = SETTINGS.period_s
 CHUNK = 100
 STEPS = 216
 """Control steps per phase for every case (a multiple of 4; h <= the period for phases up to 2160 s,
 Table 1's longest is 2140 s): one grid, so each symbolic chain is built once per process."""
-LOCK_RATE_OK_M_S = 0.1
-"""The issue's target: the payout rate at the lock at most this, m/s."""
 HISTORY_SAMPLES = 3
 GROUPS = {  # group: (lengths, error multiple, lock rule, controllers)
     "nominal": ("table", 1.0, "rest", CONTROLLERS),
@@ -179,53 +154,28 @@ def _cases(quick: bool, fine: bool, tether: str) -> list[dict]:
     return cases
 
 
-def _statistics(chunks: list[dict]) -> dict:
-    cat = {k: np.concatenate([np.asarray(c.get(k, []), dtype=float) for c in chunks])
-           for k in ("entry_angle_deg", "max_set_point", "violations", "saturated", "solve_time_s",
-                     "lock_rate", "min_rate", "snatch_tension", "lock_peak_tension", "lock_length_m",
-                     "theta_error_at_lock", "V_theta_error_at_lock", "theta_within_3sigma",
-                     "V_theta_within_3sigma", "estimated_steps")}
-    g = cat["entry_angle_deg"]
-    ok = np.isfinite(g)
-    n, nan = g.size, float("nan")
-    enough = ok.sum() >= SETTINGS.min_samples
-    low, high = std_interval(g[ok], SEED, SETTINGS.bootstrap) if enough else (nan, nan)
-    tmax, breaking = chunks[0]["tmax_N"], chunks[0]["breaking_load_N"]
-    steps = cat["estimated_steps"].sum()
-    return {"samples": n, "no_entry": int((~ok).sum()),
-            "entry_angle_mean_deg": float(np.mean(g[ok])) if enough else nan,
-            "entry_angle_std_deg": float(np.std(g[ok])) if enough else nan,
-            "entry_angle_std_ci_low_deg": low, "entry_angle_std_ci_high_deg": high,
-            "corridor_fraction": float(np.mean(ok & (g >= CORRIDOR_DEG[0]) & (g <= CORRIDOR_DEG[1]))),
-            "max_set_point_N": float(cat["max_set_point"].max()),
-            "bound_violations": int(cat["violations"].sum()),
-            "saturated_steps_mean": float(cat["saturated"].mean()),
-            "lock_rate_max_m_s": float(np.abs(cat["lock_rate"]).max()),
-            "lock_rate_ok_fraction": float(np.mean(cat["lock_rate"] <= LOCK_RATE_OK_M_S)),
-            "reserve_max_m": float(cat["lock_length_m"].max() - chunks[0]["length_m"]),
-            "snatch_tension_max_N": float(cat["snatch_tension"].max()),
-            "lock_peak_tension_max_N": float(cat["lock_peak_tension"].max()),
-            "lock_peak_below_tmax_fraction": float(np.mean(cat["lock_peak_tension"] < tmax)),
-            "lock_peak_below_breaking_fraction": float(np.mean(cat["lock_peak_tension"] < breaking)),
-            "breaking_load_N": breaking,
-            "least_payout_rate_m_s": float(cat["min_rate"].min()),
-            "theta_error_at_lock_rms_deg":
-                float(np.degrees(np.sqrt(np.mean(cat["theta_error_at_lock"] ** 2)))) if steps else nan,
-            "theta_within_3sigma_fraction": float(cat["theta_within_3sigma"].sum() / steps) if steps else nan,
-            "V_theta_within_3sigma_fraction":
-                float(cat["V_theta_within_3sigma"].sum() / steps) if steps else nan,
-            "solves": int(cat["solve_time_s"].size),
-            "failed_solves": int(sum(c.get("failed_solves", 0) for c in chunks)),
-            "solve_time_s_median": float(np.median(cat["solve_time_s"])) if cat["solve_time_s"].size else nan,
-            "solve_time_s_max": float(np.max(cat["solve_time_s"])) if cat["solve_time_s"].size else nan}
+def _mission_cases(mission, quick: bool, tether: str) -> list[dict]:
+    """Engine cases of a mission's own closed loop: its orbit, law, length (or design), errors, seed and
+    samples, at its 1-sigma errors (nominal) and three times them (stress), every controller that flies its
+    law (the NMPC: the relay law only, on SETTINGS.nmpc_samples)."""
+    mc, alt = mission.monte_carlo, mission.problem().orbit_altitudes_km()["semi_major_axis_altitude_km"]
+    n = SETTINGS.quick_samples if quick else mc.samples
+    cases = []
+    for group, scale in (("nominal", 1.0), ("stress", 3.0)):
+        for name in (c for c in CONTROLLERS if c != "nmpc" or mission.law.name == "relay"):
+            count = min(n, 2 if quick else SETTINGS.nmpc_samples) if name == "nmpc" else n
+            chunk = 10 if name == "nmpc" else CHUNK
+            cases += [{"group": group, "altitude_km": alt, "controller": name, "lock_rule": "rest",
+                       "length": "design" if mission.length_m is None else mission.length_m,
+                       "orbit": list(astuple(mission.orbit)), "law": mission.law.to_dict(), "samples": n,
+                       "first": first, "count": min(chunk, count - first), "seed": mc.seed, "case_index": 0,
+                       "sigmas": list(astuple(mission.errors.scaled(scale))), "sensor_scale": scale,
+                       "tether": tether} for first in range(0, count, chunk)]
+    return cases
 
 
-@study("closed_loop", "Closed-loop deployment control under dispersions: tracking and NMPC vs open loop",
-       "Ishkov & Sheynikov 2009, Table 1 cases (the closed loop the paper names as the next step)",
-       tethers=("rigid", "elastic"))
-def closed_loop(ctx: StudyContext) -> StudyOutput:
-    cases = _cases(ctx.quick, ctx.fine, ctx.tether)
-    results = ctx.map(_closed_loop_case, cases, desc="closed_loop")
+def _table(cases: list[dict], results: list[dict], corridor_deg: tuple) -> tuple:
+    """(records by (group, altitude, controller), the study's table: one row per cell)."""
     records: dict = {}
     for case, rec in zip(cases, results):
         records.setdefault((case["group"], case["altitude_km"], case["controller"]), []).append(rec)
@@ -238,94 +188,48 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
             continue
         status = "converged" if all(converged(c) for c in chunks) else "not_converged"
         rows.append({**base, "length_m": chunks[0]["length_m"],
-                     "nominal_entry_angle_deg": chunks[0]["nominal_entry_angle_deg"], **_statistics(chunks),
-                     "status": status, "reason": next((c["reason"] for c in chunks if not converged(c)),
-                                                      "converged")})
-    table = records_table(rows, [  # a failed row reads NaN in every statistic the summary reads
+                     "nominal_entry_angle_deg": chunks[0]["nominal_entry_angle_deg"],
+                     **statistics(chunks, corridor_deg), "status": status,
+                     "reason": next((c["reason"] for c in chunks if not converged(c)), "converged")})
+    return records, records_table(rows, [  # a failed row reads NaN in every statistic the summary reads
         "length_m", "samples", "entry_angle_std_deg", "entry_angle_std_ci_low_deg",
         "entry_angle_std_ci_high_deg", "corridor_fraction", "bound_violations", "lock_rate_max_m_s",
         "lock_rate_ok_fraction", "lock_peak_below_tmax_fraction", "lock_peak_below_breaking_fraction"])
+
+
+@study("closed_loop", "Closed-loop deployment control under dispersions: tracking and NMPC vs open loop",
+       "Ishkov & Sheynikov 2009, Table 1 cases (the closed loop the paper names as the next step)",
+       tethers=("rigid", "elastic"))
+def closed_loop(ctx: StudyContext) -> StudyOutput:
+    mission = ctx.mission if ctx.mission is not None and not ctx.mission.paper_grid else None
+    if mission:  # a user's mission: its own case, law, errors, seed, samples and corridor
+        cases, corridor = _mission_cases(mission, ctx.quick, ctx.tether), mission.monte_carlo.corridor_deg
+        where, seed = f"mission {mission.name}", f"{mission.monte_carlo.seed} (the mission's)"
+    else:
+        cases, corridor = _cases(ctx.quick, ctx.fine, ctx.tether), CORRIDOR_DEG
+        where, seed = "every Table 1 case", f"{SEED} (the dispersion study's)"
+    results = ctx.map(_closed_loop_case, cases, desc="closed_loop")
+    records, table = _table(cases, results, corridor)
     manifest = [{k: v for k, v in {**c, **r}.items() if not isinstance(v, list) or k in ("control_step_s",)}
                 for c, r in zip(cases, results)]
     ok = table[table.status != "failed"]
-    targets = _targets(ok)
-    key_numbers = [(f"entry-angle 1-sigma at 400 km, {r.controller.replace('_', ' ')} (n = {r.samples})",
-                    f"{r.entry_angle_std_deg:.4f} deg [{r.entry_angle_std_ci_low_deg:.4f}, "
-                    f"{r.entry_angle_std_ci_high_deg:.4f}]", "not studied")
-                   for r in ok[(ok.group == "nominal") & (ok.altitude_km == 400.0)].itertuples()
-                   if np.isfinite(r.entry_angle_std_deg)]
+    verdicts = targets(ok, where)
+    key_cells = ok[(ok.group == "nominal") & ((ok.altitude_km == 400.0) | (mission is not None))]
+    key_numbers = [(f"entry-angle 1-sigma at {r.altitude_km:.0f} km, {r.controller.replace('_', ' ')} "
+                    f"(n = {r.samples})", f"{r.entry_angle_std_deg:.4f} deg "
+                    f"[{r.entry_angle_std_ci_low_deg:.4f}, {r.entry_angle_std_ci_high_deg:.4f}]",
+                    "not studied")
+                   for r in key_cells.itertuples() if np.isfinite(r.entry_angle_std_deg)]
     groups = list(dict.fromkeys(table.group))
-    figures = {"closed_loop_histogram": figs.histogram(records, groups, CORRIDOR_DEG, ctx.tether),
-               "closed_loop_histories": figs.histories(records, ctx.tether, HISTORY_SAMPLES),
-               "closed_loop_lock_tension": figs.lock_tension(records, ctx.tether),
-               "closed_loop_estimation": figs.estimation(records, ctx.tether)}
-    return StudyOutput(tables={"closed_loop": table}, verdict=targets.removeprefix("Targets: ").rstrip("."),
+    alts = tuple(dict.fromkeys(c["altitude_km"] for c in cases))  # Table 1's, or the mission's one
+    at = alts[0] if mission else 400.0
+    figures = {"closed_loop_histogram": figs.histogram(records, groups, corridor, ctx.tether, alts),
+               "closed_loop_histories": figs.histories(records, ctx.tether, HISTORY_SAMPLES, at),
+               "closed_loop_lock_tension": figs.lock_tension(records, ctx.tether, at),
+               "closed_loop_estimation": figs.estimation(records, ctx.tether, altitude_km=at)}
+    return StudyOutput(tables={"closed_loop": table}, verdict=verdicts.removeprefix("Targets: ").rstrip("."),
                        key_numbers=key_numbers, figures=figures, cases=manifest,
-                       summary=_summary(table, ctx.tether) + "\n" + targets)
-
-
-def _summary(table: pd.DataFrame, tether: str) -> str:
-    plant = ("True system: the rigid tether." if tether == "rigid" else
-             f"True system: the {tether} tether (nominal: its own relay solution); the feedback controllers' "
-             "internal model: the rigid tether.")
-    lines = [plant + f" Seed {SEED} (the dispersion study's); control period {PERIOD_S:g} s; lock at rest "
-             f"(the paper's rule) except in the clock group; no statistic on fewer than "
-             f"{SETTINGS.min_samples} samples; sigma with its bootstrap 95 % interval. Failed rows: "
-             f"{int((table.status == 'failed').sum())}, not converged: "
-             f"{int((table.status == 'not_converged').sum())}. Tracking terminal weights (entry per rad^2, "
-             "states, V_r, V_theta; scaled units of controllers.lqr_gains): tracking "
-             f"{TRACKING_DESIGNS['terminal']}, tracking_entry {TRACKING_DESIGNS['entry']}."]
-    ok = table[table.status != "failed"]
-    for (group, name), part in ok.groupby(["group", "controller"], sort=False):
-        sig = ", ".join(f"{a:.0f} km n={n} " + (f"{s:.4f} [{lo:.4f}, {hi:.4f}] deg" if np.isfinite(s) else
-                                              f"no statistic (n < {SETTINGS.min_samples})")
-                        for a, n, s, lo, hi in zip(part.altitude_km, part.samples, part.entry_angle_std_deg,
-                                                   part.entry_angle_std_ci_low_deg,
-                                                   part.entry_angle_std_ci_high_deg))
-        enough = part[part.samples >= SETTINGS.min_samples]
-        tail = "" if enough.empty else (
-            f"; corridor at least {enough.corridor_fraction.min():.3f}; payout rate at the lock up to "
-            f"{enough.lock_rate_max_m_s.max():.3f} m/s; lock peak tension up to "
-            f"{enough.lock_peak_tension_max_N.max():.2f} N (below Tmax in at least "
-            f"{enough.lock_peak_below_tmax_fraction.min():.3f} of the samples, below the breaking load "
-            f"{enough.breaking_load_N.iloc[0]:.0f} N in "
-            f"{enough.lock_peak_below_breaking_fraction.min():.3f}); "
-            f"set-point bound violations {int(enough.bound_violations.sum())}")
-        lines.append(f"{group}, {name}: sigma {sig}{tail}.")
-    return "\n".join(lines)
-
-
-def _targets(ok: pd.DataFrame) -> str:
-    """The issue's targets, each met / NOT met / not measured (fewer than min_samples, or not run); the
-    feedback targets on the 1-sigma errors at rest (nominal and design groups; the stress rows are in the
-    summary)."""
-    enough = ok[ok.samples >= SETTINGS.min_samples]
-    feedback = enough[enough.controller.isin(("tracking", "tracking_entry", "nmpc"))
-                      & enough.group.isin(("nominal", "design"))]
-
-    def verdict(flag):
-        return "not measured" if flag is None else "met" if flag else "NOT met"
-
-    def ratio_ok(group):
-        part = ok[(ok.group == group) & (ok.samples >= 200)].set_index(["controller", "altitude_km"])
-        part = part[part.index.get_level_values(1).isin(
-            ok[(ok.group == group) & (ok.controller == "nmpc") & (ok.samples >= 200)].altitude_km)]
-        if "nmpc" not in part.index.get_level_values(0):
-            return None
-        r = (part.loc["nmpc"].entry_angle_std_deg / part.loc["open_loop"].entry_angle_std_deg).dropna()
-        return None if r.empty else bool((r <= 1 / 3).all())
-
-    return "Targets: " + "; ".join([
-        f"feedback corridor 1.000 in every Table 1 case (1-sigma errors): "
-        f"{verdict(None if feedback.empty else bool(feedback.corridor_fraction.eq(1.0).all()))}",
-        f"payout rate at the lock <= {LOCK_RATE_OK_M_S} m/s in 99 % of samples (feedback, 1-sigma): "
-        f"{verdict(None if feedback.empty else bool(feedback.lock_rate_ok_fraction.ge(0.99).all()))}",
-        "lock peak tension below Tmax in 99 % (feedback, 1-sigma): "
-        f"{verdict(None if feedback.empty else bool(feedback.lock_peak_below_tmax_fraction.ge(0.99).all()))}",
-        f"NMPC sigma <= open loop / 3 on >= 200 samples (nominal, stress): {verdict(ratio_ok('nominal'))}, "
-        f"{verdict(ratio_ok('stress'))}",
-        "set-point bound violations 0 (the set point only, not the lock's load): "
-        f"{verdict(bool(enough.bound_violations.fillna(0).eq(0).all()))}"]) + "."
+                       summary=summary(table, ctx.tether, seed) + "\n" + verdicts)
 
 
 def _case_arguments(parser) -> None:
@@ -382,7 +286,8 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
         "lock_rule": args.lock_rule})
     if args.samples:  # the mission's Monte Carlo: its statistics (none stated on fewer than 30 samples)
         return {"status": rec["status"], "reason": rec["reason"], "controller": args.controller, "seed": seed,
-                **{k: rec[k] for k in ("nominal_entry_angle_deg", "length_m")}, **_statistics([rec])}
+                **{k: rec[k] for k in ("nominal_entry_angle_deg", "length_m")},
+                **statistics([rec], mission.monte_carlo.corridor_deg if own else CORRIDOR_DEG)}
     times = rec["solve_time_s"]
     gamma = rec["entry_angle_deg"][0]
     return {"status": rec["status"], "reason": rec["reason"], "converged": rec["status"] == "converged",

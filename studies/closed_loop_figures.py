@@ -12,7 +12,7 @@ from ocp.problems.controllers import CONTROLLERS
 from studies.runner.plotting import FAILED_STYLE, figure, legend_outside
 
 HIST_EDGES_DEG = np.linspace(-1.85, -1.05, 161)
-LABELS = {"open_loop": "open loop (relay program)", "tracking": "tracking (LQR, terminal design)",
+LABELS = {"open_loop": "open loop (the law's program)", "tracking": "tracking (LQR, terminal design)",
           "tracking_entry": "tracking (LQR, entry-only design)", "nmpc": "shrinking-horizon NMPC"}
 COLORS = {name: f"C{i}" for i, name in enumerate(CONTROLLERS)}
 
@@ -21,14 +21,14 @@ def _cat(chunks, key):
     return np.concatenate([np.asarray(c.get(key, []), dtype=float) for c in chunks])
 
 
-def histogram(records: dict, groups: list, corridor: tuple, tether: str):
-    """Entry-angle histograms per Table 1 case and group; a controller with fewer than 50 samples as ticks on
-    the floor; a controller not run is left out of its panel."""
+def histogram(records: dict, groups: list, corridor: tuple, tether: str, altitudes=tuple(TABLE1.altitude_km)):
+    """Entry-angle histograms per case (Table 1's altitudes, km, or a mission's one) and group; a controller
+    with fewer than 50 samples as ticks on the floor; a controller not run is left out of its panel."""
     labelled: set = set()
-    fig, axes = figure(len(groups), len(TABLE1), width=15, height=2.6)
-    axes = np.asarray(axes).reshape(len(groups), len(TABLE1))
+    fig, axes = figure(len(groups), len(altitudes), width=15 if len(altitudes) > 2 else 11, height=2.6)
+    axes = np.asarray(axes).reshape(len(groups), len(altitudes))
     for gi, group in enumerate(groups):
-        for ai, alt in enumerate(TABLE1.altitude_km):
+        for ai, alt in enumerate(altitudes):
             ax, nominal = axes[gi, ai], np.nan
             for name in CONTROLLERS:
                 chunks = records.get((group, float(alt), name), [])
@@ -94,18 +94,18 @@ def lock_tension(records: dict, tether: str, altitude_km: float = 400.0):
     return fig
 
 
-def histories(records: dict, tether: str, samples: int):
-    """Set point and length histories of the first samples, 400 km at the Table 1 length."""
+def histories(records: dict, tether: str, samples: int, altitude_km: float = 400.0):
+    """Set point and length histories of the first samples, the nominal case at ``altitude_km`` (km)."""
     fig, (ax_t, ax_r) = figure(2, 1, width=8, height=3.2)
     for name in CONTROLLERS:
-        chunks = records.get(("nominal", 400.0, name), [])
+        chunks = records.get(("nominal", altitude_km, name), [])
         hist = [h["columns"] for c in chunks for h in c.get("timeseries", {}).values()][:samples]
         for j, h in enumerate(hist):
             ax_t.step(h["t_s"], h["T_set_N"], where="post", color=COLORS[name], lw=1, alpha=0.8,
                       label=LABELS[name] if j == 0 else None)
             ax_r.plot(h["t_s"], np.asarray(h["r_m"]) / 1e3, color=COLORS[name], lw=1, alpha=0.8)
     ax_t.set(ylabel="tension set point, N",
-             title=f"400 km, {tether} tether, first {samples} samples per controller")
+             title=f"{altitude_km:.0f} km, {tether} tether, first {samples} samples per controller")
     ax_r.set(xlabel="time from the start of deployment, s", ylabel="true tether length, km (to the lock)")
     for ax in (ax_t, ax_r):
         ax.grid(alpha=0.3)
@@ -113,10 +113,11 @@ def histories(records: dict, tether: str, samples: int):
     return fig
 
 
-def estimation(records: dict, tether: str, controller: str = "tracking"):
-    """The filter's theta error and its 3-sigma bound along the first samples, 400 km, nominal errors."""
+def estimation(records: dict, tether: str, controller: str = "tracking", altitude_km: float = 400.0):
+    """The filter's theta error and its 3-sigma bound along the first samples, nominal errors, the case at
+    ``altitude_km`` (km)."""
     fig, ax = figure(width=8, height=3.4)
-    chunks = records.get(("nominal", 400.0, controller), [])
+    chunks = records.get(("nominal", altitude_km, controller), [])
     hist = [h["columns"] for c in chunks for h in c.get("timeseries", {}).values()]
     for j, h in enumerate(hist):
         t, sigma = h["t_s"], 3 * np.degrees(h["theta_sigma_rad"])
@@ -125,7 +126,8 @@ def estimation(records: dict, tether: str, controller: str = "tracking"):
         ax.plot(t, sigma, color=f"C{j}", lw=0.8, ls="--", label="3-sigma bound (filter)" if j == 0 else None)
         ax.plot(t, -sigma, color=f"C{j}", lw=0.8, ls="--")
     ax.set(xlabel="time from the start of deployment, s", ylabel="theta estimate - truth, deg",
-           title=f"Extended Kalman filter, exit-angle sensor, 400 km, {tether} tether ({controller})")
+           title=f"Extended Kalman filter, exit-angle sensor, {altitude_km:.0f} km, {tether} tether "
+                 f"({controller})")
     ax.grid(alpha=0.3)
     legend_outside(ax)
     return fig

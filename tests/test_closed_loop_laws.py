@@ -101,3 +101,20 @@ def test_case_closed_loop_flies_the_mission_law(capsys):
     assert main(["case", "closed-loop", "--mission", "yes2", "--controller", "nmpc"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nmpc" in err[0] and "two_stage" in err[0]
+
+
+def test_the_closed_loop_study_runs_a_users_mission(tmp_path):
+    """`run closed_loop --mission yes2`: the mission's own case under its law, errors and seed, at 1x and
+    3x errors, through every controller that flies the law (the NMPCs plan the relay law only)."""
+    import pandas as pd
+
+    assert main(["run", "closed_loop", "--mission", "yes2", "--quick", "--out", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "closed_loop" / "closed_loop.csv")
+    assert set(zip(table.group, table.controller)) == {(g, c) for g in ("nominal", "stress")
+                                                       for c in ("open_loop", "tracking", "tracking_entry")}
+    assert table.status.eq("converged").all() and table.samples.eq(30).all()
+    assert table.altitude_km.nunique() == 1 and table.length_m.eq(30000.0).all()
+    stress = table.set_index(["group", "controller"]).entry_angle_std_deg
+    assert (stress.loc["stress"] > 2 * stress.loc["nominal"]).all()  # 3x the errors: a wider spread
+    summary = (tmp_path / "closed_loop" / "README.md").read_text()
+    assert "Seed 20091 (the mission's)" in summary and "in mission yes2" in summary

@@ -191,7 +191,6 @@ PAPER_ONLY = {
     "analytic_chain": "checks the paper's printed formulas on its grid",
     "circular_sweep": _SWEEP, "elliptic_sma": _SWEEP, "elliptic_anomaly": _SWEEP,
     "lowthrust_estimates": _LOWTHRUST, "lowthrust_accuracy": _LOWTHRUST, "raise": _LOWTHRUST,
-    "closed_loop": "runs Table 1's cases; a mission's own closed loop is 'case closed-loop --mission'",
     "fidelity": "flies Table 1's cases",
 }
 """Studies (and case commands) whose meaning is the paper's grid: another mission is refused (the reason)."""
