@@ -72,6 +72,10 @@ declare_columns(
 )
 declare_study_meanings("yes2", status="converged: both deployments solved and landed",
                        source="where the mission file's value comes from ('chosen: ...' where none does)")
+declare_study_meanings(
+    "closed_loop", altitude_km="Table 1's circular altitude; on a mission, its semi-major axis's altitude",
+    group="nominal (1-sigma errors; Table 1's lengths or the mission's), design (the design lengths), "
+          "stress (3x the errors) or clock (the clock lock)")
 
 declare_columns(
     # fidelity (the massive tether plant, studies/fidelity.py)
