@@ -24,6 +24,7 @@ from dataclasses import astuple
 from functools import lru_cache
 
 import numpy as np
+import pandas as pd
 
 from models.deorbit import DeorbitProblem
 from models.elastic import snatch_tension
@@ -31,10 +32,12 @@ from models.ishkov2009 import TABLE1
 from models.scenario import Scenario
 from ocp.problems import closed_loop_compiled as cc
 from ocp.problems import closed_loop_nominal as cln
+from ocp.problems import landing_chain as ld
+from ocp.problems import landing_design as lg
 from ocp.problems.controllers import CONTROLLERS, Actuator, Sensors
 from ocp.problems.laws import TensionLaw, law_from_dict
-from ocp.problems.mission import Orbit
-from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, sample
+from ocp.problems.mission import Descent, Orbit
+from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, sample, std_interval
 from ocp.problems.relay import design_length, options_for, solve_relay
 from studies import closed_loop_figures as figs
 from studies.closed_loop_statistics import (
@@ -53,6 +56,8 @@ STEPS = 216
 """Control steps per phase for every case (a multiple of 4; h <= the period for phases up to 2160 s,
 Table 1's longest is 2140 s): one grid, so each symbolic chain is built once per process."""
 HISTORY_SAMPLES = 3
+LAND_SAMPLES = 200
+"""A mission's first samples per cell flown on to the ground (the descent costs about 15 ms a sample)."""
 GROUPS = {  # group: (lengths, error multiple, lock rule, controllers)
     "nominal": ("table", 1.0, "rest", CONTROLLERS),
     "design": ("design", 1.0, "rest", ("open_loop", "tracking")),
@@ -83,9 +88,10 @@ def _nominal(scenario: tuple, altitude_km: float, length: str | float, tether: s
 
 def _closed_loop_case(scenario: dict, case: dict) -> dict:
     """Rows ``first .. first + count`` of one case's seeded samples under one controller."""
-    law = law_from_dict(case["law"]) if case.get("law") else RELAY
-    nom = _nominal(tuple(sorted(scenario.items())), case["altitude_km"], case["length"], case["tether"],
-                   tuple(case["orbit"]) if case.get("orbit") else None, law)
+    key = (tuple(sorted(scenario.items())), case["altitude_km"], case["length"], case["tether"],
+           tuple(case["orbit"]) if case.get("orbit") else None,
+           law_from_dict(case["law"]) if case.get("law") else RELAY)
+    nom = _nominal(*key)
     n, rows = case["samples"], slice(case["first"], case["first"] + case["count"])
     d = sample(n, case["seed"], case["case_index"], Dispersions(*case["sigmas"]))[rows]
     s = cln.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom)[rows]
@@ -120,10 +126,35 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
             record[f"{name}_error_at_lock"] = [float(e[-1]) if e.size else np.nan for e in err]
             record[f"{name}_within_3sigma"] = [int(np.sum(np.abs(e) <= 3 * s)) for e, s in zip(err, sig)]
             record["estimated_steps"] = [int(a.sum()) for a in active]
+    if case.get("land_rows"):  # a mission's first samples flown on to the ground
+        record.update(_footprint(key, tuple(case["descent"]), runs[:case["land_rows"]]))
     if case["first"] == 0:  # the first samples' histories to the lock: the figures, and timeseries/ files
         record["timeseries"] = {f"sample_{j}": cc.history(r, case["controller"] != "open_loop")
                                 for j, r in enumerate(runs[:HISTORY_SAMPLES])}
     return record
+
+
+@lru_cache(maxsize=None)
+def _aim(key: tuple, descent: tuple):
+    """(the landing setup, the footprint's frame at the nominal's landing) of the nominal ``_nominal(*key)``
+    on a mission's orbit (``key[4]``) with its ``descent`` (Descent's fields)."""
+    nom = _nominal(*key)
+    setup = Descent(*descent).setup(Orbit(*key[4]).inclination_deg)
+    return setup, lg.aim_frame(nom.problem, nom.solution, setup)
+
+
+def _footprint(key: tuple, descent: tuple, runs: list[dict]) -> dict:
+    """The runs' cuts flown to the ground (:func:`ocp.problems.landing_chain.land_cut_states`): their
+    status and along- and cross-track offsets from the nominal's landing, km (NaN where not landed)."""
+    setup, frame = _aim(key, descent)
+    nom = _nominal(*key)
+    res = ld.land_cut_states(np.array([r["x_cut"] for r in runs]), np.array([r["p_cut"] for r in runs]),
+                             np.array([r["s_cut"] for r in runs]), nom.problem.nu0,
+                             np.array([r["t_cut"] for r in runs]), setup)
+    along, cross = lg.along_cross_km(res.landing_ecef_m, *frame, setup.earth.equatorial_radius)
+    landed = res.status == "landed"
+    return {"landing_status": res.status.tolist(), "along_km": np.where(landed, along, np.nan).tolist(),
+            "cross_km": np.where(landed, cross, np.nan).tolist()}
 
 
 def _cases(quick: bool, fine: bool, tether: str) -> list[dict]:
@@ -160,6 +191,7 @@ def _mission_cases(mission, quick: bool, tether: str) -> list[dict]:
     law (the NMPC: the relay law only, on SETTINGS.nmpc_samples)."""
     mc, alt = mission.monte_carlo, mission.problem().orbit_altitudes_km()["semi_major_axis_altitude_km"]
     n = SETTINGS.quick_samples if quick else mc.samples
+    land = min(n, LAND_SAMPLES)
     cases = []
     for group, scale in (("nominal", 1.0), ("stress", 3.0)):
         for name in (c for c in CONTROLLERS if c != "nmpc" or mission.law.name == "relay"):
@@ -170,7 +202,9 @@ def _mission_cases(mission, quick: bool, tether: str) -> list[dict]:
                        "orbit": list(astuple(mission.orbit)), "law": mission.law.to_dict(), "samples": n,
                        "first": first, "count": min(chunk, count - first), "seed": mc.seed, "case_index": 0,
                        "sigmas": list(astuple(mission.errors.scaled(scale))), "sensor_scale": scale,
-                       "tether": tether} for first in range(0, count, chunk)]
+                       "tether": tether, "descent": list(astuple(mission.descent)),
+                       "land_rows": max(0, min(chunk, count - first, land - first)) * (tether == "rigid")}
+                      for first in range(0, count, chunk)]
     return cases
 
 
@@ -195,6 +229,29 @@ def _table(cases: list[dict], results: list[dict], corridor_deg: tuple) -> tuple
         "length_m", "samples", "entry_angle_std_deg", "entry_angle_std_ci_low_deg",
         "entry_angle_std_ci_high_deg", "corridor_fraction", "bound_violations", "lock_rate_max_m_s",
         "lock_rate_ok_fraction", "lock_peak_below_tmax_fraction", "lock_peak_below_breaking_fraction"])
+
+
+def _footprint_table(records: dict) -> pd.DataFrame:
+    """Per cell whose samples were flown to the ground: landed of flown, the along- and cross-track 1-sigma
+    with its bootstrap 95 % interval (none on fewer than SETTINGS.min_samples landings)."""
+    rows = []
+    for (group, alt, name), chunks in records.items():
+        flown = [c for c in chunks if "along_km" in c]
+        if not flown:
+            continue
+        along, cross = (np.concatenate([np.asarray(c[k], dtype=float) for c in flown])
+                        for k in ("along_km", "cross_km"))
+        ok = np.isfinite(along)
+        row = {"group": group, "altitude_km": alt, "controller": name, "samples": along.size,
+               "landed": int(ok.sum()), "status": "converged" if ok.all() else "not_converged",
+               "reason": "converged" if ok.all() else f"{int((~ok).sum())} of {along.size} did not land"}
+        for side, v in (("along", along[ok]), ("cross", cross[ok])):
+            enough = v.size >= SETTINGS.min_samples
+            low, high = std_interval(v, SEED, SETTINGS.bootstrap) if enough else (np.nan, np.nan)
+            row.update({f"{side}_sigma_km": float(np.std(v)) if enough else np.nan,
+                        f"{side}_sigma_lo_km": low, f"{side}_sigma_hi_km": high})
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 @study("closed_loop", "Closed-loop deployment control under dispersions: tracking and NMPC vs open loop",
@@ -227,7 +284,9 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
                "closed_loop_histories": figs.histories(records, ctx.tether, HISTORY_SAMPLES, at),
                "closed_loop_lock_tension": figs.lock_tension(records, ctx.tether, at),
                "closed_loop_estimation": figs.estimation(records, ctx.tether, altitude_km=at)}
-    return StudyOutput(tables={"closed_loop": table}, verdict=verdicts.removeprefix("Targets: ").rstrip("."),
+    footprint = _footprint_table(records)
+    tables = {"closed_loop": table, **({"closed_loop_footprint": footprint} if len(footprint) else {})}
+    return StudyOutput(tables=tables, verdict=verdicts.removeprefix("Targets: ").rstrip("."),
                        key_numbers=key_numbers, figures=figures, cases=manifest,
                        summary=summary(table, ctx.tether, seed) + "\n" + verdicts)
 

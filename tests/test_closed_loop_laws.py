@@ -118,3 +118,24 @@ def test_the_closed_loop_study_runs_a_users_mission(tmp_path):
     assert (stress.loc["stress"] > 2 * stress.loc["nominal"]).all()  # 3x the errors: a wider spread
     summary = (tmp_path / "closed_loop" / "README.md").read_text()
     assert "Seed 20091 (the mission's)" in summary and "in mission yes2" in summary
+    footprint = pd.read_csv(tmp_path / "closed_loop" / "closed_loop_footprint.csv")
+    assert len(footprint) == 6 and footprint.landed.eq(30).all() and footprint.status.eq("converged").all()
+    assert (footprint.along_sigma_lo_km <= footprint.along_sigma_km).all()
+    assert (footprint.along_sigma_km <= footprint.along_sigma_hi_km).all()
+
+
+def test_a_zero_error_cut_lands_on_the_nominal_landing(two_stage_nom):
+    """The closed loop's cut (state, tether parameters, share, time) flown to the ground: at zero error, the
+    open loop through an ideal brake lands where the law's own solution does (its entry agrees to 6e-9 deg;
+    a 1 s error in the cut time alone would move the landing by about 0.5 km on the turning Earth)."""
+    from ocp.problems import landing_chain as ld
+    from ocp.problems import landing_design as lg
+    from ocp.problems.mission import Descent
+
+    nom, setup = two_stage_nom, Descent().setup(63.0)
+    row = cc.run(nom, "open_loop", Actuator.ideal(), *_zero(nom))[0]
+    res = ld.land_cut_states(row["x_cut"][None], row["p_cut"][None], [row["s_cut"]], nom.problem.nu0,
+                             [row["t_cut"]], setup)
+    along, cross = lg.along_cross_km(res.landing_ecef_m, *lg.aim_frame(nom.problem, nom.solution, setup),
+                                     setup.earth.equatorial_radius)
+    assert res.status[0] == "landed" and abs(along[0]) < 0.05 and abs(cross[0]) < 0.05

@@ -79,8 +79,11 @@ from ocp.problems.tether_ocp import relay_guess
 
 _IDX = {k: v[0] for k, v in SOURCES.items()}
 HISTORIES = ("t", "T", "r", "active", "theta_error", "theta_sigma", "V_theta_error", "V_theta_sigma")
+CUT = ("x_cut", "p_cut", "s_cut", "t_cut")
+"""The whole cut, for the flight to the ground (:func:`ocp.problems.landing_chain.land_cut_states`): the
+state, the plant's four tether parameters, the capsule's share of the length and the time, s."""
 OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "bias_estimate",
-           "lock_rate", "min_rate", "lock_tension", "lock_time", *HISTORIES)
+           "lock_rate", "min_rate", "lock_tension", "lock_time", *CUT, *HISTORIES)
 
 
 @lru_cache(maxsize=None)
@@ -127,7 +130,9 @@ def finish(nom: Nominal, x, z, P, d, s, last_tension, t, j: int, lock_rule: str,
         z = ekf.update()(z, P, reading, ca.DM(ekf.measurement_variances(sensors, settings)))[0]
         swing = cut_time(nom.internal.model, reel_at_rest(z[:5]), p_hat, swing, nom.steps)
     x = rk4(model.locked, nom.swing_steps)(x, 0, p, swing + d[_IDX["cut_time"]])[0]
-    _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, base_mass / (base_mass + mass), r_e)
+    share = base_mass / (base_mass + mass)
+    _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, share, r_e)
+    out.update(x_cut=x, p_cut=p[:4], s_cut=share, t_cut=t + swing + d[_IDX["cut_time"]])
     return out
 
 
@@ -314,7 +319,7 @@ def results(values: dict) -> dict:
     out["entry_reached"] = reached
     out["entry_angle_deg"] = np.where(reached, -np.degrees(np.arccos(np.clip(cos_e, -1, 1))), np.nan)
     out["v_e"] = np.where(reached, out["v_e"].ravel(), np.nan)
-    for k in set(OUTPUTS) - set(HISTORIES) - {"cos_gamma_e", "v_e"}:
+    for k in set(OUTPUTS) - set(HISTORIES) - {"cos_gamma_e", "v_e", "x_cut", "p_cut"}:
         out[k] = out[k].ravel()
     return out
 
@@ -334,7 +339,7 @@ def march(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.nda
     """One run with numeric values, step by step (any controller; the NMPC needs it)."""
     out = simulate(nom, controller, ca.DM(d), ca.DM(s), actuator, lock_rule)
     res = results({k: out[k] for k in OUTPUTS})
-    return {k: (v[0] if k not in HISTORIES else v.ravel()) for k, v in res.items()}
+    return {k: (v.ravel() if k in HISTORIES or k in ("x_cut", "p_cut") else v[0]) for k, v in res.items()}
 
 
 def controller(name: str, nom: Nominal, period_s: float = 10.0, lock_rate_max_m_s: float = 0.0,

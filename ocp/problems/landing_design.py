@@ -157,6 +157,14 @@ def _landing(problem, sol, setup, d=None):
     return ld.land(problem, sol, setup, d)
 
 
+def aim_frame(problem, sol, setup) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The footprint's frame (:func:`track_frame`): at the nominal landing of ``sol``, along-track toward
+    the landing of a 500 m longer tether (its law re-solved)."""
+    probe = relay.solve_relay(problem, sol.length_m + 500.0, guess=sol, law=sol.law)
+    return track_frame(_landing(problem, sol, setup).landing_ecef_m[0],
+                       _landing(problem, probe, setup).landing_ecef_m[0])
+
+
 def sensitivities(problem, sol, setup, frame) -> dict:
     """(along, cross) km of the landing per 100 m of L, per 1 s of cut time, per 1 % of T2 (central
     differences)."""
