@@ -232,8 +232,9 @@ def _table(cases: list[dict], results: list[dict], corridor_deg: tuple) -> tuple
 
 
 def _footprint_table(records: dict) -> pd.DataFrame:
-    """Per cell whose samples were flown to the ground: landed of flown, the along- and cross-track 1-sigma
-    with its bootstrap 95 % interval (none on fewer than SETTINGS.min_samples landings)."""
+    """Per cell whose samples were flown to the ground: landed of flown, the share within AIM_RADIUS_KM of
+    the aim (the nominal landing), the along- and cross-track 1-sigma with its bootstrap 95 % interval and
+    3-sigma (none on fewer than SETTINGS.min_samples landings)."""
     rows = []
     for (group, alt, name), chunks in records.items():
         flown = [c for c in chunks if "along_km" in c]
@@ -242,14 +243,17 @@ def _footprint_table(records: dict) -> pd.DataFrame:
         along, cross = (np.concatenate([np.asarray(c[k], dtype=float) for c in flown])
                         for k in ("along_km", "cross_km"))
         ok = np.isfinite(along)
+        enough = ok.sum() >= SETTINGS.min_samples
         row = {"group": group, "altitude_km": alt, "controller": name, "samples": along.size,
-               "landed": int(ok.sum()), "status": "converged" if ok.all() else "not_converged",
+               "landed": int(ok.sum()), "radius_km": lg.AIM_RADIUS_KM, "inside_radius_fraction":
+                   float(np.mean(np.hypot(along[ok], cross[ok]) <= lg.AIM_RADIUS_KM)) if enough else np.nan,
+               "status": "converged" if ok.all() else "not_converged",
                "reason": "converged" if ok.all() else f"{int((~ok).sum())} of {along.size} did not land"}
         for side, v in (("along", along[ok]), ("cross", cross[ok])):
-            enough = v.size >= SETTINGS.min_samples
             low, high = std_interval(v, SEED, SETTINGS.bootstrap) if enough else (np.nan, np.nan)
-            row.update({f"{side}_sigma_km": float(np.std(v)) if enough else np.nan,
-                        f"{side}_sigma_lo_km": low, f"{side}_sigma_hi_km": high})
+            sigma = float(np.std(v)) if enough else np.nan
+            row.update({f"{side}_sigma_km": sigma, f"{side}_sigma_lo_km": low, f"{side}_sigma_hi_km": high,
+                        f"{side}_3sigma_km": 3 * sigma})
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -286,6 +290,8 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
                "closed_loop_estimation": figs.estimation(records, ctx.tether, altitude_km=at)}
     footprint = _footprint_table(records)
     tables = {"closed_loop": table, **({"closed_loop_footprint": footprint} if len(footprint) else {})}
+    if len(footprint):
+        figures["closed_loop_footprint"] = figs.footprint(records, ctx.tether)
     return StudyOutput(tables=tables, verdict=verdicts.removeprefix("Targets: ").rstrip("."),
                        key_numbers=key_numbers, figures=figures, cases=manifest,
                        summary=summary(table, ctx.tether, seed) + "\n" + verdicts)

@@ -6,6 +6,7 @@ Each takes the study's records: ``(group, altitude_km, controller) -> [chunk rec
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from models.ishkov2009 import TABLE1
 from ocp.problems.controllers import CONTROLLERS
@@ -130,4 +131,24 @@ def estimation(records: dict, tether: str, controller: str = "tracking", altitud
                  f"({controller})")
     ax.grid(alpha=0.3)
     legend_outside(ax)
+    return fig
+
+
+def footprint(records: dict, tether: str):
+    """Landing points of the samples flown to the ground (a mission's closed loop): along- and cross-track
+    offsets from the nominal landing, km, per controller, one panel per error group."""
+    groups = list(dict.fromkeys(g for (g, _, _), chunks in records.items()
+                                if any("along_km" in c for c in chunks)))
+    fig, axes = figure(1, max(len(groups), 1), width=8, height=3.4)
+    for ax, group in zip(np.atleast_1d(axes), groups):
+        for (g, alt, name), chunks in records.items():
+            if g == group and any("along_km" in c for c in chunks):
+                ax.plot(_cat(chunks, "along_km"), _cat(chunks, "cross_km"), ".", ms=2.5, color=COLORS[name],
+                        alpha=0.7, label=LABELS[name])
+        ax.set(xlabel="along-track from the nominal landing, km", title=f"{group} errors ({tether})")
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("cross-track, km")
+    handles, labels = np.atleast_1d(axes)[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=9, markerscale=3)
     return fig

@@ -122,6 +122,9 @@ def test_the_closed_loop_study_runs_a_users_mission(tmp_path):
     assert len(footprint) == 6 and footprint.landed.eq(30).all() and footprint.status.eq("converged").all()
     assert (footprint.along_sigma_lo_km <= footprint.along_sigma_km).all()
     assert (footprint.along_sigma_km <= footprint.along_sigma_hi_km).all()
+    assert np.allclose(footprint.cross_3sigma_km, 3 * footprint.cross_sigma_km)
+    assert footprint.inside_radius_fraction.between(0, 1).all() and footprint.radius_km.eq(50.0).all()
+    assert (tmp_path / "closed_loop" / "closed_loop_footprint.png").exists()
 
 
 def test_a_zero_error_cut_lands_on_the_nominal_landing(two_stage_nom):

@@ -35,6 +35,8 @@ from ocp.problems.laws import condition_residuals
 from ocp.problems.release import cut_entry
 from ocp.roots import RootResult, RootSolver
 
+AIM_RADIUS_KM = 50.0
+"""Radius around the aim point (the nominal landing) whose share of the landings a footprint reports, km."""
 N_K = len(dm.PARAM_NAMES) + len(dd.SETTINGS) + 6 + 1
 """Landing numbers k: descent p, settings q, target unit vector, along-track unit vector, Earth angle."""
 
