@@ -4,8 +4,9 @@ Same run, same machine, same NLP: variables scaled alike (x / x_scale, u / Tmax,
 t_f w), one RK4 step per interval (ocp.integrators.rk4), the continuity constraints
 divided by x_scale, the same bounds (Opti's bound constraints become variable bounds
 with ``detect_simple_bounds``, as ocp.shooting poses them), Ipopt tol 1e-8, the relay
-guess.  The baseline is the most direct Opti code: a Python loop of ``subject_to``
-over the intervals, MX graph, not expanded.
+guess.  The peers: the most direct Opti code (a Python loop of ``subject_to`` over the
+intervals, MX graph, not expanded), and the same with ``expand`` (the graph expanded to SX
+before Ipopt sees it: what a specialist writes, the peer at its best setting).
 
 Each variant runs in its own fresh process (imports and the relay BVP not timed):
 build, first (cold) solve, and the fastest of ``REPEATS`` warm solves (primal and
@@ -18,6 +19,8 @@ are also reported in process CPU time, less disturbed than wall time by other lo
 Opti's warm start takes the primal and the constraint multipliers but not the bound
 multipliers (Opti has no initial value for lam_x), so it restarts them: its warm ratio is
 not like for like.  Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15 ms.
+The ``ROW |`` lines (``python -m benchmarks``) compare the package's cached run with each Opti, in CPU time
+of the process: build + first solve, and the warm re-solve.
 
     python benchmarks/bench_shooting.py
 """
@@ -37,11 +40,11 @@ N = 200
 L = 31200.0
 TMAX = 2.5
 REPEATS = 10
-VARIANTS = ("opti", "vm", "default", "default")
+VARIANTS = ("opti", "opti_sx", "vm", "default", "default")
 
 
-def opti_transcription(problem, guess, warm=False):
-    """The direct Opti version of the same NLP (scaled variables, RK4, bounds)."""
+def opti_transcription(problem, guess, warm=False, expand=False):
+    """The direct Opti version of the same NLP (scaled variables, RK4, bounds); ``expand``: SX-expanded."""
     import casadi as ca
     import numpy as np
 
@@ -83,21 +86,22 @@ def opti_transcription(problem, guess, warm=False):
         ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
                       "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
                       "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9})
-    opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True}, ipopt)
+    opti.solver("ipopt", {"print_time": False, "error_on_fail": False, "detect_simple_bounds": True,
+                          "expand": expand}, ipopt)
     return opti, X
 
 
-def _opti(problem, guess) -> dict:
+def _opti(problem, guess, expand: bool) -> dict:
     import numpy as np
 
-    start = time.perf_counter()
-    opti, X = opti_transcription(problem, guess)
+    start, start_cpu = time.perf_counter(), time.process_time()
+    opti, X = opti_transcription(problem, guess, expand=expand)
     build = time.perf_counter() - start
     start = time.perf_counter()
     sol = opti.solve_limited()
-    cold = time.perf_counter() - start
+    cold, first_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     stats = opti.stats()
-    opti_w, _ = opti_transcription(problem, guess, warm=True)  # the warm instance, built once
+    opti_w, _ = opti_transcription(problem, guess, warm=True, expand=expand)  # the warm instance, built once
     warm, cpu = [], []
     for _ in range(REPEATS):
         opti_w.set_initial(sol.value_variables())
@@ -106,7 +110,7 @@ def _opti(problem, guess) -> dict:
         opti_w.solve_limited()
         warm.append(time.perf_counter() - start)
         cpu.append(time.process_time() - start_cpu)
-    return {"build": build, "cold": cold, "warm": min(warm), "warm_cpu": min(cpu),
+    return {"build": build, "cold": cold, "first_cpu": first_cpu, "warm": min(warm), "warm_cpu": min(cpu),
             "iterations": stats["iter_count"],
             "warm_iterations": opti_w.stats()["iter_count"], "status": stats["return_status"],
             "theta_deg": float(np.degrees(sol.value(X[0, N]))), "compile": 0.0}
@@ -120,12 +124,12 @@ def _shooting(problem, guess, native: bool | None) -> dict:
 
     options = TetherOCPOptions(intervals=N, native=native)
     data = tether_data(problem, L, TMAX, options)
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     ms = multiple_shooting(tether_problem(problem.model), options.shooting())
     build = time.perf_counter() - start
     start = time.perf_counter()
     cold = ms.solve(data, guess)
-    cold_t = time.perf_counter() - start
+    cold_t, first_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     ms.solve(data, cold)  # builds the warm instance
     warm, cpu = [], []
     for _ in range(REPEATS):
@@ -133,7 +137,8 @@ def _shooting(problem, guess, native: bool | None) -> dict:
         w = ms.solve(data, cold)
         warm.append(time.perf_counter() - start)
         cpu.append(time.process_time() - start_cpu)
-    return {"build": build - ms.compile_time_s, "cold": cold_t, "warm": min(warm), "warm_cpu": min(cpu),
+    return {"build": build - ms.compile_time_s, "cold": cold_t, "first_cpu": first_cpu, "warm": min(warm),
+            "warm_cpu": min(cpu),
             "iterations": cold.iterations, "warm_iterations": w.iterations, "status": cold.status,
             "theta_deg": float(np.degrees(cold.objective)), "compile": ms.compile_time_s}
 
@@ -146,8 +151,8 @@ def child(variant: str) -> None:
 
     problem = DeorbitProblem.circular(Scenario(), 400.0)
     guess = relay_guess(solve_relay(problem, L))
-    out = _opti(problem, guess) if variant == "opti" else _shooting(problem, guess,
-                                                                    False if variant == "vm" else None)
+    out = (_opti(problem, guess, variant == "opti_sx") if variant.startswith("opti")
+           else _shooting(problem, guess, False if variant == "vm" else None))
     print(json.dumps(out))
 
 
@@ -170,12 +175,21 @@ def main() -> None:
               f"({r['iterations']} it, {r['status']}), warm {1e3 * r['warm']:.1f} ms (cpu "
               f"{1e3 * r['warm_cpu']:.1f} ms, {r['warm_iterations']} it); theta_K {r['theta_deg']:.9f} deg"
               f"{extra}")
-        if name != "opti":
+        if not name.startswith("opti"):
             peer_first = peer["build"] + peer["cold"]
             met = ("met" if ok else "missed" for ok in (first <= min(1.0, peer_first), r["warm"] <= 0.015))
             print(f"            Opti / this: build + first solve {peer_first / first:.2f}x, warm "
                   f"{peer['warm'] / r['warm']:.2f}x (Opti restarts lam_x); targets: first <= 1.0 s and "
                   f"<= Opti: {next(met)}, warm <= 15 ms: {next(met)}")
+    ours = runs[-1][1]  # the package's second run: its compiled blocks loaded from the cache
+    for name, r in runs[:2]:
+        peer_name = f"casadi.Opti, {'SX expanded' if name == 'opti_sx' else 'MX'}, Ipopt"
+        for what, key, it, unit in (("fresh process, build + first solve", "first_cpu", "iterations", "s"),
+                                    ("warm re-solve", "warm_cpu", "warm_iterations", "ms")):
+            scale = 1.0 if unit == "s" else 1e3
+            print(f"ROW | free OCP, N = {N}, {what} | {scale * ours[key]:.3g} {unit} ({ours[it]} it) "
+                  f"| {peer_name}{' (lam_x not warm-started)' * (unit == 'ms')} | {scale * r[key]:.3g} {unit} "
+                  f"({r[it]} it) | {r[key] / ours[key]:.1f}x |")
 
 
 if __name__ == "__main__":
