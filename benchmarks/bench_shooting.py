@@ -187,9 +187,9 @@ def main() -> None:
         for what, key, it, unit in (("fresh process, build + first solve", "first_cpu", "iterations", "s"),
                                     ("warm re-solve", "warm_cpu", "warm_iterations", "ms")):
             scale = 1.0 if unit == "s" else 1e3
+            peer_cell = peer_name + " (lam_x not warm-started)" * (unit == "ms")
             print(f"ROW | free OCP, N = {N}, {what} | {scale * ours[key]:.3g} {unit} ({ours[it]} it) "
-                  f"| {peer_name}{' (lam_x not warm-started)' * (unit == 'ms')} | {scale * r[key]:.3g} {unit} "
-                  f"({r[it]} it) | {r[key] / ours[key]:.1f}x |")
+                  f"| {peer_cell} | {scale * r[key]:.3g} {unit} ({r[it]} it) | {r[key] / ours[key]:.1f}x |")
 
 
 if __name__ == "__main__":
