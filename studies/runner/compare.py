@@ -4,7 +4,8 @@ For every study folder and CSV table present in either folder it reports tables
 added or removed, columns added or removed, row counts, and for the columns both
 have the largest difference: numbers relative to their size (``|a - b| / max(|a|,
 |b|, 1e-300)``, with NaN equal to NaN), other values as the count of cells that
-differ.  Wall-time, rate and timing columns are skipped (``--skip`` adds patterns).
+differ; numbers within ``--atol`` of each other (default 1e-12, in the column's unit: values that are zero
+to rounding) agree.  Wall-time, rate and timing columns are skipped (``--skip`` adds patterns).
 A column renamed is listed as one removed and one added unless ``--rename OLD=NEW``
 names it; a boolean ``converged`` column before is compared with ``status ==
 "converged"`` after (the one-status layout of the records).
@@ -24,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 TIMING = ("*wall_time*", "*time_s_median", "*time_s_max", "samples_per_s", "build_time_s", "compile_time_s",
-          "native")
+          "run_time_s", "cpu_time_s", "retune_time_s", "native")
 """Columns that measure the machine, not the model: never compared."""
 
 
@@ -37,8 +38,8 @@ def _numeric(series: pd.Series) -> pd.Series | None:
     return converted if converted.notna().sum() == series.notna().sum() else None
 
 
-def compare_tables(a: pd.DataFrame, b: pd.DataFrame, skip, renames: dict) -> tuple[dict, list[str],
-                                                                                   list[str]]:
+def compare_tables(a: pd.DataFrame, b: pd.DataFrame, skip, renames: dict, atol: float = 0.0) -> tuple[
+        dict, list[str], list[str]]:
     """(column -> (kind, worst difference)), columns only in a, columns only in b."""
     a = a.rename(columns=renames)
     if "converged" in a.columns and "converged" not in b.columns and "status" in b.columns:
@@ -55,7 +56,7 @@ def compare_tables(a: pd.DataFrame, b: pd.DataFrame, skip, renames: dict) -> tup
             xv, yv = xn.to_numpy(float), yn.to_numpy(float)
             both_nan = np.isnan(xv) & np.isnan(yv)
             scale = np.maximum(np.maximum(np.abs(xv), np.abs(yv)), 1e-300)
-            rel = np.where(both_nan, 0.0, np.abs(xv - yv) / scale)
+            rel = np.where(both_nan | (np.abs(xv - yv) <= atol), 0.0, np.abs(xv - yv) / scale)
             rel = np.where(np.isnan(rel), np.inf, rel)  # NaN on one side only
             diffs[col] = ("relative", float(rel.max(initial=0.0)))
         else:
@@ -73,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
     parser.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance for numbers")
+    parser.add_argument("--atol", type=float, default=1e-12, help="absolute tolerance, the column's unit")
     parser.add_argument("--skip", action="append", default=[], help="column pattern to skip (repeatable)")
     parser.add_argument("--rename", action="append", default=[], metavar="OLD=NEW",
                         help="a column renamed between the two (repeatable)")
@@ -90,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: only in {'before' if name in before else 'after'}")
             continue
         a, b = pd.read_csv(before[name]), pd.read_csv(after[name])
-        diffs, only_a, only_b = compare_tables(a, b, skip, renames)
+        diffs, only_a, only_b = compare_tables(a, b, skip, renames, args.atol)
         bad = {c: d for c, d in diffs.items()
                if (d[0] == "relative" and d[1] > args.rtol) or (d[0] != "relative" and d[1] > 0)}
         worst = max((d[1] for d in diffs.values() if d[0] == "relative"), default=0.0)
@@ -104,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         for col, (kind, value) in bad.items():
             print(f"    {col}: {kind} {value:.3g}")
         agree &= not bad and len(a) == len(b)
-    print("agree" if agree else "DIFFER", f"(rtol {args.rtol:g}, timing columns skipped)")
+    print("agree" if agree else "DIFFER", f"(rtol {args.rtol:g}, atol {args.atol:g}, timing columns skipped)")
     return 0 if agree else 1
 
 
