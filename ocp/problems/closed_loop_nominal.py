@@ -47,8 +47,8 @@ BASE = ("mu", "e", "p_orbit", "base_mass", "capsule_mass", "T1", "r0", "Vr0", "n
 @dataclass(frozen=True)
 class StagePlan:
     """How the closed loop flies one stage of the law: ``hold`` (the brake holds the line) or a payout;
-    ``by_length`` (the open loop ends it on the counter); ``set_point`` (the brake set point whose bias and
-    noise perturb it: ``T1`` or ``T2``)."""
+    ``by_length`` (the law ends it on the counter, :meth:`Nominal.on_counter`); ``set_point`` (the brake
+    set point whose bias and noise perturb it: ``T1`` or ``T2``)."""
 
     hold: bool
     by_length: bool
