@@ -5,17 +5,23 @@ flown unchanged on the massive plant (:mod:`models.massive`, :func:`ocp.problems
 with one assumption of the paper dropped at a time, then all together.  Columns compare each flight
 with the paper's model (eq. (1), rigid, massless, Keplerian) and with the massive plant's massless
 limit (the exact two-body model).  Convergence tables: the bead count doubled and the segment
-stiffness times 10 at 400 km, at the defaults (20 beads, E S 2e5 N, the rate lock).  Table
+stiffness times 10 at 400 km, at the defaults (20 beads, E S 2e5 N, the rate lock).  Time histories
+(:func:`flight_history`): every converged flight of these tables, one row per compiled block.  Table
 ``fidelity_retuned``: the relay law re-tuned on the massive plant (every effect on,
 :func:`ocp.problems.massive_tune.retune_relay`) against the paper-tuned law's miss.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+
+import casadi as ca
 import numpy as np
 import pandas as pd
 
+from models import massive
 from models.deorbit import DeorbitProblem
+from models.entry import EARTH_ROTATION_RAD_S
 from models.ishkov2009 import CALIBRATION_ROW, TABLE1
 from models.massive import PlantOptions
 from models.scenario import Scenario
@@ -78,6 +84,38 @@ def _interface_angle_massive(problem, flight, inclination) -> float:
     return float(np.mod(np.arctan2(r @ yh, r @ xh), 2 * np.pi) + flight.entry.downrange_angle)
 
 
+HISTORY_UNITS = {"t_s": "s", "deployed_length_m": "m", "chord_m": "m", "theta_rad": "rad", "beads": "",
+                 "locked": ""}
+"""Columns of a massive flight's time history and their units."""
+
+
+@lru_cache(maxsize=None)
+def _swing_angle(n: int) -> ca.Function:
+    x, k, locked = ca.SX.sym("x", 6 * (n + 2) + 1), ca.SX.sym("k"), ca.SX.sym("locked")
+    p = ca.SX.sym("p", len(massive.PARAM_NAMES))
+    return ca.Function("swing_angle", [x, k, locked, p], [massive.swing_angle(n, x, k, locked, p)])
+
+
+def flight_history(flight: mf.MassiveFlight, n: int, p: np.ndarray) -> dict:
+    """A massive flight's time history (:data:`HISTORY_UNITS`) as a case record's table: one row per
+    block of :data:`ocp.problems.massive_flight.BLOCK` RK4 steps (``step_s`` each, about 0.2 s at 20
+    beads: a row every 50 s or so), the last at the cut.  ``t_s`` from the start of deployment;
+    ``deployed_length_m`` the unstretched line out of the deployer, ``l0 + k l_seg``; ``chord_m`` the
+    base-to-capsule distance; ``theta_rad`` the chord's in-plane angle from the centre of mass's local
+    vertical (:func:`models.massive.swing_angle`, negative with the capsule ahead); ``beads`` the active
+    beads k; ``locked`` 1 once the line is locked.  Needs ``fly(..., keep_history=True)``."""
+    X = flight.history["X"]
+    nphys = 6 * (n + 2) + 1
+    aux = {name: X[:, nphys + i] for i, name in enumerate(mf.AUX)}
+    pos = X[:, :3 * (n + 2)].reshape(len(X), n + 2, 3)  # column per body: base first, capsule last
+    theta = _swing_angle(n).map(len(X))(X[:, :nphys].T, aux["k"], aux["locked"], p)
+    columns = {"t_s": aux["t"], "deployed_length_m": X[:, nphys - 1] + aux["k"] * p[massive.P["l_seg"]],
+               "chord_m": np.linalg.norm(pos[:, -1] - pos[:, 0], axis=1),
+               "theta_rad": np.asarray(theta).ravel(), "beads": aux["k"], "locked": aux["locked"]}
+    return {"columns": {k: np.asarray(v, dtype=float).tolist() for k, v in columns.items()},
+            "units": HISTORY_UNITS}
+
+
 def _fidelity_case(scenario_dict: dict, case: dict) -> dict:
     """One row at one Table 1 case: the paper's relay solution, flown on the massive plant."""
     s = Scenario(**scenario_dict)
@@ -100,8 +138,12 @@ def _fidelity_case(scenario_dict: dict, case: dict) -> dict:
         return {**case, **paper, **rec, "status": tuned.status, "reason": tuned.status,
                 "paper_T2_N": sol.T2_N, "paper_r_n_m": sol.r_n_m, "paper_length_m": sol.length_m,
                 "d_entry_angle_vs_eq1_deg": rec["retuned_entry_angle_deg"] - paper["entry_angle_eq1_deg"]}
-    flight = mf.fly(flown, mf.relay_schedule(sol, lock=lock), options)
+    schedule = mf.relay_schedule(sol, lock=lock)
+    flight = mf.fly(flown, schedule, options, keep_history=True)
     rec = flight.summary()
+    if flight.status == "converged":
+        p = massive.parameters(flown.scenario, options, schedule.length_m, EARTH_ROTATION_RAD_S)
+        rec["timeseries"] = {"flight": flight_history(flight, options.n_beads, p)}
     shift = np.nan
     if flight.status == "converged":
         shift = (s.interface_radius * (_interface_angle_massive(problem, flight, np.radians(63.0))

@@ -8,7 +8,9 @@ loads; the footprint of the open-loop dispersion samples (the errors of
 :func:`ocp.problems.landing_chain.land`); the landing's sensitivity to the length, the cut time and T2
 (:func:`ocp.problems.landing_design.sensitivities`).  The paper gives no orbit orientation, capsule
 size or parachute: :data:`ORIENTATION_DEG`, :data:`DIAMETER_M` and the parachute defaults of
-:class:`models.descent.Capsule` are choices, stated in the README.
+:class:`models.descent.Capsule` are choices, stated in the README.  Time histories per landed case:
+``deployment`` (the relay solution, :mod:`ocp.problems.results`) and ``descent`` (the nominal capsule
+from the cut to the ground, :func:`descent_history`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from ocp.problems import mission as missions
 from ocp.problems import monte_carlo as dp
 from ocp.problems.relay import RELAY, design_length, solve_relay
 from studies.runner.plotting import FAILED_STYLE, figure
-from studies.runner.registry import StudyContext, StudyOutput, case_command, converged, study
+from studies.runner.registry import StudyContext, StudyOutput, case_command, converged, study, time_histories
 
 SEED = 20092
 """Seed of the footprint samples (the study is reproducible bit for bit)."""
@@ -76,8 +78,6 @@ def _landing_case(scenario: dict, case: dict) -> dict:
     frame = lg.track_frame(res.landing_ecef_m[0], probe.landing_ecef_m[0])
     along, cross = lg.along_cross_km(res.landing_ecef_m[1:], *frame, setup.earth.equatorial_radius)
     sens = lg.sensitivities(problem, sol, setup, frame)
-    lat, lon = ld.ground_track(problem, sol, setup)
-    track = {"latitude_deg": lat.tolist(), "longitude_deg": lon.tolist()}
     return {**case, "status": "converged", "reason": "converged", "nominal": nominal,
             "altitude_km": case.get("altitude_km", (problem.orbit.semi_major_axis
                                                     - problem.scenario.earth_radius) / 1e3),
@@ -86,9 +86,32 @@ def _landing_case(scenario: dict, case: dict) -> dict:
             "latitude_deg": res.latitude_deg[1:].tolist(), "longitude_deg": res.longitude_deg[1:].tolist(),
             "frame": [v.tolist() for v in frame],
             "sensitivities_km": {k: [float(x) for x in v] for k, v in sens.items()},
-            "track": track, "entry_angle_deg": sol.entry.flight_path_angle_deg, "descent_wall_time_s":
+            "timeseries": {**time_histories(deployment=sol), "descent": descent_history(problem, sol, setup)},
+            "entry_angle_deg": sol.entry.flight_path_angle_deg, "descent_wall_time_s":
                 res.wall_time_s, "solver_status": sol.solve.status, "iterations": sol.solve.iterations,
             "residual_norm": sol.solve.residual_norm}
+
+
+DESCENT_UNITS = {"t_s": "s", "altitude_m": "m", "latitude_deg": "deg", "longitude_deg": "deg",
+                 "air_speed_m_s": "m/s", "heat_load_J_m2": "J/m^2"}
+"""Columns of a nominal descent's time history and their units."""
+
+
+def descent_history(problem, sol, setup: ld.LandingSetup) -> dict:
+    """The nominal capsule from the cut to the ground (:func:`ocp.problems.landing_chain.nominal_descent`,
+    every 20th step of the march: about one row per 200 s on the coast, denser below the interface) as a
+    time-history record (:data:`DESCENT_UNITS`): ``t_s`` from the start of deployment, the geodetic
+    altitude and latitude and the east longitude on the WGS-84 ellipsoid, the speed relative to the
+    co-rotating atmosphere ``|v - omega e_z x r|`` and the Sutton-Graves heat load."""
+    track = ld.nominal_descent(problem, sol, setup)
+    ecef, eci, earth = track["ecef_m"], track["eci"], setup.earth
+    lat, alt = dm.geodetic(*ecef.T, earth.equatorial_radius, earth.flattening)
+    air = eci[:, dm.X_V] - earth.rotation * np.cross([0.0, 0.0, 1.0], eci[:, dm.X_R])
+    columns = {"t_s": track["t_s"], "altitude_m": alt, "latitude_deg": np.degrees(lat),
+               "longitude_deg": np.degrees(np.arctan2(ecef[:, 1], ecef[:, 0])),
+               "air_speed_m_s": np.linalg.norm(air, axis=1), "heat_load_J_m2": eci[:, dm.X_Q]}
+    return {"columns": {k: np.asarray(v, dtype=float).tolist() for k, v in columns.items()},
+            "units": DESCENT_UNITS}
 
 
 def footprint_statistics(along, cross, radius_km=RADIUS_KM, seed=SEED) -> dict:
@@ -187,7 +210,8 @@ def _figure(records, stats):
             ax.plot([0.5], [0.5], transform=ax.transAxes, **FAILED_STYLE)
             ax.set_title(f"{title}: {rec['status']}")
             continue
-        ax.plot(rec["track"]["longitude_deg"], rec["track"]["latitude_deg"], color="0.5", lw=4, alpha=0.4,
+        track = rec["timeseries"]["descent"]["columns"]
+        ax.plot(track["longitude_deg"], track["latitude_deg"], color="0.5", lw=4, alpha=0.4,
                 label="nominal ground track")
         ax.plot(rec["longitude_deg"], rec["latitude_deg"], ".", ms=2, color="tab:blue",
                 label=f"landings ({st['landed']})")
@@ -282,7 +306,7 @@ def landing(ctx: StudyContext) -> StudyOutput:
         key_numbers = [("largest along-track 1-sigma", f"{worst.along_sigma_km:.0f} km "
                         f"({worst.altitude_km:.0f} km orbit)", "not studied"),
                        ("largest nominal peak deceleration", f"{ok.peak_g.max():.2f} g", "not studied")]
-    bulky = ("along_km", "cross_km", "latitude_deg", "longitude_deg", "sample_status", "track", "frame")
+    bulky = ("along_km", "cross_km", "latitude_deg", "longitude_deg", "sample_status", "frame")
     manifest = [{k: v for k, v in r.items() if k not in bulky} for r in records]
     return StudyOutput(tables={"landing": table, "landing_footprint": footprint},
                        figures={"landing_footprint": _figure(records, stats),

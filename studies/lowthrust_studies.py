@@ -6,6 +6,9 @@
   and drag, under every reading of r1 (default: the mean radius, a0), with a verdict on each
   accuracy claim, what J2 and drag contribute and the error of the integration (32 vs 64 steps).
 * ``python -m studies case raise``: one spiral, estimates beside the integration.
+
+Every spiral that reaches the target writes its time history (:func:`spiral_history`: at most
+:data:`SPIRAL_ROWS` rows, a stated decimation of the once-per-revolution samples).
 """
 
 from __future__ import annotations
@@ -53,17 +56,45 @@ def _problem(case: dict, scenario: Scenario) -> lt.OrbitRaise:
         j2=forces[0], drag=forces[1], mu=scenario.mu_earth_m3_s2, earth_radius=scenario.earth_radius)
 
 
+SPIRAL_ROWS = 200
+"""Most rows of a spiral's time history (every revolution of a shorter spiral; see :func:`spiral_history`)."""
+SPIRAL_UNITS = {"t_s": "s", "true_longitude_rad": "rad", "semi_major_axis_m": "m", "eccentricity": "",
+                "mass_fraction": ""}
+"""Columns of a spiral's time history and their units."""
+
+
+def spiral_history(result: orbit_raising.RaiseResult, longitude0: float, rows: int = SPIRAL_ROWS) -> dict:
+    """A spiral's time history as a case record's table (:data:`SPIRAL_UNITS`), decimated: the osculating
+    semi-major axis, eccentricity and mass fraction m/m0 at every ``k``-th revolution of the true
+    longitude L (``k = ceil(revolutions / rows)``: every revolution up to ``rows`` of them, every 16th of
+    a 3000-revolution spiral), from the start (L0, t = 0) and the end (at the stop event) always."""
+    samples, z = result.samples, result.final_state
+    n = len(samples["t"])
+    keep = np.arange(0, n, max(1, -(-n // rows)))
+    end_a, end_e = z[0] / (1 - z[1] ** 2 - z[2] ** 2), np.hypot(z[1], z[2])
+    columns = {"t_s": np.append(samples["t"][keep], z[6]),
+               "true_longitude_rad": np.append(longitude0 + 2 * np.pi * keep, z[7]),
+               "semi_major_axis_m": np.append(samples["semi_major_axis"][keep], end_a),
+               "eccentricity": np.append(samples["eccentricity"][keep], end_e),
+               "mass_fraction": np.append(samples["mass_fraction"][keep], z[5])}
+    return {"columns": {k: np.asarray(v, dtype=float).tolist() for k, v in columns.items()},
+            "units": SPIRAL_UNITS}
+
+
 def _raise_case(scenario: dict, case: dict) -> dict:
-    """One numerical spiral (of the scenario only mu and the Earth's radius are used)."""
+    """One numerical spiral (of the scenario only mu and the Earth's radius are used), its time history
+    when it reached the target."""
     problem = _problem(case, Scenario(**scenario))
-    record = orbit_raising.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", 32))
-    return {**case, **record.to_record()}
+    result = orbit_raising.raise_orbit(problem, steps_per_revolution=case.get("steps_per_revolution", 32))
+    series = {"timeseries": spiral_history(result, problem.longitude0)} if result.converged else {}
+    return {**case, **result.to_record(), **series}
 
 
-def _spirals(ctx: StudyContext, cases: list[dict], desc: str) -> pd.DataFrame:
-    """One row per spiral case: a failed case's results read NaN (its row says failed and why)."""
-    return records_table(ctx.map(_raise_case, cases, desc=desc), ["steps_per_revolution",
-                                                                   *orbit_raising.RECORD_KEYS])
+def _spirals(ctx: StudyContext, cases: list[dict], desc: str) -> tuple[pd.DataFrame, list[dict]]:
+    """One row per spiral case (a failed case's results read NaN, its row says failed and why), and the
+    records (with their time histories)."""
+    records = ctx.map(_raise_case, cases, desc=desc)
+    return records_table(records, ["steps_per_revolution", *orbit_raising.RECORD_KEYS]), records
 
 
 ESTIMATE_WORDS = {"duration_5": "duration (5)", "revolutions_max_8": "revolutions (8), no mass decrease",
@@ -138,7 +169,7 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
               "e0": e,
               "inclination_deg": 51.6, "forces": "full"}
              for e in e0s for ik in ([700.0, 5000.0] if quick else isps)]
-    numeric = _spirals(ctx, cases, "fig. 2 spirals")
+    numeric, spirals = _spirals(ctx, cases, "fig. 2 spirals")
     fig2b, ax2 = figure()
     ax2.plot(fig2.isp_s, fig2.revolutions_max_8, "k--", label="(8) no mass decrease")
     ax2.plot(fig2.isp_s, fig2.revolutions_9, "k-", label="(9) with mass decrease")
@@ -194,7 +225,7 @@ def lowthrust_estimates(ctx: StudyContext) -> StudyOutput:
         tables={"fig1_duration": fig1, "fig2_revolutions": fig2,
                 "fig2_integration": numeric[numeric_cols], "fig3_propellant": fig3},
         figures={"fig1_duration": fig, "fig2_revolutions": fig2b, "fig3_propellant": fig3b},
-        cases=numeric.to_dict("records"), summary=summary)
+        cases=spirals, summary=summary)
 
 
 # --- lowthrust_accuracy --------------------------------------------------------------
@@ -209,7 +240,7 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
               "forces": forces}
              for forces in FORCES for n, i, e, inc in itertools.product(*grid)]
     cases += [{**c, "steps_per_revolution": 64} for c in cases if c["forces"] == "full"]
-    everything = _spirals(ctx, cases, "spirals")
+    everything, spirals = _spirals(ctx, cases, "spirals")
     halved = everything.get("steps_per_revolution", pd.Series(32, index=everything.index)).fillna(32) == 64
     records, fine = everything[~halved].reset_index(drop=True), everything[halved].reset_index(drop=True)
     full = records[records.forces == "full"].reset_index(drop=True)
@@ -275,7 +306,7 @@ def lowthrust_accuracy(ctx: StudyContext) -> StudyOutput:
                 "contributions": contributions, "step_halving": steps.rename(columns=STEP_COLUMNS),
                 "central_field_check": central_check.reset_index(drop=True).rename(columns=ERROR_COLUMNS),
                 "integration": records[numeric_cols]},
-        figures={"errors_vs_e0": fig}, cases=everything.to_dict("records"), summary=summary)
+        figures={"errors_vs_e0": fig}, cases=spirals, summary=summary)
 
 
 # --- case raise ----------------------------------------------------------------------
