@@ -12,6 +12,7 @@ import time
 from html.parser import HTMLParser
 from pathlib import Path
 
+import numpy as np
 import pytest
 from tools import compile_tex, program
 
@@ -55,6 +56,85 @@ def test_every_figure_has_a_sentence_for_caption_and_no_code_name_on_an_axis(res
             assert not fig["bare_identifiers"], f"{name}/{fig['name']}: {fig['bare_identifiers']}"
             text = fig["caption"]
             assert text[:1].isupper() and text.endswith(".") and len(text.split()) >= 4, (name, text)
+
+
+def _histories(results, name: str):
+    """(case record, {part: table}) of every case of study ``name`` that wrote time histories; each
+    manifest entry's units name exactly its table's columns, with ``t_s`` in s and increasing."""
+    import pandas as pd
+
+    manifest = json.loads((results / name / "manifest.json").read_text())
+    assert manifest["timeseries"], f"{name}: no time history written"
+    found = []
+    for case in manifest["cases"]:
+        files = case.get("timeseries") if isinstance(case, dict) else None
+        if files:
+            found.append((case, {part: pd.read_parquet(results / name / f) for part, f in files.items()}))
+    assert sum(len(t) for _, t in found) == len(manifest["timeseries"]), f"{name}: unnamed histories"
+    for entry in manifest["timeseries"]:
+        table = pd.read_parquet(results / name / entry["parquet"])
+        assert set(entry["units"]) == set(table.columns) and entry["units"]["t_s"] == "s", name
+        assert (table.t_s.diff().dropna() > 0).all(), f"{name}/{entry['parquet']}: t_s not increasing"
+    return found
+
+
+def test_landing_writes_each_landed_case_deployment_then_descent_to_the_landing_point(results):
+    """Each landed case: the deployment (relay law, to the cut) and the nominal descent from that cut:
+    it starts where the deployment ends (the cut time), the heat load only grows, it ends within 1 km of
+    the ground and within 2 km of the case's landing point (the last sample is at most 20 steps of the
+    march, about 200 m of the parachute's fall, before the ground)."""
+    found = _histories(results, "landing")
+    landed = [c for c in json.loads((results / "landing" / "manifest.json").read_text())["cases"]
+              if c.get("status") == "converged"]
+    assert len(found) == len(landed) >= 1
+    for case, tables in found:
+        deploy, descent = tables["deployment"], tables["descent"]
+        nominal = case["nominal"]
+        assert deploy.t_s.iloc[-1] == pytest.approx(nominal["cut_time_s"], rel=1e-9)
+        assert descent.t_s.iloc[0] == pytest.approx(nominal["cut_time_s"], rel=1e-9)
+        assert (descent.heat_load_J_m2.diff().dropna() >= 0).all()
+        assert 0 <= descent.altitude_m.iloc[-1] < 1000.0 and descent.altitude_m.iloc[0] > 100e3
+        lat, lon = (np.radians(descent[c].iloc[-1]) for c in ("latitude_deg", "longitude_deg"))
+        lat0, lon0 = np.radians(nominal["latitude_deg"]), np.radians(nominal["longitude_deg"])
+        miss_km = 6371.0 * np.arccos(min(1.0, np.sin(lat) * np.sin(lat0)
+                                         + np.cos(lat) * np.cos(lat0) * np.cos(lon - lon0)))
+        assert miss_km < 2.0, (case["altitude_km"], miss_km)
+
+
+def test_fidelity_writes_each_converged_flight_locked_at_its_length_and_cut_at_the_vertical(results):
+    """Each converged massive flight: the lock flag goes 0 -> 1 once; the line out of the deployer at
+    the last row is the flight's lock length and the base-capsule chord no longer than it stretched by
+    1 % (T / EA is below 1e-3 here); the last row is at the cut, the chord at the local vertical
+    (|theta| < 0.01 rad: one step from the sign change)."""
+    found = _histories(results, "fidelity")
+    assert len(found) >= 5
+    for case, tables in found:
+        flight = tables["flight"]
+        assert (flight.locked.diff().dropna() >= 0).all() and flight.locked.iloc[-1] == 1.0, case["row"]
+        assert flight.deployed_length_m.iloc[-1] == pytest.approx(case["lock_length_m"], rel=1e-9)
+        assert (flight.chord_m <= 1.01 * flight.deployed_length_m).all(), case["row"]
+        assert abs(flight.theta_rad.iloc[-1]) < 0.01, (case["row"], flight.theta_rad.iloc[-1])
+        assert flight.t_s.iloc[-1] == pytest.approx(case["cut_time_s"], abs=case["step_s"])  # the cut's step
+
+
+def test_lowthrust_spirals_write_a_decimated_history_that_burns_at_the_constant_thrust_rate(results):
+    """Each spiral that reached the target: at most SPIRAL_ROWS + 1 rows from t = 0 to the stop, the
+    semi-major axis at the target at the end, and the mass fraction the constant thrust's
+    m/m0 = 1 - n t / I (n = F / (m0 g0), I the specific impulse in s: the thrust never throttles)."""
+    from models.constants import R_GEO
+    from studies.lowthrust_studies import SPIRAL_ROWS
+
+    for name in ("lowthrust_estimates", "lowthrust_accuracy"):
+        found = _histories(results, name)
+        converged = [c for c in json.loads((results / name / "manifest.json").read_text())["cases"]
+                     if c.get("status") == "converged"]
+        assert len(found) == len(converged) >= 1, name
+        for case, tables in found:
+            spiral = tables["table"]
+            assert len(spiral) <= SPIRAL_ROWS + 1 and spiral.t_s.iloc[0] == 0.0, name
+            assert spiral.semi_major_axis_m.iloc[-1] == pytest.approx(R_GEO, rel=1e-9), name
+            expected = 1 - case["thrust_to_weight"] * spiral.t_s / case["isp_s"]
+            assert np.allclose(spiral.mass_fraction, expected, rtol=1e-9, atol=1e-12), name
 
 
 def test_index_md_opens_with_the_summary_table_table1_first(results):
