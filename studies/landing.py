@@ -23,6 +23,7 @@ from models.deorbit import DeorbitProblem
 from models.ishkov2009 import TABLE1
 from models.orientation import OrbitOrientation
 from models.scenario import Scenario
+from ocp.problems import descent_march as dd
 from ocp.problems import landing_chain as ld
 from ocp.problems import landing_design as lg
 from ocp.problems import mission as missions
@@ -97,17 +98,28 @@ DESCENT_UNITS = {"t_s": "s", "altitude_m": "m", "latitude_deg": "deg", "longitud
 """Columns of a nominal descent's time history and their units."""
 
 
-def descent_history(problem, sol, setup: ld.LandingSetup) -> dict:
-    """The nominal capsule from the cut to the ground (:func:`ocp.problems.landing_chain.nominal_descent`,
-    every 20th step of the march: about one row per 200 s on the coast, denser below the interface) as a
-    time-history record (:data:`DESCENT_UNITS`): ``t_s`` from the start of deployment, the geodetic
-    altitude and latitude and the east longitude on the WGS-84 ellipsoid, the speed relative to the
-    co-rotating atmosphere ``|v - omega e_z x r|`` and the Sutton-Graves heat load."""
-    track = ld.nominal_descent(problem, sol, setup)
-    ecef, eci, earth = track["ecef_m"], track["eci"], setup.earth
+def descent_history(problem, sol, setup: ld.LandingSetup, every: int = 20) -> dict:
+    """The nominal capsule from the cut to the ground as a time-history record (:data:`DESCENT_UNITS`):
+    the cut of the open-loop chain (:func:`ocp.problems.monte_carlo.run_chain`, unperturbed: the cut
+    that :func:`ocp.problems.landing_chain.land` lands) marched by
+    :func:`ocp.problems.descent_march.trajectory`, every ``every``-th step (about one row per 200 s on
+    the coast, denser below the interface; the last row one chunk before the ground).  ``t_s`` from
+    the start of deployment; the geodetic altitude and latitude and the east longitude on the
+    ellipsoid; the speed relative to the co-rotating atmosphere ``|v - omega e_z x r|``; the
+    Sutton-Graves heat load.  The descending mass is the tether's capsule (1 / (M2 s)) unless the setup
+    says otherwise, as in :func:`ocp.problems.landing_chain.land_cut_states`."""
+    cut = dp.run_chain(problem.model, np.zeros((1, dp.N_PERTURBATION)), dp.nominal_vector(problem, sol, 60),
+                       60, law=sol.law)
+    x_cut, p, s, t_cut = (np.asarray(cut[k])[0] for k in ("x_cut", "p", "s", "t_cut"))
+    eci0 = np.asarray(ld.cut_to_eci(setup.orientation)(x_cut, p, s, problem.nu0)).ravel()
+    mass = 1.0 / (p[3] * s) if setup.mass_from_tether else setup.capsule.mass_kg
+    eci = dd.trajectory(eci0, ld.descent_parameters(setup, mass)[0], setup.capsule, setup.atmosphere,
+                        setup.options, every)
+    earth, t = setup.earth, t_cut + eci[:, dm.X_T]
+    ecef = setup.orientation.to_ecef(eci[:, dm.X_R], t, earth.rotation)
     lat, alt = dm.geodetic(*ecef.T, earth.equatorial_radius, earth.flattening)
     air = eci[:, dm.X_V] - earth.rotation * np.cross([0.0, 0.0, 1.0], eci[:, dm.X_R])
-    columns = {"t_s": track["t_s"], "altitude_m": alt, "latitude_deg": np.degrees(lat),
+    columns = {"t_s": t, "altitude_m": alt, "latitude_deg": np.degrees(lat),
                "longitude_deg": np.degrees(np.arctan2(ecef[:, 1], ecef[:, 0])),
                "air_speed_m_s": np.linalg.norm(air, axis=1), "heat_load_J_m2": eci[:, dm.X_Q]}
     return {"columns": {k: np.asarray(v, dtype=float).tolist() for k, v in columns.items()},

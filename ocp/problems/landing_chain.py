@@ -173,9 +173,8 @@ def _cut(problem, sol, d: np.ndarray, steps_per_phase: int) -> dict:
                         law=sol.law)
 
 
-def nominal_descent(problem, sol, setup: LandingSetup, every: int = 20) -> dict:
-    """The nominal capsule from the cut to the ground, every ``every`` steps of the march: ``t_s`` (s from
-    the start of deployment), ``eci`` (the descent states, :mod:`models.descent` layout) and ``ecef_m``."""
+def ground_track(problem, sol, setup: LandingSetup, every: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """Geodetic latitude and longitude (deg) of the nominal capsule from the cut to the ground."""
     cut = _cut(problem, sol, np.zeros((1, dp.N_PERTURBATION)), 60)
     x_cut, p, s, t_cut = (np.asarray(cut[k])[0] for k in ("x_cut", "p", "s", "t_cut"))
     eci = np.asarray(cut_to_eci(setup.orientation)(x_cut, p, s, problem.nu0)).ravel()
@@ -183,12 +182,6 @@ def nominal_descent(problem, sol, setup: LandingSetup, every: int = 20) -> dict:
     states = dd.trajectory(eci, p_d, setup.capsule, setup.atmosphere, setup.options, every)
     t = t_cut + states[:, dm.X_T]
     ecef = setup.orientation.to_ecef(states[:, dm.X_R], t, setup.earth.rotation)
-    return {"t_s": t, "eci": states, "ecef_m": ecef}
-
-
-def ground_track(problem, sol, setup: LandingSetup, every: int = 20) -> tuple[np.ndarray, np.ndarray]:
-    """Geodetic latitude and longitude (deg) of the nominal capsule from the cut to the ground."""
-    ecef = nominal_descent(problem, sol, setup, every)["ecef_m"]
     lat, _ = dm.geodetic(*ecef.T, setup.earth.equatorial_radius, setup.earth.flattening)
     return np.degrees(lat), np.degrees(np.arctan2(ecef[:, 1], ecef[:, 0]))
 

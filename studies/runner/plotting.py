@@ -13,9 +13,12 @@ import re
 from pathlib import Path
 
 import matplotlib
+import matplotlib.colors
+import matplotlib.image
 import matplotlib.style
 import matplotlib.ticker
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from studies.runner.columns import axis_label  # noqa: F401  (re-exported: the studies label axes with it)
@@ -98,16 +101,53 @@ def mark_failed_at_floor(ax, x, label: str = "not converged") -> None:
 
 def save(fig: Figure, stem: Path) -> list[str]:
     """``stem.png`` (the style's dpi) and ``stem.pdf`` of ``fig``, cropped to the same tight box; the
-    file names.  The constrained layout runs once, on the first draw, and both files keep it (savefig's
-    own ``bbox_inches="tight"`` would lay out and draw the figure twice per file)."""
-    box = "tight"
-    if isinstance(fig, Figure):
-        fig.draw_without_rendering()
-        box = fig.get_tightbbox().padded(matplotlib.rcParams["savefig.pad_inches"])
-        fig.set_layout_engine("none")  # keep the positions just computed
+    file names.  Each file is drawn once: the PNG on the full Agg canvas (its draw runs the constrained
+    layout, its renderer measures the tight box) and cropped to that box, padded by
+    ``savefig.pad_inches``; the layout engine is then removed, so the PDF keeps those positions and
+    savefig draws it once (with a layout engine, or ``bbox_inches="tight"``, savefig lays out and draws
+    a figure twice per file).  A figure whose content reaches beyond its canvas is saved by savefig's own
+    tight box instead (a crop would cut it)."""
+    if not isinstance(fig, Figure):
+        return _save_by_savefig(fig, stem)
+    dpi, pad = matplotlib.rcParams["savefig.dpi"], matplotlib.rcParams["savefig.pad_inches"]
+    shown = fig.dpi
+    canvas = FigureCanvasAgg(fig)
+    try:
+        fig.set_dpi(dpi)
+        canvas.draw()
+        content = fig.get_tightbbox(canvas.get_renderer())
+        pixels = np.asarray(canvas.buffer_rgba())
+    finally:
+        fig.set_dpi(shown)
+    width, height = fig.get_size_inches()
+    if not (content.x0 >= 0 and content.y0 >= 0 and content.x1 <= width and content.y1 <= height):
+        return _save_by_savefig(fig, stem)
+    box = content.padded(pad)
+    matplotlib.image.imsave(stem.with_suffix(".png"), _crop(pixels, box, dpi, fig.get_facecolor()), dpi=dpi)
+    with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)  # keep the positions just computed; no layout pass in savefig
+    fig.savefig(stem.with_suffix(".pdf"), bbox_inches=box)
+    return [stem.name + ".png", stem.name + ".pdf"]
+
+
+def _crop(pixels: np.ndarray, box, dpi: float, background) -> np.ndarray:
+    """The RGBA canvas ``pixels`` (rows from the top) cut to ``box`` (inches from the bottom left); where
+    the box passes the canvas's edge (the padding), the figure's background."""
+    rows, cols = pixels.shape[:2]
+    x0, x1 = int(np.floor(box.x0 * dpi)), int(np.ceil(box.x1 * dpi))
+    top, bottom = int(np.floor(rows - box.y1 * dpi)), int(np.ceil(rows - box.y0 * dpi))
+    out = np.empty((bottom - top, x1 - x0, 4), dtype=np.uint8)
+    out[:] = np.round(np.asarray(matplotlib.colors.to_rgba(background)) * 255).astype(np.uint8)
+    r0, c0 = max(top, 0), max(x0, 0)
+    r1, c1 = min(bottom, rows), min(x1, cols)
+    out[r0 - top:r1 - top, c0 - x0:c1 - x0] = pixels[r0:r1, c0:c1]
+    return out
+
+
+def _save_by_savefig(fig, stem: Path) -> list[str]:
     names = []
     for suffix in (".png", ".pdf"):
-        fig.savefig(stem.with_suffix(suffix), bbox_inches=box)
+        fig.savefig(stem.with_suffix(suffix), bbox_inches="tight")
         names.append(stem.name + suffix)
     return names
 
