@@ -137,6 +137,23 @@ def test_lowthrust_spirals_write_a_decimated_history_that_burns_at_the_constant_
             assert np.allclose(spiral.mass_fraction, expected, rtol=1e-9, atol=1e-12), name
 
 
+def test_the_time_history_csv_writer_writes_what_pandas_writes(tmp_path):
+    """studies.runner.output.write_csv (the fast writer of the time histories) gives the bytes of
+    ``DataFrame.to_csv(index=False)``: shortest round-trip floats, NaN and None empty, integers, booleans,
+    text quoted only where it holds a comma or a quote."""
+    import pandas as pd
+
+    from studies.runner.output import write_csv
+
+    rng = np.random.default_rng(1)
+    columns = {"t_s": np.r_[0.0, 1e-300, 1e16, -2.5e-7, np.nan, rng.normal(size=5) * 1e5],
+               "k": np.arange(10), "flag": np.arange(10) % 3 == 0,
+               "phase": np.array(["deployment", "swing", 'a "b"', "c,d", None, *"xyzwv"], dtype=object)}
+    write_csv(tmp_path / "fast.csv", columns)
+    pd.DataFrame(columns).to_csv(tmp_path / "pandas.csv", index=False)
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+
+
 def test_index_md_opens_with_the_summary_table_table1_first(results):
     text = (results / "index.md").read_text()
     head = text.split("\n## ", 1)[0]

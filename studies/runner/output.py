@@ -8,6 +8,7 @@ Single files (the index) are written to a temporary name and replaced likewise.
 
 from __future__ import annotations
 
+import csv
 import functools
 import json
 import os
@@ -178,7 +179,12 @@ def write_timeseries(folder: Path, cases: list[dict]) -> tuple[list[dict], list[
     """Write each case's time history (a record's ``timeseries``: one table or a dict of named ones,
     each a DataFrame or :meth:`ocp.problems.results.TimeHistory.timeseries_record`'s dict) to
     ``timeseries/case_NNN[_name].parquet`` (and ``.csv`` when small); the records with the file names
-    in place of the tables, and the manifest's entries (case, name, files, rows, column units)."""
+    in place of the tables, and the manifest's entries (case, name, files, rows, column units).
+    Written by pyarrow and :func:`write_csv` from the columns, with no DataFrame in between (a study
+    may write a thousand of them; pandas' writers cost 4 times as much per small table)."""
+    import pyarrow
+    import pyarrow.parquet
+
     out, entries = [], []
     for i, record in enumerate(cases):
         found = record.get("timeseries") if isinstance(record, dict) else None
@@ -188,14 +194,14 @@ def write_timeseries(folder: Path, cases: list[dict]) -> tuple[list[dict], list[
         named = {"": found} if isinstance(found, pd.DataFrame) or "columns" in found else found
         written = {}
         for name, data in named.items():
-            table, units = _series_table(data)
+            columns, units = _series_columns(data)
             stem = f"timeseries/case_{i:03d}" + (f"_{name}" if name else "")
             (folder / "timeseries").mkdir(exist_ok=True)
-            table.to_parquet(folder / f"{stem}.parquet", index=False)
-            entry = {"case": i, "name": name, "parquet": f"{stem}.parquet", "rows": len(table),
-                     "units": units}
-            if table.size <= CSV_CELLS:
-                table.to_csv(folder / f"{stem}.csv", index=False)
+            pyarrow.parquet.write_table(pyarrow.table(columns), folder / f"{stem}.parquet")
+            rows = len(next(iter(columns.values()), []))
+            entry = {"case": i, "name": name, "parquet": f"{stem}.parquet", "rows": rows, "units": units}
+            if rows * len(columns) <= CSV_CELLS:
+                write_csv(folder / f"{stem}.csv", columns)
                 entry["csv"] = f"{stem}.csv"
             entries.append(entry)
             written[name or "table"] = entry["parquet"]
@@ -203,11 +209,27 @@ def write_timeseries(folder: Path, cases: list[dict]) -> tuple[list[dict], list[
     return out, entries
 
 
-def _series_table(data) -> tuple[pd.DataFrame, dict]:
+def _series_columns(data) -> tuple[dict, dict]:
     if isinstance(data, pd.DataFrame):
-        return data, dict(data.attrs.get("units", {}))
-    table = pd.DataFrame(data["columns"])
-    return table, dict(data.get("units", {}))
+        return {c: data[c].to_numpy() for c in data.columns}, dict(data.attrs.get("units", {}))
+    return {c: np.asarray(v) for c, v in data["columns"].items()}, dict(data.get("units", {}))
+
+
+def write_csv(path: Path, columns: dict) -> None:
+    """The columns (name -> 1-D array) as the CSV ``DataFrame(columns).to_csv(path, index=False)``
+    writes: floats in their shortest round-trip form (``repr``), a missing value empty, text quoted only
+    where it needs it (tests/test_exports.py checks the two agree byte for byte)."""
+    cells = []
+    for values in columns.values():
+        values = np.asarray(values)
+        if values.dtype.kind == "f":
+            cells.append(["" if v != v else repr(v) for v in values.tolist()])
+        else:
+            cells.append(["" if v is None or v != v else str(v) for v in values.tolist()])
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(columns)
+        writer.writerows(zip(*cells))
 
 
 def figure_caption(study: Study, name: str, fig) -> str:

@@ -101,17 +101,15 @@ def mark_failed_at_floor(ax, x, label: str = "not converged") -> None:
 
 def save(fig: Figure, stem: Path) -> list[str]:
     """``stem.png`` (the style's dpi) and ``stem.pdf`` of ``fig``, cropped to the same tight box; the
-    file names.  Each file is drawn once: the PNG on the full Agg canvas (its draw runs the constrained
-    layout, its renderer measures the tight box) and cropped to that box, padded by
-    ``savefig.pad_inches``; the layout engine is then removed, so the PDF keeps those positions and
-    savefig draws it once (with a layout engine, or ``bbox_inches="tight"``, savefig lays out and draws
-    a figure twice per file).  A figure whose content reaches beyond its canvas is saved by savefig's own
-    tight box instead (a crop would cut it)."""
+    file names.  One draw per file: the PNG's on the full Agg canvas runs the constrained layout, and
+    its renderer measures the tight box (padded by ``savefig.pad_inches``); the PNG is that canvas
+    cropped to the box (drawn by savefig at the box instead where content passes the canvas's edge).
+    The layout engine is then removed, so the PDF keeps those positions and savefig draws it once (with
+    a layout engine, or ``bbox_inches="tight"``, savefig lays out and draws a figure twice per file)."""
     if not isinstance(fig, Figure):
-        return _save_by_savefig(fig, stem)
+        return [_savefig(fig, stem, suffix, "tight") for suffix in (".png", ".pdf")]
     dpi, pad = matplotlib.rcParams["savefig.dpi"], matplotlib.rcParams["savefig.pad_inches"]
-    shown = fig.dpi
-    canvas = FigureCanvasAgg(fig)
+    shown, canvas = fig.dpi, FigureCanvasAgg(fig)
     try:
         fig.set_dpi(dpi)
         canvas.draw()
@@ -119,15 +117,22 @@ def save(fig: Figure, stem: Path) -> list[str]:
         pixels = np.asarray(canvas.buffer_rgba())
     finally:
         fig.set_dpi(shown)
-    width, height = fig.get_size_inches()
-    if not (content.x0 >= 0 and content.y0 >= 0 and content.x1 <= width and content.y1 <= height):
-        return _save_by_savefig(fig, stem)
     box = content.padded(pad)
-    matplotlib.image.imsave(stem.with_suffix(".png"), _crop(pixels, box, dpi, fig.get_facecolor()), dpi=dpi)
     with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
-        fig.set_layout_engine(None)  # keep the positions just computed; no layout pass in savefig
-    fig.savefig(stem.with_suffix(".pdf"), bbox_inches=box)
-    return [stem.name + ".png", stem.name + ".pdf"]
+        fig.set_layout_engine(None)  # keep the positions just computed: no layout pass in savefig
+    width, height = fig.get_size_inches()
+    if content.x0 >= 0 and content.y0 >= 0 and content.x1 <= width and content.y1 <= height:
+        matplotlib.image.imsave(stem.with_suffix(".png"), _crop(pixels, box, dpi, fig.get_facecolor()),
+                                dpi=dpi)
+        png = stem.name + ".png"
+    else:
+        png = _savefig(fig, stem, ".png", box)
+    return [png, _savefig(fig, stem, ".pdf", box)]
+
+
+def _savefig(fig, stem: Path, suffix: str, box) -> str:
+    fig.savefig(stem.with_suffix(suffix), bbox_inches=box)
+    return stem.name + suffix
 
 
 def _crop(pixels: np.ndarray, box, dpi: float, background) -> np.ndarray:
@@ -142,14 +147,6 @@ def _crop(pixels: np.ndarray, box, dpi: float, background) -> np.ndarray:
     r1, c1 = min(bottom, rows), min(x1, cols)
     out[r0 - top:r1 - top, c0 - x0:c1 - x0] = pixels[r0:r1, c0:c1]
     return out
-
-
-def _save_by_savefig(fig, stem: Path) -> list[str]:
-    names = []
-    for suffix in (".png", ".pdf"):
-        fig.savefig(stem.with_suffix(suffix), bbox_inches="tight")
-        names.append(stem.name + suffix)
-    return names
 
 
 MIN_FONT_PT = 8.0
