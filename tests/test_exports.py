@@ -138,12 +138,12 @@ def test_lowthrust_spirals_write_a_decimated_history_that_burns_at_the_constant_
 
 
 def test_the_time_history_csv_writer_writes_what_pandas_writes(tmp_path):
-    """studies.runner.output.write_csv (the fast writer of the time histories) gives the bytes of
+    """studies.runner.timeseries.write_csv (the fast writer of the time histories) gives the bytes of
     ``DataFrame.to_csv(index=False)``: shortest round-trip floats, NaN and None empty, integers, booleans,
     text quoted only where it holds a comma or a quote."""
     import pandas as pd
 
-    from studies.runner.output import write_csv
+    from studies.runner.timeseries import write_csv
 
     rng = np.random.default_rng(1)
     columns = {"t_s": np.r_[0.0, 1e-300, 1e16, -2.5e-7, np.nan, rng.normal(size=5) * 1e5],
@@ -152,6 +152,34 @@ def test_the_time_history_csv_writer_writes_what_pandas_writes(tmp_path):
     write_csv(tmp_path / "fast.csv", columns)
     pd.DataFrame(columns).to_csv(tmp_path / "pandas.csv", index=False)
     assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+
+
+def test_a_rewrite_links_the_unchanged_time_histories_and_writes_the_changed_one(tmp_path):
+    """Writing a study folder again (a replot) hard-links each time history whose digest is unchanged
+    from the previous folder (the same inode: not written again) and writes a changed one anew."""
+    import pandas as pd
+
+    from studies.runner.output import write_study
+    from studies.runner.registry import Study, StudyOutput
+
+    t = np.linspace(0.0, 10.0, 11)
+
+    def record(r0):
+        series = {"columns": {"t_s": t.tolist(), "r_m": (r0 + t).tolist()}, "units": {"t_s": "s", "r_m": "m"}}
+        return {"status": "converged", "timeseries": series}
+
+    st = Study("alpha", "title", "source", lambda ctx: None)
+    table = pd.DataFrame({"altitude_km": [400.0], "status": ["converged"]})
+    meta = {"title": "t", "reproduces": "r", "scenario": Scenario().to_dict()}
+    write_study(tmp_path, st, StudyOutput(tables={"a": table}, cases=[record(3000.0), record(4000.0)]), meta)
+    folder = tmp_path / "alpha" / "timeseries"
+    inodes = {p.name: p.stat().st_ino for p in folder.iterdir()}
+    write_study(tmp_path, st, StudyOutput(tables={"a": table}, cases=[record(3000.0), record(5000.0)]), meta)
+    after = {p.name: p.stat().st_ino for p in folder.iterdir()}
+    assert all(after[f"case_000.{x}"] == inodes[f"case_000.{x}"] for x in ("parquet", "csv"))
+    assert after["case_001.parquet"] != inodes["case_001.parquet"]
+    assert pd.read_parquet(folder / "case_001.parquet").r_m.iloc[0] == 5000.0
+    assert pd.read_csv(folder / "case_001.csv").r_m.iloc[0] == 5000.0
 
 
 def test_index_md_opens_with_the_summary_table_table1_first(results):

@@ -8,7 +8,6 @@ Single files (the index) are written to a temporary name and replaced likewise.
 
 from __future__ import annotations
 
-import csv
 import functools
 import json
 import os
@@ -37,6 +36,7 @@ from studies.runner.latex import latex_table  # noqa: E402
 from studies.runner.plotting import bare_identifiers, min_font, save  # noqa: E402
 from studies.runner.registry import STUDIES, Study, StudyOutput, get_study  # noqa: E402
 from studies.runner.registry import meaning as registry_meaning  # noqa: E402
+from studies.runner.timeseries import write_timeseries  # noqa: E402
 
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
 
@@ -74,8 +74,10 @@ def versions() -> dict[str, str]:
     return found
 
 
+@functools.lru_cache(maxsize=None)
 def git_revision() -> str:
-    """The working tree's git revision (with '+dirty' when modified), or 'unknown'."""
+    """The working tree's git revision (with '+dirty' when modified), or 'unknown'; asked once per
+    process (a run's manifests all give the revision the run started from)."""
     root = Path(__file__).resolve().parents[2]
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
@@ -113,7 +115,7 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
                             "bare_identifiers": bare_identifiers(fig) if axes else []})
             files += save(fig, tmp / name)
             plt.close(fig)
-        cases, series = write_timeseries(tmp, output.cases)
+        cases, series = write_timeseries(tmp, output.cases, previous=final)
         files += [f for entry in series for f in (entry["parquet"], entry.get("csv")) if f]
         (tmp / "README.md").write_text(study_readme(study, output, manifest.get("scenario")))
         manifest = {**manifest, "files": files + ["README.md", "manifest.json"], "cases": cases,
@@ -169,67 +171,6 @@ def explain_verdicts(table: pd.DataFrame) -> pd.DataFrame:
                                  + (f" by {', '.join(deciders)}" if deciders else "")
                                  + (f": {'; '.join(words)}" if words else ""))
     return table
-
-
-CSV_CELLS = 20_000
-"""A time history with at most this many cells is also written as CSV (Parquet always)."""
-
-
-def write_timeseries(folder: Path, cases: list[dict]) -> tuple[list[dict], list[dict]]:
-    """Write each case's time history (a record's ``timeseries``: one table or a dict of named ones,
-    each a DataFrame or :meth:`ocp.problems.results.TimeHistory.timeseries_record`'s dict) to
-    ``timeseries/case_NNN[_name].parquet`` (and ``.csv`` when small); the records with the file names
-    in place of the tables, and the manifest's entries (case, name, files, rows, column units).
-    Written by pyarrow and :func:`write_csv` from the columns, with no DataFrame in between (a study
-    may write a thousand of them; pandas' writers cost 4 times as much per small table)."""
-    import pyarrow
-    import pyarrow.parquet
-
-    out, entries = [], []
-    for i, record in enumerate(cases):
-        found = record.get("timeseries") if isinstance(record, dict) else None
-        if found is None:
-            out.append(record)
-            continue
-        named = {"": found} if isinstance(found, pd.DataFrame) or "columns" in found else found
-        written = {}
-        for name, data in named.items():
-            columns, units = _series_columns(data)
-            stem = f"timeseries/case_{i:03d}" + (f"_{name}" if name else "")
-            (folder / "timeseries").mkdir(exist_ok=True)
-            pyarrow.parquet.write_table(pyarrow.table(columns), folder / f"{stem}.parquet")
-            rows = len(next(iter(columns.values()), []))
-            entry = {"case": i, "name": name, "parquet": f"{stem}.parquet", "rows": rows, "units": units}
-            if rows * len(columns) <= CSV_CELLS:
-                write_csv(folder / f"{stem}.csv", columns)
-                entry["csv"] = f"{stem}.csv"
-            entries.append(entry)
-            written[name or "table"] = entry["parquet"]
-        out.append({**record, "timeseries": written})
-    return out, entries
-
-
-def _series_columns(data) -> tuple[dict, dict]:
-    if isinstance(data, pd.DataFrame):
-        return {c: data[c].to_numpy() for c in data.columns}, dict(data.attrs.get("units", {}))
-    return {c: np.asarray(v) for c, v in data["columns"].items()}, dict(data.get("units", {}))
-
-
-def write_csv(path: Path, columns: dict) -> None:
-    """The columns (name -> 1-D array) as the CSV ``DataFrame(columns).to_csv(path, index=False)``
-    writes: floats in their shortest round-trip form (``repr``), a missing value empty, text quoted only
-    where it needs it (tests/test_exports.py checks the two agree byte for byte)."""
-    cells = []
-    for values in columns.values():
-        values = np.asarray(values)
-        if values.dtype.kind == "f":
-            cells.append(["" if v != v else repr(v) for v in values.tolist()])
-        else:
-            cells.append(["" if v is None or v != v else str(v) for v in values.tolist()])
-    with open(path, "w", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(columns)
-        writer.writerows(zip(*cells))
 
 
 def figure_caption(study: Study, name: str, fig) -> str:
