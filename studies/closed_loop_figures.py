@@ -9,9 +9,11 @@ import numpy as np
 
 from models.ishkov2009 import TABLE1
 from ocp.problems.controllers import CONTROLLERS
-from studies.runner.plotting import FAILED_STYLE, figure, legend_outside
+from studies.runner.plotting import FAILED_STYLE, caption, figure, legend_outside
 
 HIST_EDGES_DEG = np.linspace(-1.85, -1.05, 161)
+HIST_TICKS_DEG = (-1.8, -1.5, -1.2)
+"""Entry-angle ticks of the histograms (three fit a panel a fifth of the page wide)."""
 LABELS = {"open_loop": "open loop (relay program)", "tracking": "tracking (LQR, terminal design)",
           "tracking_entry": "tracking (LQR, entry-only design)", "nmpc": "shrinking-horizon NMPC"}
 COLORS = {name: f"C{i}" for i, name in enumerate(CONTROLLERS)}
@@ -54,16 +56,18 @@ def histogram(records: dict, groups: list, corridor: tuple, tether: str):
             for edge in corridor:
                 ax.axvline(edge, color="k", lw=1, ls="--")
             ax.set_xlim(HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1])
-            ax.set_title(f"{group}, {alt:.0f} km", fontsize=9)
+            ax.set_xticks(HIST_TICKS_DEG)
+            ax.set_title(f"{group}, {alt:.0f} km")
             ax.grid(alpha=0.3)
             if ai == 0:
                 ax.set_ylabel("fraction per 0.005 deg")
             if gi == len(groups) - 1:
                 ax.set_xlabel("entry angle, deg")
-    fig.legend(loc="outside lower center", ncol=4, fontsize=9)
-    fig.suptitle(f"Entry angle under dispersions by controller, {tether} tether (dotted: nominal; dashed: "
-                 "corridor; angles beyond the axes in the edge bins; red x: case failed)", fontsize=10)
-    return fig
+    fig.legend(loc="outside lower center", ncol=2)
+    fig.suptitle(f"Entry angle under dispersions by controller, {tether} tether")
+    return caption(fig, f"Entry angle under dispersions by controller and Table 1 case, {tether} tether: "
+                        "dotted the nominal, dashed the corridor, angles beyond the axes in the edge bins, a "
+                        "red cross a case that failed")
 
 
 def lock_tension(records: dict, tether: str, altitude_km: float = 400.0):
@@ -71,7 +75,7 @@ def lock_tension(records: dict, tether: str, altitude_km: float = 400.0):
     and stress errors) and on the clock variant, against Tmax; the breaking load named."""
     groups = [g for g in ("nominal", "stress", "clock")
               if any((g, altitude_km, n) in records for n in CONTROLLERS)]
-    fig, axes = figure(1, len(groups), width=4.6 * len(groups), height=3.6)
+    fig, axes = figure(1, len(groups), width=4.6 * len(groups), height=4.8)
     axes = np.atleast_1d(axes)
     for ax, group in zip(axes, groups):
         tmax = breaking = np.nan
@@ -86,11 +90,11 @@ def lock_tension(records: dict, tether: str, altitude_km: float = 400.0):
         ax.axvline(tmax, color="k", lw=1, ls="--", label="Tmax")
         ax.set(xlabel="peak tension at the lock, N", xlim=(0, None), ylim=(0, 1.05),
                title=f"{group} errors, {altitude_km:.0f} km ({tether})")
-        ax.text(0.97, 0.05, f"breaking load {breaking:.0f} N", transform=ax.transAxes, ha="right", fontsize=8)
+        ax.text(0.97, 0.05, f"breaking load {breaking:.0f} N", transform=ax.transAxes, ha="right")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("fraction of samples at or below")
+    axes[0].set_ylabel("fraction at or below")
     entries = {label: handle for ax in axes for handle, label in zip(*ax.get_legend_handles_labels())}
-    fig.legend(entries.values(), entries.keys(), loc="outside lower center", ncol=3, fontsize=9)
+    fig.legend(entries.values(), entries.keys(), loc="outside lower center", ncol=2)
     return fig
 
 

@@ -17,12 +17,13 @@ import dataclasses
 
 import numpy as np
 import pandas as pd
+from matplotlib.ticker import MaxNLocator
 
 from ocp.problems import landing_chain as ld
 from ocp.problems import landing_design as lg
 from ocp.problems import mission as missions
 from ocp.problems.relay import RelaySolution, solve_relay
-from studies.runner.plotting import FAILED_STYLE, figure
+from studies.runner.plotting import FAILED_STYLE, caption, figure
 from studies.runner.registry import StudyContext, StudyOutput, study, time_histories
 
 FLOWN_LENGTH_M = 31700.0
@@ -97,11 +98,13 @@ def _figure(rows: list[dict]):
                 label=f"{row['case']}: L = {row['length_m'] / 1e3:.1f} km, "
                       f"entry {row['entry_angle_deg']:.3f} deg")
     ax.set(xlabel="east longitude, deg", ylabel="geodetic latitude, deg",
-           title="YES2: planned and flown (over-deployed) landings, massless tether")
+           title="YES2: planned and flown landings")
+    ax.xaxis.set_major_locator(MaxNLocator(4))
     ax.margins(0.25)
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    return fig
+    ax.legend(loc="best")
+    return caption(fig, "YES2: the landings of the planned (30 km) and the flown, over-deployed (31.7 km) "
+                        "deployment, each cut at the vertical and flown to the ground on the massless tether")
 
 
 @study("yes2", "The YES2 flight: planned 30 km against the flown 31.7 km over-deployment, to the ground",
