@@ -23,6 +23,7 @@ in the document's preamble::
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -144,6 +145,7 @@ def _power_of_ten(value: float, digits: int) -> str:
     return f"${mantissa}\\times 10^{{{int(exponent)}}}$"
 
 
+@functools.lru_cache(maxsize=1 << 16)  # called for every cell several times while a table is laid out
 def _visible(text: str) -> int:
     """Printed characters of a cell or header (math and commands counted roughly)."""
     text = re.sub(r"\\times 10\^\{(-?\d+)\}", r"x10\1", text)
