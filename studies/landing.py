@@ -204,13 +204,13 @@ def _figure_km(records, stats):
                 label=f"{RADIUS_KM:.0f} km of the aim")
         ax.plot([0], [0], "*", color="tab:red", ms=10, label="aim (nominal)")
         ax.set(xlabel="along-track, km", ylabel="cross-track, km",
-               title=f"{title}: {st['inside_radius_fraction']:.2f} within {RADIUS_KM:.0f} km")
+               title=f"{title}\n{st['inside_radius_fraction']:.2f} within {RADIUS_KM:.0f} km")
         ax.grid(alpha=0.3)
     handles, labels = flat[0].get_legend_handles_labels()
     for ax in flat[len(records):]:
         ax.axis("off")
     if handles:
-        flat[-1].legend(handles, labels, loc="center", fontsize=9)
+        flat[-1].legend(handles, labels, loc="center")
     return fig
 
 
@@ -242,7 +242,7 @@ def _figure(records, stats):
     for ax in flat[len(records):]:
         ax.axis("off")
     if handles:
-        flat[-1].legend(handles, labels, loc="center", fontsize=9)
+        flat[-1].legend(handles, labels, loc="center")
     return fig
 
 
