@@ -182,6 +182,34 @@ def test_a_rewrite_links_the_unchanged_time_histories_and_writes_the_changed_one
     assert pd.read_csv(folder / "case_001.csv").r_m.iloc[0] == 5000.0
 
 
+def test_save_draws_each_file_once_and_crops_both_to_the_same_tight_box(tmp_path, monkeypatch):
+    """studies.runner.plotting.save: one draw for the PNG (the constrained layout included) and one for
+    the PDF, never a layout pass of savefig's own; the PNG (at the style's dpi) and the PDF page are the
+    same padded tight box, within a pixel."""
+    import matplotlib
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from studies.runner.plotting import figure, save
+
+    draws = []
+    real = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: draws.append(renderer) or real(self, renderer))
+    fig, ax = figure()
+    ax.plot([0.0, 1.0], [0.0, 2.0], label="a line")
+    ax.set(xlabel=r"$\theta_K$ (deg)", ylabel=r"$T_2$ (N)", title="A title")
+    ax.legend()
+    assert save(fig, tmp_path / "f") == ["f.png", "f.pdf"]
+    assert len(draws) == 2
+    dpi = matplotlib.rcParams["savefig.dpi"]
+    width_px, height_px = Image.open(tmp_path / "f.png").size
+    page = re.search(rb"/MediaBox \[ *0 0 ([0-9.]+) ([0-9.]+) *\]", (tmp_path / "f.pdf").read_bytes())
+    width_pt, height_pt = float(page.group(1)), float(page.group(2))
+    assert abs(width_px / dpi - width_pt / 72) < 1.5 / dpi, (width_px, width_pt)
+    assert abs(height_px / dpi - height_pt / 72) < 1.5 / dpi, (height_px, height_pt)
+    assert width_pt / 72 < 3.5 + 2 * matplotlib.rcParams["savefig.pad_inches"]
+
+
 def test_index_md_opens_with_the_summary_table_table1_first(results):
     text = (results / "index.md").read_text()
     head = text.split("\n## ", 1)[0]
