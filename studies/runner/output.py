@@ -239,8 +239,9 @@ def study_readme(study: Study, output: StudyOutput, scenario: dict | None) -> st
         lines += [output.summary, ""]
     if any(isinstance(c, dict) and "timeseries" in c for c in output.cases):
         lines += ["Time histories: `timeseries/case_NNN*.parquet` (and `.csv` when small), one per solved "
-                  "case, named in `manifest.json` under `timeseries` with their columns' units; columns "
-                  "`t_s`, the states, `T_N` and the costates (see `ocp.problems.results`).", ""]
+                  "case (or per part of it), named in `manifest.json` under `timeseries` with their columns' "
+                  "units; columns `t_s` and the case's states, controls and costates (a relay or optimal "
+                  "solution's: see `ocp.problems.results`; others: the study's module documentation).", ""]
     if output.tables:
         lines += glossary(output.tables, study.name)
     return "\n".join(lines)
