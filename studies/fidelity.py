@@ -6,7 +6,8 @@ with one assumption of the paper dropped at a time, then all together.  Columns 
 with the paper's model (eq. (1), rigid, massless, Keplerian) and with the massive plant's massless
 limit (the exact two-body model).  Convergence tables: the bead count doubled and the segment
 stiffness times 10 at 400 km, at the defaults (20 beads, E S 2e5 N, the rate lock).  Time histories
-(:func:`flight_history`): every converged flight of these tables, one row per compiled block.  Table
+(:func:`flight_history`): every converged flight of these tables, one row per compiled block of 250
+steps (0.04-1 s each: 13 to 1007 rows a flight on the full grid).  Table
 ``fidelity_retuned``: the relay law re-tuned on the massive plant (every effect on,
 :func:`ocp.problems.massive_tune.retune_relay`) against the paper-tuned law's miss.
 """
@@ -98,8 +99,8 @@ def _swing_angle(n: int) -> ca.Function:
 
 def flight_history(flight: mf.MassiveFlight, n: int, p: np.ndarray) -> dict:
     """A massive flight's time history (:data:`HISTORY_UNITS`) as a case record's table: one row per
-    block of :data:`ocp.problems.massive_flight.BLOCK` RK4 steps (``step_s`` each, about 0.2 s at 20
-    beads: a row every 50 s or so), the last at the cut.  ``t_s`` from the start of deployment;
+    block of :data:`ocp.problems.massive_flight.BLOCK` RK4 steps of ``step_s`` (the flight's table
+    column), the last at the cut.  ``t_s`` from the start of deployment;
     ``deployed_length_m`` the unstretched line out of the deployer, ``l0 + k l_seg``; ``chord_m`` the
     base-to-capsule distance; ``theta_rad`` the chord's in-plane angle from the centre of mass's local
     vertical (:func:`models.massive.swing_angle`, negative with the capsule ahead); ``beads`` the active
