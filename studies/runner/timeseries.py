@@ -76,8 +76,8 @@ def series_digest(columns: dict, units: dict) -> str:
     for name, values in columns.items():
         values = np.asarray(values)
         digest.update(f"{name} {values.dtype.str} {len(values)}".encode())
-        data = values.tobytes() if values.dtype.kind in "biuf" else json.dumps(values.tolist()).encode()
-        digest.update(data)
+        digest.update(values.tobytes() if values.dtype.kind in "biuf"
+                      else json.dumps(values.tolist(), default=repr).encode())  # text, None, numpy scalars
     return digest.hexdigest()
 
 
