@@ -36,6 +36,7 @@ from studies.runner.latex import latex_table  # noqa: E402
 from studies.runner.plotting import bare_identifiers, min_font, save  # noqa: E402
 from studies.runner.registry import STUDIES, Study, StudyOutput, get_study  # noqa: E402
 from studies.runner.registry import meaning as registry_meaning  # noqa: E402
+from studies.runner.timeseries import write_timeseries  # noqa: E402
 
 DEPENDENCIES = ("casadi", "numpy", "pandas", "matplotlib", "scipy", "tqdm")
 
@@ -73,8 +74,10 @@ def versions() -> dict[str, str]:
     return found
 
 
+@functools.lru_cache(maxsize=None)
 def git_revision() -> str:
-    """The working tree's git revision (with '+dirty' when modified), or 'unknown'."""
+    """The working tree's git revision (with '+dirty' when modified), or 'unknown'; asked once per
+    process (a run's manifests all give the revision the run started from)."""
     root = Path(__file__).resolve().parents[2]
     try:
         rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
@@ -112,7 +115,7 @@ def write_study(out_dir: Path, study: Study, output: StudyOutput, manifest: dict
                             "bare_identifiers": bare_identifiers(fig) if axes else []})
             files += save(fig, tmp / name)
             plt.close(fig)
-        cases, series = write_timeseries(tmp, output.cases)
+        cases, series = write_timeseries(tmp, output.cases, previous=final)
         files += [f for entry in series for f in (entry["parquet"], entry.get("csv")) if f]
         (tmp / "README.md").write_text(study_readme(study, output, manifest.get("scenario")))
         manifest = {**manifest, "files": files + ["README.md", "manifest.json"], "cases": cases,
@@ -168,46 +171,6 @@ def explain_verdicts(table: pd.DataFrame) -> pd.DataFrame:
                                  + (f" by {', '.join(deciders)}" if deciders else "")
                                  + (f": {'; '.join(words)}" if words else ""))
     return table
-
-
-CSV_CELLS = 20_000
-"""A time history with at most this many cells is also written as CSV (Parquet always)."""
-
-
-def write_timeseries(folder: Path, cases: list[dict]) -> tuple[list[dict], list[dict]]:
-    """Write each case's time history (a record's ``timeseries``: one table or a dict of named ones,
-    each a DataFrame or :meth:`ocp.problems.results.TimeHistory.timeseries_record`'s dict) to
-    ``timeseries/case_NNN[_name].parquet`` (and ``.csv`` when small); the records with the file names
-    in place of the tables, and the manifest's entries (case, name, files, rows, column units)."""
-    out, entries = [], []
-    for i, record in enumerate(cases):
-        found = record.get("timeseries") if isinstance(record, dict) else None
-        if found is None:
-            out.append(record)
-            continue
-        named = {"": found} if isinstance(found, pd.DataFrame) or "columns" in found else found
-        written = {}
-        for name, data in named.items():
-            table, units = _series_table(data)
-            stem = f"timeseries/case_{i:03d}" + (f"_{name}" if name else "")
-            (folder / "timeseries").mkdir(exist_ok=True)
-            table.to_parquet(folder / f"{stem}.parquet", index=False)
-            entry = {"case": i, "name": name, "parquet": f"{stem}.parquet", "rows": len(table),
-                     "units": units}
-            if table.size <= CSV_CELLS:
-                table.to_csv(folder / f"{stem}.csv", index=False)
-                entry["csv"] = f"{stem}.csv"
-            entries.append(entry)
-            written[name or "table"] = entry["parquet"]
-        out.append({**record, "timeseries": written})
-    return out, entries
-
-
-def _series_table(data) -> tuple[pd.DataFrame, dict]:
-    if isinstance(data, pd.DataFrame):
-        return data, dict(data.attrs.get("units", {}))
-    table = pd.DataFrame(data["columns"])
-    return table, dict(data.get("units", {}))
 
 
 def figure_caption(study: Study, name: str, fig) -> str:
@@ -276,8 +239,9 @@ def study_readme(study: Study, output: StudyOutput, scenario: dict | None) -> st
         lines += [output.summary, ""]
     if any(isinstance(c, dict) and "timeseries" in c for c in output.cases):
         lines += ["Time histories: `timeseries/case_NNN*.parquet` (and `.csv` when small), one per solved "
-                  "case, named in `manifest.json` under `timeseries` with their columns' units; columns "
-                  "`t_s`, the states, `T_N` and the costates (see `ocp.problems.results`).", ""]
+                  "case (or per part of it), named in `manifest.json` under `timeseries` with their columns' "
+                  "units; columns `t_s` and the case's states, controls and costates (a relay or optimal "
+                  "solution's: see `ocp.problems.results`; others: the study's module documentation).", ""]
     if output.tables:
         lines += glossary(output.tables, study.name)
     return "\n".join(lines)

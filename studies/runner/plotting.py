@@ -13,9 +13,12 @@ import re
 from pathlib import Path
 
 import matplotlib
+import matplotlib.colors
+import matplotlib.image
 import matplotlib.style
 import matplotlib.ticker
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from studies.runner.columns import axis_label  # noqa: F401  (re-exported: the studies label axes with it)
@@ -98,18 +101,52 @@ def mark_failed_at_floor(ax, x, label: str = "not converged") -> None:
 
 def save(fig: Figure, stem: Path) -> list[str]:
     """``stem.png`` (the style's dpi) and ``stem.pdf`` of ``fig``, cropped to the same tight box; the
-    file names.  The constrained layout runs once, on the first draw, and both files keep it (savefig's
-    own ``bbox_inches="tight"`` would lay out and draw the figure twice per file)."""
-    box = "tight"
-    if isinstance(fig, Figure):
-        fig.draw_without_rendering()
-        box = fig.get_tightbbox().padded(matplotlib.rcParams["savefig.pad_inches"])
-        fig.set_layout_engine("none")  # keep the positions just computed
-    names = []
-    for suffix in (".png", ".pdf"):
-        fig.savefig(stem.with_suffix(suffix), bbox_inches=box)
-        names.append(stem.name + suffix)
-    return names
+    file names.  One draw per file: the PNG's on the full Agg canvas runs the constrained layout, and
+    its renderer measures the tight box (padded by ``savefig.pad_inches``); the PNG is that canvas
+    cropped to the box (drawn by savefig at the box instead where content passes the canvas's edge).
+    The layout engine is then removed, so the PDF keeps those positions and savefig draws it once (with
+    a layout engine, or ``bbox_inches="tight"``, savefig lays out and draws a figure twice per file)."""
+    if not isinstance(fig, Figure):
+        return [_savefig(fig, stem, suffix, "tight") for suffix in (".png", ".pdf")]
+    dpi, pad = matplotlib.rcParams["savefig.dpi"], matplotlib.rcParams["savefig.pad_inches"]
+    shown, canvas = fig.dpi, FigureCanvasAgg(fig)
+    try:
+        fig.set_dpi(dpi)
+        canvas.draw()
+        content = fig.get_tightbbox(canvas.get_renderer())
+        pixels = np.asarray(canvas.buffer_rgba())
+    finally:
+        fig.set_dpi(shown)
+    box = content.padded(pad)
+    with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)  # keep the positions just computed: no layout pass in savefig
+    width, height = fig.get_size_inches()
+    if content.x0 >= 0 and content.y0 >= 0 and content.x1 <= width and content.y1 <= height:
+        matplotlib.image.imsave(stem.with_suffix(".png"), _crop(pixels, box, dpi, fig.get_facecolor()),
+                                dpi=dpi)
+        png = stem.name + ".png"
+    else:
+        png = _savefig(fig, stem, ".png", box)
+    return [png, _savefig(fig, stem, ".pdf", box)]
+
+
+def _savefig(fig, stem: Path, suffix: str, box) -> str:
+    fig.savefig(stem.with_suffix(suffix), bbox_inches=box)
+    return stem.name + suffix
+
+
+def _crop(pixels: np.ndarray, box, dpi: float, background) -> np.ndarray:
+    """The RGBA canvas ``pixels`` (rows from the top) cut to ``box`` (inches from the bottom left); where
+    the box passes the canvas's edge (the padding), the figure's background."""
+    rows, cols = pixels.shape[:2]
+    x0, x1 = int(np.floor(box.x0 * dpi)), int(np.ceil(box.x1 * dpi))
+    top, bottom = int(np.floor(rows - box.y1 * dpi)), int(np.ceil(rows - box.y0 * dpi))
+    out = np.empty((bottom - top, x1 - x0, 4), dtype=np.uint8)
+    out[:] = np.round(np.asarray(matplotlib.colors.to_rgba(background)) * 255).astype(np.uint8)
+    r0, c0 = max(top, 0), max(x0, 0)
+    r1, c1 = min(bottom, rows), min(x1, cols)
+    out[r0 - top:r1 - top, c0 - x0:c1 - x0] = pixels[r0:r1, c0:c1]
+    return out
 
 
 MIN_FONT_PT = 8.0
