@@ -39,8 +39,7 @@ ORIENTATION_DEG = (62.9, 0.0, 0.0, 0.0)
 choice (about Foton-M3's inclination; the rest zero)."""
 DIAMETER_M = 0.4
 """Capsule diameter, m: a choice (YES2's Fotino sphere); the mass is the scenario's."""
-RADIUS_KM = 50.0
-"""Radius around the aim point (the nominal landing) whose share of the samples is reported, km."""
+RADIUS_KM = lg.AIM_RADIUS_KM  # the footprints' radius around the aim point (the nominal landing), km
 BOOTSTRAP = 1000
 """Bootstrap resamples of the sigmas' 95 % intervals."""
 
