@@ -226,6 +226,28 @@ def test_silent_scheduler_exits_3_within_the_connect_timeout(tmp_path):
     assert took < DASK_TIMEOUT_S + 1 + 10.0  # 10 s: the exit at load 16
 
 
+def _echo(scenario, case):
+    return {"status": "converged", "reason": "converged", **case}
+
+
+class _StrandedExecutor:
+    """A Dask-like executor whose client has closed (its scheduler lost) and whose futures never finish: the
+    race that left `run --scheduler` waiting forever when every case was already sent before the loss."""
+
+    _client = type("Client", (), {"status": "closed", "nthreads": lambda self: {"w": 1}})()
+
+    def submit(self, *args, **kwargs):
+        from concurrent.futures import Future
+
+        return Future()
+
+
+def test_futures_stranded_by_a_lost_scheduler_are_an_environment_fault():
+    with CaseEngine(None, executor=_StrandedExecutor(), quiet=True) as eng:
+        with pytest.raises(EnvironmentFault, match="the executor was lost.*lost its scheduler"):
+            eng.map("echo", _echo, Scenario(), [{"i": 0}, {"i": 1}])
+
+
 @pytest.mark.slow
 def test_a_lost_dask_scheduler_exits_3_with_one_line_naming_it(tmp_path):
     """Issue 28: it said "cannot use ''" (check it is writable), and Dask's client logged a second line."""
@@ -250,7 +272,7 @@ def test_a_lost_dask_scheduler_exits_3_with_one_line_naming_it(tmp_path):
         scheduler.kill()
         _, err = run.communicate(timeout=120)
     finally:
-        for proc in (scheduler, worker):
+        for proc in (scheduler, worker, run):  # no run left behind if it did not exit
             proc.kill()
             proc.wait()
     _one_line(subprocess.CompletedProcess([], run.returncode, "", err), 3, "the executor was lost",

@@ -109,12 +109,16 @@ def rss_mb(pid: int) -> float:
         return 0.0
 
 
-def _completed(futures):
-    """``as_completed``, checking for a remembered signal every :data:`POLL_S` s (a safe point)."""
+def _completed(futures, client=None):
+    """``as_completed``, checking for a remembered signal every :data:`POLL_S` s (a safe point), and that a
+    Dask ``client`` is still there: a client that lost its scheduler closes, and the futures it had sent
+    may never complete (an OSError, the executor's fault)."""
     pending = set(futures)
     while pending:
         done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
         check_interrupt(None)
+        if not done and getattr(client, "status", "running") in ("closing", "closed", "failed"):
+            raise OSError(f"the Dask client is {client.status}: it lost its scheduler")
         yield from done
 
 
@@ -261,7 +265,7 @@ class CaseEngine:
             nonlocal reason
             futures = {executor.submit(_run_batch, fn, scen, [cases[i] for i in g]): g for g in groups}
             try:
-                for fut in _completed(futures):
+                for fut in _completed(futures, getattr(executor, "_client", None)):
                     try:
                         records = fut.result()
                     except Exception as exc:  # the executor, not the case, failed: never stored
