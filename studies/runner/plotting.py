@@ -16,6 +16,7 @@ import matplotlib
 import matplotlib.colors
 import matplotlib.image
 import matplotlib.style
+import matplotlib.text
 import matplotlib.ticker
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -155,7 +156,7 @@ MIN_FONT_PT = 8.0
 
 def min_font(fig, size: float = MIN_FONT_PT) -> None:
     """Raise every text of ``fig`` (titles, labels, ticks, legends) smaller than ``size`` points to it."""
-    for text in fig.findobj(lambda a: hasattr(a, "get_fontsize") and hasattr(a, "set_fontsize")):
+    for text in fig.findobj(matplotlib.text.Text):
         if text.get_fontsize() < size:
             text.set_fontsize(size)
 
