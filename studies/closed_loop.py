@@ -37,7 +37,7 @@ from ocp.problems import landing_design as lg
 from ocp.problems.controllers import CONTROLLERS, Actuator, Sensors
 from ocp.problems.laws import TensionLaw, law_from_dict
 from ocp.problems.mission import Descent, Orbit
-from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, sample, std_interval
+from ocp.problems.monte_carlo import LOCK_RULES, RELAY, Dispersions, sample
 from ocp.problems.relay import design_length, options_for, solve_relay
 from studies import closed_loop_figures as figs
 from studies.closed_loop_statistics import (
@@ -232,9 +232,8 @@ def _table(cases: list[dict], results: list[dict], corridor_deg: tuple) -> tuple
 
 
 def _footprint_table(records: dict) -> pd.DataFrame:
-    """Per cell whose samples were flown to the ground: landed of flown, the share within AIM_RADIUS_KM of
-    the aim (the nominal landing), the along- and cross-track 1-sigma with its bootstrap 95 % interval and
-    3-sigma (none on fewer than SETTINGS.min_samples landings)."""
+    """Per cell whose samples were flown to the ground: landed of flown, and the footprint of the landings
+    (:func:`ocp.problems.landing_design.footprint_statistics`; none on fewer than SETTINGS.min_samples)."""
     rows = []
     for (group, alt, name), chunks in records.items():
         flown = [c for c in chunks if "along_km" in c]
@@ -243,17 +242,11 @@ def _footprint_table(records: dict) -> pd.DataFrame:
         along, cross = (np.concatenate([np.asarray(c[k], dtype=float) for c in flown])
                         for k in ("along_km", "cross_km"))
         ok = np.isfinite(along)
-        enough = ok.sum() >= SETTINGS.min_samples
         row = {"group": group, "altitude_km": alt, "controller": name, "samples": along.size,
-               "landed": int(ok.sum()), "radius_km": lg.AIM_RADIUS_KM, "inside_radius_fraction":
-                   float(np.mean(np.hypot(along[ok], cross[ok]) <= lg.AIM_RADIUS_KM)) if enough else np.nan,
-               "status": "converged" if ok.all() else "not_converged",
+               "landed": int(ok.sum()), "status": "converged" if ok.all() else "not_converged",
                "reason": "converged" if ok.all() else f"{int((~ok).sum())} of {along.size} did not land"}
-        for side, v in (("along", along[ok]), ("cross", cross[ok])):
-            low, high = std_interval(v, SEED, SETTINGS.bootstrap) if enough else (np.nan, np.nan)
-            sigma = float(np.std(v)) if enough else np.nan
-            row.update({f"{side}_sigma_km": sigma, f"{side}_sigma_lo_km": low, f"{side}_sigma_hi_km": high,
-                        f"{side}_3sigma_km": 3 * sigma})
+        if ok.sum() >= SETTINGS.min_samples:
+            row.update(lg.footprint_statistics(along[ok], cross[ok], seed=SEED, resamples=SETTINGS.bootstrap))
         rows.append(row)
     return pd.DataFrame(rows)
 

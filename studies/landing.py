@@ -125,24 +125,6 @@ def descent_history(problem, sol, setup: ld.LandingSetup, every: int = 20) -> di
             "units": DESCENT_UNITS}
 
 
-def footprint_statistics(along, cross, radius_km=RADIUS_KM, seed=SEED) -> dict:
-    """Means, 1- and 3-sigma of the along- and cross-track offsets (km), their bootstrap 95 % intervals,
-    the fraction within ``radius_km`` of the aim point (the nominal landing)."""
-    along, cross = np.asarray(along), np.asarray(cross)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, along.size, (BOOTSTRAP, along.size))
-    out = {"landed": int(along.size), "radius_km": radius_km,
-           "inside_radius_fraction": float(np.mean(np.hypot(along, cross) <= radius_km))}
-    for name, v in (("along", along), ("cross", cross)):
-        boot = v[idx].std(axis=1, ddof=1)
-        sigma = float(v.std(ddof=1))
-        out.update({f"{name}_mean_km": float(v.mean()), f"{name}_sigma_km": sigma,
-                    f"{name}_sigma_lo_km": float(np.percentile(boot, 2.5)),
-                    f"{name}_sigma_hi_km": float(np.percentile(boot, 97.5)), f"{name}_3sigma_km": 3 * sigma})
-    out["along_cross_correlation"] = float(np.corrcoef(along, cross)[0, 1])
-    return out
-
-
 NOMINAL_KEYS = ("latitude_deg", "longitude_deg", "downrange_km", "time_from_cut_s", "peak_g",
                 "peak_heat_flux_W_m2", "heat_load_J_m2", "parachute_mach", "parachute_altitude_m",
                 "parachute_peak_g", "impact_speed_m_s")
@@ -268,7 +250,8 @@ def landing(ctx: StudyContext) -> StudyOutput:
             stats.append({})
             continue
         ok = np.asarray(rec["sample_status"]) == "landed"
-        st = footprint_statistics(np.asarray(rec["along_km"])[ok], np.asarray(rec["cross_km"])[ok])
+        st = lg.footprint_statistics(np.asarray(rec["along_km"])[ok], np.asarray(rec["cross_km"])[ok],
+                                     seed=SEED, resamples=BOOTSTRAP)
         stats.append(st)
         sens = {f"{side}_km_{k}": v[j] for k, v in rec["sensitivities_km"].items()
                 for j, side in enumerate(("along", "cross"))}

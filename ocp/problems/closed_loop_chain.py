@@ -49,7 +49,7 @@ from models.tether import THETA, V_R, V_THETA, R, TetherModel, reel_at_rest
 from ocp.integrators import rk4
 from ocp.problems import estimator as ekf
 from ocp.problems import nmpc_rti as rti
-from ocp.problems.closed_loop_nominal import BASE, MAX_STRETCH, Nominal, plant_parameters
+from ocp.problems.closed_loop_nominal import BASE, MAX_STRETCH, Nominal, plant_parameters, sensor_width
 from ocp.problems.controllers import (
     CONTROLLERS,
     NMPC,
@@ -102,8 +102,10 @@ def held(model: TetherModel) -> TetherModel:
     return model._replace(name=f"{model.name}_held", deployment=model.locked)
 
 
-def switch_predict(predict: ca.Function, settings: ekf.EstimatorSettings, z, P, tension, p_hat, dt):
-    """The filter's prediction over a switch's time shift dt s (either sign) at the brake's set point, N."""
+def filter_predict(predict: ca.Function, settings: ekf.EstimatorSettings, z, P, tension, p_hat, dt):
+    """The filter's prediction (z, P) over dt s (a control step, or a switch's time shift of either sign)
+    under the mean tension ``tension``, N, with the process noise of
+    :func:`ocp.problems.estimator.process_noise`."""
     qb = settings.bias_walk**2
     z, P = predict(z, P, tension, p_hat, dt, qb)
     return z, P + ekf.process_noise(settings, tension, p_hat[3], dt, qb)
@@ -161,8 +163,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
     T1, r0, vr0, nu0 = (nom.c[BASE.index(k)] for k in ("T1", "r0", "Vr0", "nu0"))
     K, tmax, numeric, last = nom.steps, nom.tmax_N, not controller.symbolic, nom.stages - 1
     p, p_hat = plant_parameters(nom, d)
-    predict, update, variances = ekf.predict(internal), ekf.update(), ca.DM(ekf.measurement_variances(
-        sensors, settings))
+    predict, held_predict, update = ekf.predict(internal), ekf.predict(held(internal)), ekf.update()
+    variances = ca.DM(ekf.measurement_variances(sensors, settings))
     m = nom.readings
     bias_v, noise_v, noise_a = s[0], s[1:1 + m], s[1 + m:1 + 2 * m]
     x = initial_state(d, r0, vr0, nu0)
@@ -224,9 +226,8 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
                 else:
                     x, dt = plant(x, true_tension, p, h), h
             if controller.feedback:  # over the time the reel ran: the deployer sees it stop
-                qb = settings.bias_walk**2
-                zf, Pf = (ekf.predict(held(internal)) if stage.hold else predict)(z, P, mean, p_hat, dt, qb)
-                Pf = Pf + ekf.process_noise(settings, mean, p_hat[3], dt, qb)
+                zf, Pf = filter_predict(held_predict if stage.hold else predict, settings, z, P, mean, p_hat,
+                                        dt)
                 zf = ca.if_else(stopped, reel_at_rest(zf), zf)
                 z, P = ca.if_else(running, zf, z), ca.if_else(running, Pf, P)
             last_tension = ca.if_else(running, true_tension, last_tension)
@@ -251,7 +252,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
             lead = controller.lead_m[i] if not controller.feedback else 0
             x, dt = switch(model, x, true_tension, p, counter, nom.ends[i] - lead)
             if controller.feedback:  # the filter follows over dt at the brake's set point
-                z, P = switch_predict(predict, settings, z, P, set_prev, p_hat, dt)
+                z, P = filter_predict(predict, settings, z, P, set_prev, p_hat, dt)
             t, out["r"][-1] = t_end + dt, x[R]  # the next stage starts at the switch
         counter.start_segment(x[R])
     out.update(finish(nom, x, z, P, d, s, last_tension, t, j, lock_rule, controller.feedback, sensors,
@@ -295,7 +296,7 @@ def chain(nom: Nominal, controller, actuator: Actuator, lock_rule: str = "rest")
     if not controller.symbolic:
         raise ValueError(f"controller {controller.name!r} is numeric: use march()")
     n, K = nom.stages, nom.steps
-    d, s = ca.SX.sym("d", N_PERTURBATION), ca.SX.sym("s", 1 + 2 * nom.readings)
+    d, s = ca.SX.sym("d", N_PERTURBATION), ca.SX.sym("s", sensor_width(nom))
     q = ca.SX.sym("q", sum(_layout(nom).values()))
     parts, at = {}, 0
     for name, size in _layout(nom).items():

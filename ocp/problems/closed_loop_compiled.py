@@ -23,7 +23,7 @@ from ocp.jit import compiled
 from ocp.problems import closed_loop_chain as cl
 from ocp.problems import estimator as ekf
 from ocp.problems import nmpc_rti as rti
-from ocp.problems.closed_loop_nominal import BASE, plant_parameters
+from ocp.problems.closed_loop_nominal import BASE, plant_parameters, sensor_width
 from ocp.problems.controllers import Actuator, Sensors
 from ocp.problems.monte_carlo import (
     N_PERTURBATION,
@@ -108,9 +108,8 @@ def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca
         else:
             x, dt = brake_step(model, nom.substeps[i])(x, true_tension, p, h), h
     if feedback:
-        qb = settings.bias_walk**2
-        zf, Pf = ekf.predict(cl.held(internal) if hold else internal)(z, P, mean, p_hat, dt, qb)
-        Pf = Pf + ekf.process_noise(settings, mean, p_hat[3], dt, qb)
+        zf, Pf = cl.filter_predict(ekf.predict(cl.held(internal) if hold else internal), settings, z, P, mean,
+                                   p_hat, dt)
         zf = ca.if_else(stopped, reel_at_rest(zf), zf)
         z, P = ca.if_else(running, zf, z), ca.if_else(running, Pf, P)
     keep = lambda key, value: ca.if_else(running, value, c[key])  # noqa: E731
@@ -139,7 +138,7 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
     if kind == "rti" and lock_rule != "rest":
         raise ValueError("the compiled NMPC locks at rest only (lock_rule 'rest')")
     model, K, n = nom.problem.model, nom.steps, nom.stages
-    d, s = ca.MX.sym("d", N_PERTURBATION), ca.MX.sym("s", 1 + 2 * nom.readings)
+    d, s = ca.MX.sym("d", N_PERTURBATION), ca.MX.sym("s", sensor_width(nom))
     layout = {**cl._layout(nom), "qn": rti.NQ if kind == "rti" else 0}
     q = ca.MX.sym("q", sum(layout.values()))
     parts, at = {}, 0
@@ -207,7 +206,7 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
                             sym.ends[i] - parts["lead"][i])
             carry[lay["x"]], carry[lay["t"]] = xs, t_end + dt
             if kind != "open_loop":
-                z, P = cl.switch_predict(ekf.predict(nom.internal.model), settings, carry[lay["z"]],
+                z, P = cl.filter_predict(ekf.predict(nom.internal.model), settings, carry[lay["z"]],
                                          ca.reshape(carry[lay["P"]], ekf.NE, ekf.NE), carry[lay["set_prev"]],
                                          p_hat, dt)
                 carry[lay["z"]], carry[lay["P"]] = z, ca.vec(P)

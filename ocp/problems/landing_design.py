@@ -155,6 +155,25 @@ def along_cross_km(points, up, along, cross, radius) -> tuple[np.ndarray, np.nda
     return (radius * np.arctan2(u @ along, u @ up) / 1e3, radius * np.arcsin(np.clip(u @ cross, -1, 1)) / 1e3)
 
 
+def footprint_statistics(along, cross, radius_km: float = AIM_RADIUS_KM, seed: int = 0,
+                         resamples: int = 1000) -> dict:
+    """Means, 1- and 3-sigma (ddof 1) of the along- and cross-track offsets (km), their percentile-bootstrap
+    95 % intervals (``resamples`` draws of ``seed``), their correlation and the fraction within
+    ``radius_km`` of the aim point (the nominal landing)."""
+    along, cross = np.asarray(along), np.asarray(cross)
+    idx = np.random.default_rng(seed).integers(0, along.size, (resamples, along.size))
+    out = {"landed": int(along.size), "radius_km": radius_km,
+           "inside_radius_fraction": float(np.mean(np.hypot(along, cross) <= radius_km))}
+    for name, v in (("along", along), ("cross", cross)):
+        boot = v[idx].std(axis=1, ddof=1)
+        sigma = float(v.std(ddof=1))
+        out.update({f"{name}_mean_km": float(v.mean()), f"{name}_sigma_km": sigma,
+                    f"{name}_sigma_lo_km": float(np.percentile(boot, 2.5)),
+                    f"{name}_sigma_hi_km": float(np.percentile(boot, 97.5)), f"{name}_3sigma_km": 3 * sigma})
+    out["along_cross_correlation"] = float(np.corrcoef(along, cross)[0, 1])
+    return out
+
+
 def _landing(problem, sol, setup, d=None):
     return ld.land(problem, sol, setup, d)
 
