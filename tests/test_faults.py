@@ -242,9 +242,43 @@ class _StrandedExecutor:
         return Future()
 
 
-def test_futures_stranded_by_a_lost_scheduler_are_an_environment_fault():
-    with CaseEngine(None, executor=_StrandedExecutor(), quiet=True) as eng:
-        with pytest.raises(EnvironmentFault, match="the executor was lost.*lost its scheduler"):
+class _ClosedClientError(Exception):
+    """Stands in for distributed's ClosedClientError, which is not an OSError."""
+
+
+class _BrokenFuture:
+    """A Dask future of a lost scheduler: done, its result a closed stream, and its cancel refused."""
+
+    def __init__(self):
+        from concurrent.futures import Future
+
+        self.inner = Future()
+        self.inner.set_exception(ConnectionResetError("Stream is closed"))
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def cancel(self):
+        raise _ClosedClientError("Client is closed. Can't send cancel-keys message.")
+
+
+class _LostMidGatherExecutor(_StrandedExecutor):
+    """The race CI met: the scheduler died while a result was being gathered; a retry cannot submit."""
+
+    def __init__(self):
+        self.sent = 0
+
+    def submit(self, *args, **kwargs):
+        self.sent += 1
+        if self.sent > 1:
+            raise _ClosedClientError("Client is closed")
+        return _BrokenFuture()
+
+
+@pytest.mark.parametrize("executor", [_StrandedExecutor, _LostMidGatherExecutor])
+def test_futures_of_a_lost_scheduler_are_an_environment_fault(executor):
+    with CaseEngine(None, executor=executor(), quiet=True) as eng:
+        with pytest.raises(EnvironmentFault, match="the executor was lost.*resume"):
             eng.map("echo", _echo, Scenario(), [{"i": 0}, {"i": 1}])
 
 

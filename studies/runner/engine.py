@@ -109,7 +109,12 @@ def rss_mb(pid: int) -> float:
         return 0.0
 
 
-def _completed(futures, client=None):
+def _client_lost(executor) -> bool:
+    """Whether ``executor`` is a Dask client's that lost its scheduler (closing, closed or failed)."""
+    return getattr(getattr(executor, "_client", None), "status", "running") in ("closing", "closed", "failed")
+
+
+def _completed(futures, executor=None):
     """``as_completed``, checking for a remembered signal every :data:`POLL_S` s (a safe point), and that a
     Dask ``client`` is still there: a client that lost its scheduler closes, and the futures it had sent
     may never complete (an OSError, the executor's fault)."""
@@ -117,8 +122,8 @@ def _completed(futures, client=None):
     while pending:
         done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
         check_interrupt(None)
-        if not done and getattr(client, "status", "running") in ("closing", "closed", "failed"):
-            raise OSError(f"the Dask client is {client.status}: it lost its scheduler")
+        if not done and _client_lost(executor):
+            raise OSError(f"the Dask client is {executor._client.status}: it lost its scheduler")
         yield from done
 
 
@@ -244,9 +249,12 @@ class CaseEngine:
     def _submit_or_fault(self, executor, fn, scen, cases, todo, finish) -> tuple[list[int], str]:
         """:meth:`_submit`; an executor handed in that breaks (a lost Dask scheduler): environment fault."""
         try:
-            return self._submit(executor, fn, scen, cases, todo, finish)
-        except OSError as exc:
-            if executor is not self.executor:
+            todo, why = self._submit(executor, fn, scen, cases, todo, finish)
+            if todo and _client_lost(executor):
+                raise OSError(why)
+            return todo, why
+        except Exception as exc:  # a closed Dask client raises its own ClosedClientError, not an OSError
+            if executor is not self.executor or not (isinstance(exc, OSError) or _client_lost(executor)):
                 raise
             raise EnvironmentFault(f"the executor was lost ({type(exc).__name__}: {exc}); with --scheduler, "
                                    "check the Dask scheduler is running; finished cases are stored, run "
@@ -265,7 +273,7 @@ class CaseEngine:
             nonlocal reason
             futures = {executor.submit(_run_batch, fn, scen, [cases[i] for i in g]): g for g in groups}
             try:
-                for fut in _completed(futures, getattr(executor, "_client", None)):
+                for fut in _completed(futures, executor):
                     try:
                         records = fut.result()
                     except Exception as exc:  # the executor, not the case, failed: never stored
@@ -277,7 +285,11 @@ class CaseEngine:
                         finish(i, record)
             finally:
                 for fut in futures:
-                    fut.cancel()
+                    try:
+                        fut.cancel()
+                    except Exception:  # a closed Dask client cannot cancel: nothing is left to stop
+                        if not _client_lost(executor):
+                            raise
 
         run([[i] for i in todo[:workers]])
         if lost:  # the pool is broken: the rest go to a fresh one with the lost cases
