@@ -206,8 +206,8 @@ def _dask_executor(address: str):
     except (OSError, TimeoutError) as exc:
         raise EnvironmentFault(f"cannot reach the Dask scheduler at {address!r} within {DASK_TIMEOUT_S} s "
                                f"({str(exc) or 'no answer'}); start it, or check --scheduler") from None
-    for name in ("distributed", "tornado"):  # a lost scheduler: our one line only, not theirs
-        logging.getLogger(name).setLevel(logging.CRITICAL)
+    for name in ("distributed", "distributed.client", "tornado", "tornado.application"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)  # a lost scheduler: our one line, not theirs
     with client:
         executor = client.get_executor(pure=False)
         try:
