@@ -249,10 +249,7 @@ class CaseEngine:
     def _submit_or_fault(self, executor, fn, scen, cases, todo, finish) -> tuple[list[int], str]:
         """:meth:`_submit`; an executor handed in that breaks (a lost Dask scheduler): environment fault."""
         try:
-            todo, why = self._submit(executor, fn, scen, cases, todo, finish)
-            if todo and _client_lost(executor):
-                raise OSError(why)
-            return todo, why
+            return self._submit(executor, fn, scen, cases, todo, finish)
         except Exception as exc:  # a closed Dask client raises its own ClosedClientError, not an OSError
             if executor is not self.executor or not (isinstance(exc, OSError) or _client_lost(executor)):
                 raise
@@ -285,11 +282,7 @@ class CaseEngine:
                         finish(i, record)
             finally:
                 for fut in futures:
-                    try:
-                        fut.cancel()
-                    except Exception:  # a closed Dask client cannot cancel: nothing is left to stop
-                        if not _client_lost(executor):
-                            raise
+                    fut.cancel()
 
         run([[i] for i in todo[:workers]])
         if lost:  # the pool is broken: the rest go to a fresh one with the lost cases
