@@ -91,7 +91,7 @@ def tension_capacity(ctx: StudyContext) -> StudyOutput:
                           columns=["peak_N", "theta_K_deg", "entry_angle_deg", "deployment_time_s", "starts",
                                    "method"])
     figures = {"tension_capacity": _figure(table, rel, bound)}
-    proven = table[converged(table) & table["proven"].fillna(False).astype(bool)]
+    proven = table[converged(table) & table["proven"].eq(True)]
     t2 = rel.T2_N if rel.converged else float("nan")
     summary = (
         f"{ALTITUDE_KM:.0f} km, L = {LENGTH_M:.0f} m, N = {INTERVALS}.  Min-max multi-start "
@@ -120,7 +120,7 @@ def tension_capacity(ctx: StudyContext) -> StudyOutput:
 def _figure(table: pd.DataFrame, rel, bound_N: float):
     fig, axes = figure(4, 1, width=7.0, height=2.2)
     ok = converged(table).to_numpy()
-    proven = ok & table["proven"].fillna(False).astype(bool).to_numpy()
+    proven = ok & table["proven"].eq(True).to_numpy()
     loose = ok & ~proven
     x = table["tmax_N"].to_numpy(dtype=float)
     columns = ("theta_K_deg_optimal", "entry_angle_deg_optimal", "deployment_time_s_optimal")

@@ -161,7 +161,7 @@ def run_paths(ctx: StudyContext, paths: list[list[dict]], desc: str) -> pd.DataF
             rows += [{**r, "path": index} for r in record["points"]]
     frame = records_table(rows, POINT_COLUMNS)
     frame["timeseries"] = [r.get("timeseries") for r in rows]  # for case_records (never a table column)
-    frame["entry_reached"] = frame["entry_reached"].fillna(False).astype(bool)
+    frame["entry_reached"] = frame["entry_reached"].eq(True)
     return frame
 
 
