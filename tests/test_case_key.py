@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 KEYS = """
@@ -118,9 +120,11 @@ def test_every_study_keeps_its_cases_through_a_figure_edit_and_only_table1_loses
     assert changed == ["studies.table1._table1_case"]
 
 
-def test_replot_computes_nothing_a_case_not_stored_is_exit_3(tmp_path):
+@pytest.mark.parametrize("jobs", ["1", "2"])  # in the main process, and in the writers (each its study)
+def test_replot_computes_nothing_a_case_not_stored_is_exit_3(tmp_path, jobs):
     run = subprocess.run([sys.executable, "-m", "studies", "run", "entry_hypotheses", "--quick", "--quiet",
-                          "--replot", "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                          "--replot", "--jobs", jobs, "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
+                         text=True,
                          timeout=300, env={"MPLBACKEND": "Agg", "PATH": "/usr/bin"})
     assert run.returncode == 3, run.stderr
     assert "--replot: a case is not in the case store" in run.stderr and "Traceback" not in run.stderr

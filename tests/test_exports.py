@@ -323,10 +323,10 @@ def test_every_study_writes_a_complete_folder_and_a_rerun_reuses_the_store(resul
 
 def test_replot_of_everything_redraws_from_the_store_alone(results):
     """``all --replot`` computes no case (a case to compute would end it with status 3) and rewrites
-    every folder; its wall time is printed (target: 15 s on 2 cores)."""
+    every folder, each study in a writer process; its wall time is printed (target: 15 s on 2 cores)."""
     start = time.perf_counter()
     run = subprocess.run([sys.executable, "-m", "studies", "all", "--quick", "--quiet", "--replot",
-                          "--jobs", "1", "--out", str(results)], cwd=ROOT, capture_output=True, text=True,
+                          "--jobs", "2", "--out", str(results)], cwd=ROOT, capture_output=True, text=True,
                          timeout=600, env={**os.environ, "MPLBACKEND": "Agg"})
     assert run.returncode == 0, run.stderr[-2000:]
     print(f"replot of every study: {time.perf_counter() - start:.1f} s")

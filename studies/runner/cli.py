@@ -218,44 +218,83 @@ def _dask_executor(address: str):
 
 def _run_each(studies, mission, engine, out, args, writer) -> None:
     """Run the studies in turn; each one's folder and the index are written by ``writer`` (a
-    process, so figures are drawn while the next study computes) or here when there is none."""
-    from studies.runner.output import git_revision, versions, write_index, write_study_and_index
-    index = not args.replot  # a replot writes the index once, after its studies (drawn in parallel)
-    written = []  # (study, cases, wall time, future) not yet reported, in study order
+    process, so figures are drawn while the next study computes) or here when there is none.  A
+    replot with a writer runs each whole study there (its cases from the store, its tables and
+    figures), so the studies are drawn in parallel and the index is written once, at the end."""
+    from studies.runner.output import write_index, write_study_and_index
+    in_writer = args.replot and writer is not None
+    written = []  # (study, future folder, (cases, wall time)) not yet reported, in study order; a
+    # replot's future holds all three
+    replots = {st.name: writer.submit(replot_study, out, st.name, mission, args)
+               for st in sorted(studies, key=lambda st: -_figure_count(out / st.name))} if in_writer else {}
     for st in studies:
         check_interrupt(None)
-        start = time.perf_counter()
         if not args.quiet:
             print(f"[{st.name}] {st.title}", file=sys.stderr)
-        scenario = mission.scenario
-        ctx = StudyContext(scenario, args.quick, engine, st.name, fine=args.fine, tether=args.tether,
-                           mission=mission)
-        output = st.run(ctx)
-        engine.end_study()
-        manifest = {
-            "study": st.name, "title": st.title, "reproduces": st.reproduces,
-            "scenario": scenario.to_dict(), "mission": mission.to_dict(), "warnings": mission.warnings(),
-            "quick": args.quick, "fine": args.fine, "tether": args.tether,
-            "jobs": None if args.scheduler else args.jobs, "scheduler": args.scheduler,
-            "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
-            "wall_time_s": time.perf_counter() - start,
-        }
-        if writer is None:
-            done = Future()
-            try:
-                done.set_result(write_study_and_index(out, st.name, output, manifest, index))
-            except OSError as exc:
-                raise _write_fault(exc, out, st.name) from None
+        if in_writer:  # the studies with the most figures first: the last to finish are short
+            done, study = replots[st.name], None
         else:
-            done = writer.submit(write_study_and_index, out, st.name, output, manifest, index)
-        written.append((st, output.cases, manifest["wall_time_s"], done))
+            output, manifest = _study_output(st, mission, engine, args)
+            work = (write_study_and_index, out, st.name, output, manifest, not args.replot)
+            if writer is None:
+                done = Future()
+                try:
+                    done.set_result(work[0](*work[1:]))
+                except OSError as exc:
+                    raise _write_fault(exc, out, st.name) from None
+            else:
+                done = writer.submit(*work)
+            study = (output.cases, manifest["wall_time_s"])
+        written.append((st, done, study))
         written = _report_written(written, args.quiet, wait=False, out=out)
     _report_written(written, args.quiet, wait=True, out=out)
-    if not index:
+    if args.replot:
         try:
             write_index(out)
         except OSError as exc:
             raise _write_fault(exc, out, "index") from None
+
+
+def _figure_count(folder: Path) -> int:
+    """How many figures the study folder's manifest lists (0 without a readable one)."""
+    try:
+        return len(json.loads((folder / "manifest.json").read_text()).get("figures", []))
+    except (OSError, ValueError, AttributeError):
+        return 0
+
+
+def _study_output(st, mission, engine, args):
+    """Study ``st`` run on ``engine``: its output and its manifest."""
+    from studies.runner.output import git_revision, versions
+    start = time.perf_counter()
+    scenario = mission.scenario
+    ctx = StudyContext(scenario, args.quick, engine, st.name, fine=args.fine, tether=args.tether,
+                       mission=mission)
+    output = st.run(ctx)
+    engine.end_study()
+    manifest = {
+        "study": st.name, "title": st.title, "reproduces": st.reproduces,
+        "scenario": scenario.to_dict(), "mission": mission.to_dict(), "warnings": mission.warnings(),
+        "quick": args.quick, "fine": args.fine, "tether": args.tether,
+        "jobs": None if args.scheduler else args.jobs, "scheduler": args.scheduler,
+        "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
+        "wall_time_s": time.perf_counter() - start,
+    }
+    return output, manifest
+
+
+def replot_study(out: Path, name: str, mission, args) -> tuple[Path, list[dict], float]:
+    """``run --replot`` of study ``name`` in a writer process: its cases from the store in ``out`` (none
+    computed), its folder written; the folder, the cases and the study's wall time, s."""
+    from studies.runner.output import write_study_and_index
+    path = out / ".cases.sqlite"
+    store = CaseStore(path)
+    try:
+        with CaseEngine(store, jobs=1, quiet=True, executor=StoredOnly(path)) as engine:
+            output, manifest = _study_output(get_study(name), mission, engine, args)
+    finally:
+        store.close()
+    return write_study_and_index(out, name, output, manifest, False), output.cases, manifest["wall_time_s"]
 
 
 def _write_fault(exc: OSError, out: Path, name: str) -> EnvironmentFault:
@@ -269,15 +308,16 @@ def _write_fault(exc: OSError, out: Path, name: str) -> EnvironmentFault:
 def _report_written(written: list, quiet: bool, wait: bool, out: Path) -> list:
     """Report the written studies in order (a write's error is raised here); the rest stay."""
     from studies.runner.output import case_counts
-    while written and (wait or written[0][3].done()):
-        st, cases, wall_time_s, done = written.pop(0)
+    while written and (wait or written[0][1].done()):
+        st, done, study = written.pop(0)
         while not done.done():  # a safe point for a remembered signal every POLL_S
             check_interrupt(None)
             futures_wait([done], timeout=POLL_S)
         try:
-            folder = done.result()
+            result = done.result()
         except OSError as exc:
             raise _write_fault(exc, out, st.name) from None
+        folder, cases, wall_time_s = result if study is None else (result, *study)
         if not quiet:
             print(f"[{st.name}] {case_counts(cases)}, {wall_time_s:.1f} s -> {folder}", file=sys.stderr)
     return written
