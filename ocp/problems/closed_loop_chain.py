@@ -10,9 +10,9 @@ length counter's drift and the cut-time error.  One run:
   steps; its tension program; holds); a step's tension noise is that of its stage's clock time.
 * **sensors and estimate**: the exit-angle sensor and the rate sensor
   (:class:`~ocp.problems.controllers.Sensors`) sampled at each control step; the extended Kalman
-  filter of :mod:`ocp.problems.estimator` estimates (theta, V_theta, r, V_r, b), b the stage's
-  relative tension bias.  The feedback controllers get the estimate; the open loop uses only the
-  drifting length counter (for its switch).
+  filter of :mod:`ocp.problems.estimator` estimates (theta, V_theta, r, V_r, b, c), b the stage's
+  relative tension bias, c the rate sensor's bias.  The feedback controllers get the estimate; the
+  open loop uses only the drifting length counter (for its switch).
 * **brake** (:class:`~ocp.problems.controllers.Actuator`, the same for every controller):
   a set point, rate limited and clipped to [T1, Tmax]; the tension follows with a first-order
   lag; the true tension is the step's mean times ``1 + bias + noise``.  A feedback controller's
@@ -83,7 +83,8 @@ CUT = ("x_cut", "p_cut", "s_cut", "t_cut")
 """The whole cut, for the flight to the ground (:func:`ocp.problems.landing_chain.land_cut_states`): the
 state, the plant's four tether parameters, the capsule's share of the length and the time, s."""
 OUTPUTS = ("cos_gamma_e", "v_e", "max_set_point", "violations", "saturated", "max_tension", "bias_estimate",
-           "lock_rate", "min_rate", "lock_tension", "lock_time", *CUT, *HISTORIES)
+           "rate_bias_estimate", "rate_bias_sigma", "lock_rate", "min_rate", "lock_tension", "lock_time",
+           *CUT, *HISTORIES)
 
 
 @lru_cache(maxsize=None)
@@ -112,7 +113,7 @@ def filter_predict(predict: ca.Function, settings: ekf.EstimatorSettings, z, P, 
 
 
 def finish(nom: Nominal, x, z, P, d, s, last_tension, t, j: int, lock_rule: str, feedback: bool,
-           sensors: Sensors, settings: ekf.EstimatorSettings) -> dict:
+           sensors: Sensors) -> dict:
     """The end of a run from the state ``x`` and the estimate (z, P) at the end of the last stage, time t s,
     ``j`` readings taken: the lock (a reel still moving stopped at once), the cut (a feedback controller's
     when its estimated swing returns to the vertical, after one more reading) and the flight to the
@@ -122,14 +123,16 @@ def finish(nom: Nominal, x, z, P, d, s, last_tension, t, j: int, lock_rule: str,
                                                                            "r_e", "t_lock"))
     p, p_hat = plant_parameters(nom, d)
     mass = m_capsule + d[_IDX["capsule_mass"]]
-    out = {"lock_rate": x[V_R], "lock_time": t, "bias_estimate": z[ekf.BIAS]}
+    c = ekf.ESTIMATED.index(ekf.RATE_BIAS)
+    out = {"lock_rate": x[V_R], "lock_time": t, "bias_estimate": z[ekf.BIAS],
+           "rate_bias_estimate": z[ekf.RATE_BIAS], "rate_bias_sigma": ca.sqrt(P[c, c])}
     x = reel_at_rest(x)
     out["lock_tension"] = ca.fmax(last_tension, model.locked_tension(x, p))
     swing = ts if lock_rule == "rest" else t_lock + ts - t
     if feedback:
         m = nom.readings
         reading = ca.vertcat(x[THETA] + s[1 + m + j], x[V_R] + s[0] + s[1 + j])
-        z = ekf.update()(z, P, reading, ca.DM(ekf.measurement_variances(sensors, settings)))[0]
+        z = ekf.update()(z, P, reading, ca.DM(ekf.measurement_variances(sensors)))[0]
         swing = cut_time(nom.internal.model, reel_at_rest(z[:5]), p_hat, swing, nom.steps)
     x = rk4(model.locked, nom.swing_steps)(x, 0, p, swing + d[_IDX["cut_time"]])[0]
     share = base_mass / (base_mass + mass)
@@ -152,11 +155,12 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
 
     Symbolic (SX) or numeric inputs.  Returns the entries of :data:`OUTPUTS`: entry cos(gamma) (> 1: no
     entry) and speed m/s, largest set point N, set points outside [T1, Tmax], steps where the demand was
-    clipped, largest true tension N, the final tension-bias estimate, the payout rate the lock stopped at
-    once (m/s; 0: at rest), the least payout rate at a step's end (m/s), the true tension at the lock
-    (the larger of the brake's last and the locked tether's, N), the lock time s; per control step the
-    set point's start time s and value N, the true length m (and at the lock), 1 while the reel still
-    runs, the estimate's theta and V_theta errors (rad, rad/s) and their filter 1-sigma.
+    clipped, largest true tension N, the final tension-bias estimate, the rate bias's (m/s) and its filter
+    1-sigma, the payout rate the lock stopped at once (m/s; 0: at rest), the least payout rate at a step's
+    end (m/s), the true tension at the lock (the larger of the brake's last and the locked tether's, N),
+    the lock time s; per control step the set point's start time s and value N, the true length m (and at
+    the lock), 1 while the reel still runs, the estimate's theta and V_theta errors (rad, rad/s) and their
+    filter 1-sigma.
     """
     check_lock_rule(lock_rule)
     model, internal = nom.problem.model, nom.internal.model  # the plant; the estimate's (rigid) model
@@ -164,7 +168,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
     K, tmax, numeric, last = nom.steps, nom.tmax_N, not controller.symbolic, nom.stages - 1
     p, p_hat = plant_parameters(nom, d)
     predict, held_predict, update = ekf.predict(internal), ekf.predict(held(internal)), ekf.update()
-    variances = ca.DM(ekf.measurement_variances(sensors, settings))
+    variances = ca.DM(ekf.measurement_variances(sensors))
     m = nom.readings
     bias_v, noise_v, noise_a = s[0], s[1:1 + m], s[1 + m:1 + 2 * m]
     x = initial_state(d, r0, vr0, nu0)
@@ -175,7 +179,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
     def reading(x, j):  # what the filter takes: the exit angle and the rate (not the counter, ekf doc)
         return ca.vertcat(x[THETA] + noise_a[j], x[V_R] + bias_v + noise_v[j])
 
-    z, P = ca.vertcat(0, 0, r0, vr0, nu0, 0), ca.DM(settings.prior())  # the believed start
+    z, P = ca.vertcat(0, 0, r0, vr0, nu0, 0, 0), ca.DM(settings.prior(sensors))  # the believed start
     tension = set_prev = mean = last_tension = T1
     stopped, t, t_end, j, set_point = 0, 0.0, 0.0, 0, "T1"
     out = {"max_set_point": T1, "violations": 0, "saturated": 0, "max_tension": 0, "min_rate": np.inf,
@@ -255,8 +259,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
                 z, P = filter_predict(predict, settings, z, P, set_prev, p_hat, dt)
             t, out["r"][-1] = t_end + dt, x[R]  # the next stage starts at the switch
         counter.start_segment(x[R])
-    out.update(finish(nom, x, z, P, d, s, last_tension, t, j, lock_rule, controller.feedback, sensors,
-                      settings))
+    out.update(finish(nom, x, z, P, d, s, last_tension, t, j, lock_rule, controller.feedback, sensors))
     for k in HISTORIES:
         out[k] = ca.vertcat(*out[k])
     return out

@@ -94,7 +94,8 @@ def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca
             demand = T_nom / (1 + z[ekf.BIAS]) + ca.dot(gain, z[:4] - x_ref)
         else:
             due = flag * (plan[-1] - t > rti.MIN_HORIZON_S)
-            solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(z, plan, t, qn)
+            plan_z = z[:ekf.RATE_BIAS]  # the NMPC's model: the state and b
+            solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(plan_z, plan, t, qn)
             new = ca.if_else(due, ca.vertcat(*solved), ca.vertcat(plan, 0), True)
             plan, solves, failed = new[:NPLAN], solves + due, failed + new[NPLAN]
             demand = rti.plan_tension(plan, t)
@@ -153,14 +154,14 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
     if model.nx == 7:
         x = ca.vertcat(x, x[R] * (1 + T1 / p[4]), x[V_R])
     counter, lay = Counter(d, x[R]), _carry_layout(model.nx, kind)
-    init = {"x": x, "z": ca.vertcat(0, 0, base["r0"], base["Vr0"], base["nu0"], 0),
-            "P": ca.vec(ca.DM(settings.prior())), "tension": T1, "set_prev": T1, "last_tension": T1,
+    init = {"x": x, "z": ca.vertcat(0, 0, base["r0"], base["Vr0"], base["nu0"], 0, 0),
+            "P": ca.vec(ca.DM(settings.prior(sensors))), "tension": T1, "set_prev": T1, "last_tension": T1,
             "max_set_point": T1, "stopped": 0, "t": 0, "max_tension": 0, "violations": 0, "saturated": 0,
             "min_rate": ca.inf, "solves": 0, "failed": 0,
             "plan": rti.nominal_plan(T1, program[K], *sym.durations) if kind == "rti" else ca.MX(0, 1)}
     carry = ca.vertcat(*(init[k] for k in lay))
     x_ref, gains = ca.reshape(parts["x_ref"], 4, n * K), ca.reshape(parts["gains"], 4, n * K)
-    variances = ca.DM(ekf.measurement_variances(sensors, settings))
+    variances = ca.DM(ekf.measurement_variances(sensors))
     const = ca.vertcat(p, p_hat, T1, tmax, s[0], variances, parts["qn"])
     stretch = REST_STRETCH if lock_rule == "rest" else 1
     flags = rti.schedule(nom.h, K, stretch, nom.solution.phase1_time_s) if kind == "rti" else None
@@ -219,7 +220,7 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
                                                          "V_theta_error", "V_theta_sigma"))})
     out["r"] = ca.vertcat(x[R], out["r"])
     out.update(cl.finish(sym, c["x"], c["z"], ca.reshape(c["P"], ekf.NE, ekf.NE), d, s, c["last_tension"],
-                         c["t"], j, lock_rule, kind != "open_loop", sensors, settings))
+                         c["t"], j, lock_rule, kind != "open_loop", sensors))
     names = list(cl.OUTPUTS) + (["solves", "failed_solves"] if kind == "rti" else [])
     out["solves"], out["failed_solves"] = c["solves"], c["failed"]
     return ca.Function(f"closed_loop_{name}_{model.name}_{K}_{lock_rule}", [d, s, q], [out[k] for k in names],

@@ -12,21 +12,25 @@ Sensors (:class:`~ocp.problems.controllers.Sensors`, one sample per control step
   bias: 10 m over the deployment).  Treated as white, it made the filter overconfident in r and
   inconsistent in theta (tests/test_closed_loop.py); the length is predicted from the rate.
 
-Filter state ``z = (theta, V_theta, r, V_r, nu, b)`` [rad, rad/s, m, m/s, rad, -], ``b``
-the relative tension bias of the stage flown (the brake delivers ``(1 + b) T``).  Prediction
-over a control step of h s: the model's RK4 step (:mod:`models.tether`, nominal parameters)
-under the step's mean brake tension times ``1 + b``, ``b`` a random walk; covariance
-``F P F^T + Q`` with ``F`` the CasADi Jacobian of that step.  ``Q`` (per step): ``b``'s walk
-:attr:`EstimatorSettings.bias_walk`; on V_r the tension noise the model does not know,
-``(M2 T sigma_T h)^2`` with ``sigma_T`` :attr:`EstimatorSettings.tension_sigma`; on V_theta
-``(accel_theta_rad_s2 h)^2``.  Update: the two readings, ``H`` selecting (theta, V_r),
-``R = diag(sigma_angle^2, sigma_rate^2 + sigma_bias^2)`` (the rate bias, a per-run constant, treated
-as white: a documented simplification); ``P := (I - K H) P``, symmetrised.
+Filter state ``z = (theta, V_theta, r, V_r, nu, b, c)`` [rad, rad/s, m, m/s, rad, -, m/s], ``b``
+the relative tension bias of the stage flown (the brake delivers ``(1 + b) T``), ``c`` the rate
+sensor's bias (a per-run constant).  Prediction over a control step of h s: the model's RK4 step
+(:mod:`models.tether`, nominal parameters) under the step's mean brake tension times ``1 + b``,
+``b`` a random walk, ``c`` constant; covariance ``F P F^T + Q`` with ``F`` the CasADi Jacobian of
+that step.  ``Q`` (per step, diagonal): ``b``'s walk :attr:`EstimatorSettings.bias_walk`; on V_r the
+tension noise the model does not know, ``(M2 T sigma_T h)^2`` with ``sigma_T``
+:attr:`EstimatorSettings.tension_sigma`; on V_theta ``(accel_theta_rad_s2 h)^2``; none on ``c``.
+Update: the two readings ``y = h(z) + v``, ``h(z) = (theta, V_r + c)``, ``H`` its Jacobian (rows
+theta and V_r + c: the rate row has the bias column), ``R = diag(sigma_angle^2, sigma_rate^2)`` (the
+white noise only, :class:`~ocp.problems.controllers.Sensors`); ``S = H P H^T + R``,
+``K = P H^T S^-1``, ``z := z + K (y - h(z))``, ``P := (I - K H) P``, symmetrised.
 ``b`` starts at 0 with the prior :attr:`EstimatorSettings.bias_prior` (on the T1 stage, 0.02 N, it
-is barely observable) and is reset to it at the switch (the stages' biases are independent).  ``nu``
-is not estimated (the base's orbit is known): it is predicted with the state, and ``P`` (5 x 5)
-covers the other five, in the order of :data:`ESTIMATED`.  Every function is SX, built once, usable
-symbolically or on numbers.
+is barely observable) and is reset to it at the switch (the stages' biases are independent);
+``c`` starts at 0 with the sensor's own bias sigma (``Sensors.rate_bias_m_s``) and is kept through
+the switch and the holds (one sensor, one run; during a hold the reel is at rest, so the rate reads
+``c`` plus noise).  ``nu`` is not estimated (the base's orbit is known): it is predicted with the
+state, and ``P`` (6 x 6) covers the other six, in the order of :data:`ESTIMATED`.  Every function
+is SX, built once, usable symbolically or on numbers.
 """
 
 from __future__ import annotations
@@ -40,12 +44,12 @@ import numpy as np
 from models.tether import THETA, V_R, V_THETA, R, TetherModel
 from ocp.integrators import rk4
 
-NZ = 6
+NZ = 7
 BIAS = 5
-ESTIMATED = (THETA, V_THETA, R, V_R, BIAS)
+RATE_BIAS = 6
+ESTIMATED = (THETA, V_THETA, R, V_R, BIAS, RATE_BIAS)
 """The entries of z that P covers, in its order."""
 NE = len(ESTIMATED)
-MEASURED = (THETA, V_R)
 
 
 @dataclass(frozen=True)
@@ -55,7 +59,8 @@ class EstimatorSettings:
     the start's length and rate; ``bias_prior``, ``bias_walk``: the T2 stage's relative tension bias and
     its walk per step (fractions: 0.01 a step lets b follow the tension noise's 5 % jumps between its
     segments of about 50 steps); ``tension_sigma``: the relative tension noise the model does not carry
-    (a fraction); ``accel_theta_rad_s2``: unmodelled angular acceleration."""
+    (a fraction); ``accel_theta_rad_s2``: unmodelled angular acceleration.  The rate bias's prior is the
+    sensor's (:meth:`prior`)."""
 
     theta_prior_rad: float = 0.0175
     V_theta_prior_rad_s: float = 3e-5
@@ -72,10 +77,10 @@ class EstimatorSettings:
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"EstimatorSettings.{f.name} must be finite and >= 0, got {value}")
 
-    def prior(self) -> np.ndarray:
-        """The initial covariance."""
+    def prior(self, sensors) -> np.ndarray:
+        """The initial covariance, the rate bias's variance that of ``sensors`` (``rate_bias_m_s``)."""
         return np.diag([self.theta_prior_rad**2, self.V_theta_prior_rad_s**2, self.r_prior_m**2,
-                        self.V_r_prior_m_s**2, self.bias_prior**2])
+                        self.V_r_prior_m_s**2, self.bias_prior**2, sensors.rate_bias_m_s**2])
 
 
 @lru_cache(maxsize=None)
@@ -85,7 +90,7 @@ def predict(model: TetherModel) -> ca.Function:
     z, P = ca.SX.sym("z", NZ), ca.SX.sym("P", NE, NE)
     u, p, h, qb = ca.SX.sym("T"), ca.SX.sym("p", model.n_params), ca.SX.sym("h"), ca.SX.sym("qb")
     p_b = ca.vertcat(p[0], p[1], p[2], p[3] * (1 + z[BIAS]))
-    zf = ca.vertcat(rk4(model.deployment, 1)(z[:5], u, p_b, h)[0], z[BIAS])
+    zf = ca.vertcat(rk4(model.deployment, 1)(z[:5], u, p_b, h)[0], z[BIAS], z[RATE_BIAS])
     e = list(ESTIMATED)
     F = ca.jacobian(zf[e], z)[:, e]
     return ca.Function(f"ekf_predict_{model.name}", [z, P, u, p, h, qb], [zf, F @ P @ F.T],
@@ -94,21 +99,26 @@ def predict(model: TetherModel) -> ca.Function:
 
 def process_noise(settings: EstimatorSettings, tension, m2, h, qb):
     """Q of one step (module doc), symbolic or numeric."""
-    q = [0, (settings.accel_theta_rad_s2 * h) ** 2, 0, (m2 * tension * settings.tension_sigma * h) ** 2, qb]
+    q = [0, (settings.accel_theta_rad_s2 * h) ** 2, 0, (m2 * tension * settings.tension_sigma * h) ** 2, qb,
+         0]
     return ca.diag(ca.vertcat(*q))
+
+
+def readings(z):
+    """h(z): what the exit-angle and rate sensors read without their noise, (theta, V_r + c) (module doc)."""
+    return ca.vertcat(z[THETA], z[V_R] + z[RATE_BIAS])
 
 
 @lru_cache(maxsize=None)
 def update() -> ca.Function:
-    """(z, P, y, R) -> (z, P, innovation): the update on y = (theta, V_r) readings, R their variances
-    (module doc)."""
-    m = len(MEASURED)
-    z, P, y, Rv = ca.SX.sym("z", NZ), ca.SX.sym("P", NE, NE), ca.SX.sym("y", m), ca.SX.sym("R", m)
-    rows = [ESTIMATED.index(j) for j in MEASURED]
-    S = P[rows, rows] + ca.diag(Rv)
-    K = P[:, rows] @ ca.inv(S)
-    nu = y - z[list(MEASURED)]
-    P_new = P - K @ P[rows, :]
+    """(z, P, y, R) -> (z, P, innovation): the update on y, the (theta, V_r) readings, R their white noise's
+    variances (module doc)."""
+    z, P, y, Rv = ca.SX.sym("z", NZ), ca.SX.sym("P", NE, NE), ca.SX.sym("y", 2), ca.SX.sym("R", 2)
+    H = ca.jacobian(readings(z), z)[:, list(ESTIMATED)]
+    S = H @ P @ H.T + ca.diag(Rv)
+    K = P @ H.T @ ca.inv(S)
+    nu = y - readings(z)
+    P_new = P - K @ H @ P
     dz = ca.SX.zeros(NZ)
     dz[list(ESTIMATED)] = K @ nu
     return ca.Function("ekf_update", [z, P, y, Rv], [z + dz, 0.5 * (P_new + P_new.T), nu],
@@ -116,16 +126,16 @@ def update() -> ca.Function:
 
 
 def switch_reset(z, P, settings: EstimatorSettings):
-    """At the T1 -> T2 switch: b := 0 with the prior variance, uncorrelated with the state."""
+    """At the T1 -> T2 switch: b := 0 with the prior variance, uncorrelated with the rest; the rate bias c
+    and its correlations kept (the same sensor)."""
     b = ESTIMATED.index(BIAS)
     keep = ca.DM.eye(NE)
     keep[b, b] = 0
     P = keep @ P @ keep
     P[b, b] = settings.bias_prior**2
-    return ca.vertcat(z[:BIAS], 0), P
+    return ca.vertcat(z[:BIAS], 0, z[BIAS + 1:]), P
 
 
-def measurement_variances(sensors, settings: EstimatorSettings) -> np.ndarray:
-    """R's diagonal for (theta, V_r) (module doc)."""
-    return np.array([sensors.angle_noise_rad**2, sensors.rate_noise_m_s**2 + sensors.rate_bias_m_s**2])
-
+def measurement_variances(sensors) -> np.ndarray:
+    """R's diagonal for (theta, V_r): the readings' white noise (module doc; the rate bias is the state c)."""
+    return np.array([sensors.angle_noise_rad**2, sensors.rate_noise_m_s**2])
