@@ -126,14 +126,14 @@ def finish(nom: Nominal, x, z, P, d, s, last_tension, t, j: int, lock_rule: str,
     c = ekf.ESTIMATED.index(ekf.RATE_BIAS)
     out = {"lock_rate": x[V_R], "lock_time": t, "bias_estimate": z[ekf.BIAS],
            "rate_bias_estimate": z[ekf.RATE_BIAS], "rate_bias_sigma": ca.sqrt(P[c, c])}
-    x = reel_at_rest(x)
+    x, (z, P) = reel_at_rest(x), ekf.at_rest(z, P)
     out["lock_tension"] = ca.fmax(last_tension, model.locked_tension(x, p))
     swing = ts if lock_rule == "rest" else t_lock + ts - t
     if feedback:
         m = nom.readings
         reading = ca.vertcat(x[THETA] + s[1 + m + j], x[V_R] + s[0] + s[1 + j])
         z = ekf.update()(z, P, reading, ca.DM(ekf.measurement_variances(sensors)))[0]
-        swing = cut_time(nom.internal.model, reel_at_rest(z[:5]), p_hat, swing, nom.steps)
+        swing = cut_time(nom.internal.model, z[:5], p_hat, swing, nom.steps)
     x = rk4(model.locked, nom.swing_steps)(x, 0, p, swing + d[_IDX["cut_time"]])[0]
     share = base_mass / (base_mass + mass)
     _, _, _, out["cos_gamma_e"], out["v_e"] = cut_entry(model)(x, p, share, r_e)
@@ -195,7 +195,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
             z, P = ekf.switch_reset(z, P, settings)
         set_point = stage.set_point if not stage.hold else set_point
         if stage.hold:  # the brake stops the reel and holds the line
-            x, z = reel_at_rest(x), reel_at_rest(z)
+            x, (z, P) = reel_at_rest(x), ekf.at_rest(z, P)
             plant = hold_step(model, nom.substeps[i])
         else:
             plant = passive_step(model, nom.substeps[i]) if final else brake_step(model, nom.substeps[i])

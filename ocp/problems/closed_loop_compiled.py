@@ -174,7 +174,8 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
             carry[lay["z"]], carry[lay["P"]] = z, ca.vec(P)
         set_point = stage.set_point if not stage.hold else set_point
         if stage.hold:
-            carry[lay["x"]], carry[lay["z"]] = reel_at_rest(carry[lay["x"]]), reel_at_rest(carry[lay["z"]])
+            z, P = ekf.at_rest(carry[lay["z"]], ca.reshape(carry[lay["P"]], ekf.NE, ekf.NE))
+            carry[lay["x"]], carry[lay["z"]], carry[lay["P"]] = reel_at_rest(carry[lay["x"]]), z, ca.vec(P)
         steps = K * (stretch if final else 1)
         bias = d[_IDX[f"{stage.set_point}_bias"]]
         noise = [d[e] for e in SOURCES[f"{stage.set_point}_noise"]]

@@ -27,10 +27,11 @@ white noise only, :class:`~ocp.problems.controllers.Sensors`); ``S = H P H^T + R
 ``b`` starts at 0 with the prior :attr:`EstimatorSettings.bias_prior` (on the T1 stage, 0.02 N, it
 is barely observable) and is reset to it at the switch (the stages' biases are independent);
 ``c`` starts at 0 with the sensor's own bias sigma (``Sensors.rate_bias_m_s``) and is kept through
-the switch and the holds (one sensor, one run; during a hold the reel is at rest, so the rate reads
-``c`` plus noise).  ``nu`` is not estimated (the base's orbit is known): it is predicted with the
-state, and ``P`` (6 x 6) covers the other six, in the order of :data:`ESTIMATED`.  Every function
-is SX, built once, usable symbolically or on numbers.
+the switch (one sensor, one run).  On a hold and at the lock the brake holds the reel: V_r := 0,
+known (:func:`at_rest`: P's V_r row and column zero, which the locked model's prediction keeps), so
+the rate then reads ``c`` plus noise.  ``nu`` is not estimated (the base's orbit is known): it is
+predicted with the state, and ``P`` (6 x 6) covers the other six, in the order of :data:`ESTIMATED`.
+Every function is SX, built once, usable symbolically or on numbers.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from models.tether import THETA, V_R, V_THETA, R, TetherModel
+from models.tether import THETA, V_R, V_THETA, R, TetherModel, reel_at_rest
 from ocp.integrators import rk4
 
 NZ = 7
@@ -134,6 +135,15 @@ def switch_reset(z, P, settings: EstimatorSettings):
     P = keep @ P @ keep
     P[b, b] = settings.bias_prior**2
     return ca.vertcat(z[:BIAS], 0, z[BIAS + 1:]), P
+
+
+def at_rest(z, P):
+    """The reel held or locked: V_r = 0, known (its row and column of P zero; the locked model keeps them
+    so), so that the rate reading then measures c alone."""
+    v = ESTIMATED.index(V_R)
+    keep = ca.DM.eye(NE)
+    keep[v, v] = 0
+    return reel_at_rest(z), keep @ P @ keep
 
 
 def measurement_variances(sensors) -> np.ndarray:
