@@ -71,6 +71,7 @@ def test_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400, name):
     out = cl.evaluate(nom, cl.controller(name, nom), Actuator(), d, s)
     assert abs(out["entry_angle_deg"][0] - relay_400.entry.flight_path_angle_deg) < 1e-4
     assert out["bias_estimate"][0] == 0.0  # the filter's model is the plant's: no innovation
+    assert out["rate_bias_estimate"][0] == 0.0
     assert out["lock_rate"][0] == 0.0 and out["violations"][0] == 0
 
 

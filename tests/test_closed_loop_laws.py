@@ -52,7 +52,8 @@ def test_compiled_equals_the_unrolled_chain(law_nom):
     for name in ("open_loop", "tracking"):
         compiled = cc.evaluate(law_nom, name, Actuator(), d, s)
         unrolled = cl.evaluate(law_nom, cl.controller(name, law_nom), Actuator(), d, s)
-        for key in ("entry_angle_deg", "lock_time", "max_tension", "lock_rate"):
+        for key in ("entry_angle_deg", "lock_time", "max_tension", "lock_rate", "rate_bias_estimate",
+                    "rate_bias_sigma"):
             np.testing.assert_allclose(compiled[key], unrolled[key], rtol=0, atol=1e-9,
                                        err_msg=f"{name} {key}")
 
