@@ -94,7 +94,7 @@ def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca
             demand = T_nom / (1 + z[ekf.BIAS]) + ca.dot(gain, z[:4] - x_ref)
         else:
             due = flag * (plan[-1] - t > rti.MIN_HORIZON_S)
-            plan_z = z[:ekf.RATE_BIAS]  # the NMPC's model: the state and b
+            plan_z = z[:ekf.RATE_BIAS]  # the controllers' x_hat: the state and b (as simulate's)
             solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(plan_z, plan, t, qn)
             new = ca.if_else(due, ca.vertcat(*solved), ca.vertcat(plan, 0), True)
             plan, solves, failed = new[:NPLAN], solves + due, failed + new[NPLAN]
