@@ -69,3 +69,31 @@ def test_the_rate_bias_estimate_converges_to_the_runs_bias(yes2_run):
     assert len(hold) == 1
     bound = (1 / sensors.rate_bias_m_s**2 + nom.steps / sensors.rate_noise_m_s**2) ** -0.5
     assert sigma.max() <= bound
+
+
+def test_the_update_is_the_kalman_update_with_the_bias_column():
+    """Against the textbook update written out here: H = [[1 0 0 0 0 0], [0 0 0 1 0 1]] on (theta, V_theta,
+    r, V_r, b, c), R the white noise only; a switch keeps c and its correlations, a hold zeroes V_r's."""
+    from ocp.problems import estimator as ekf
+
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((ekf.NE, ekf.NE))
+    P = a @ a.T + 0.1 * np.eye(ekf.NE)
+    z, y = rng.standard_normal(ekf.NZ), rng.standard_normal(2)
+    R = ekf.measurement_variances(Sensors())
+    assert np.allclose(R, [Sensors().angle_noise_rad**2, Sensors().rate_noise_m_s**2], rtol=0, atol=0)
+    H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1, 0, 1]])
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + np.diag(R))
+    zf, Pf, nu = (np.asarray(v) for v in ekf.update()(z, P, y, R))
+    np.testing.assert_allclose(nu.ravel(), y - [z[0], z[3] + z[6]], rtol=0, atol=1e-14)
+    expected = z.copy()
+    expected[[0, 1, 2, 3, 5, 6]] += K @ (y - [z[0], z[3] + z[6]])
+    np.testing.assert_allclose(zf.ravel(), expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Pf, (np.eye(ekf.NE) - K @ H) @ P, rtol=1e-10, atol=1e-12)
+    zs, Ps = (np.asarray(v) for v in ekf.switch_reset(z, P, ekf.EstimatorSettings()))
+    rest = [0, 1, 2, 3, 5]  # P's rows but b's (4)
+    assert zs[5, 0] == 0 and zs[6, 0] == z[6] and Ps[4, 4] == ekf.EstimatorSettings().bias_prior**2
+    assert not Ps[4, rest].any() and not Ps[rest, 4].any()
+    np.testing.assert_array_equal(Ps[np.ix_(rest, rest)], P[np.ix_(rest, rest)])
+    zh, Ph = (np.asarray(v) for v in ekf.at_rest(z, P))
+    assert zh[3, 0] == 0 and not Ph[3].any() and not Ph[:, 3].any() and Ph[5, 5] == P[5, 5]
