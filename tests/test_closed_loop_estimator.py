@@ -7,8 +7,8 @@ sampled true bias (convergence) and a known answer, the batch estimate of a cons
 readings.
 
 Samples: the first 200 of the closed_loop study's yes2 cell (its seed, case 0, the mission's own errors;
-sample rows do not depend on n), tracking law, compiled loop.  200 samples of 4 stages give 43 000 to
-216 000 estimated steps per stage; the steps within a sample are correlated, so the sample is the unit:
+sample rows do not depend on n), tracking law, compiled loop.  200 samples give about 43 000 estimated
+steps per stage (216 a sample); the steps within a sample are correlated, so the sample is the unit:
 on 1000 samples every stage's fraction is 0.9969 or above (bootstrap 95 % lower bounds 0.994 and above),
 and these 200, the worst fraction 0.9921 (theta, last stage), are the study's own.
 """
