@@ -29,7 +29,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ocp.integrators import rk4
 from ocp.jit import compiled
+from ocp.problem import OptimalControlProblem, split_parameters
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,53 @@ class Blocks:
     hess_lag: ca.Function
     compile_time_s: float
     block_functions: tuple
+
+
+@lru_cache(maxsize=None)
+def interval_map(f: ca.Function, integrator: str, substeps: int, cvodes_tol: float) -> ca.Function:
+    """F(x0, u, p, h) -> xf for one interval (``substeps`` RK4 steps, SX, or CVODES at ``cvodes_tol``,
+    MX), built once."""
+    if integrator == "rk4":
+        step = rk4(f, substeps)
+        x0, u, p, h = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x0", "u", "p", "h")))
+        return ca.Function(f"interval_{step.name()}", [x0, u, p, h], [step(x0, u, p, h)[0]],
+                           ["x0", "u", "p", "h"], ["xf"])
+    nx, nu, n_p = (f.size1_in(i) for i in range(3))
+    x, u, p, h = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
+    dae = {"x": x, "p": ca.vertcat(u, p, h), "ode": h * f(x, u, p)}
+    integ = ca.integrator(f"cvodes_{f.name()}", "cvodes", dae, 0.0, 1.0,
+                          {"reltol": cvodes_tol, "abstol": cvodes_tol})
+    x0 = ca.MX.sym("x0", nx)
+    xf = integ(x0=x0, p=ca.vertcat(u, p, h))["xf"]
+    return ca.Function(f"interval_cvodes_{f.name()}", [x0, u, p, h], [xf], ["x0", "u", "p", "h"], ["xf"])
+
+
+@lru_cache(maxsize=None)
+def continuity(pr: OptimalControlProblem, integrator: str, substeps: int, cvodes_tol: float) -> ca.Function:
+    """c(z, (P, 1/N)) = F(x x_scale, u u_scale, p, t_f t_scale / N) / x_scale of one interval, with
+    z = (x, u, t_f, s) scaled: continuity is c(z_k, .) = x_{k+1} (SX for rk4, MX for CVODES).  One
+    function for every N, and so are its blocks."""
+    sym = ca.SX if integrator == "rk4" else ca.MX
+    nx, nu = pr.nx, pr.nu
+    z, par = sym.sym("z", nx + nu + 1 + pr.n_static), sym.sym("P", pr.n_parameters + 1)
+    p, _, xs, us, ts = split_parameters(par, z[nx + nu + 1:], pr)[:5]
+    xf = interval_map(pr.dynamics, integrator, substeps, cvodes_tol)(z[:nx] * xs, z[nx:nx + nu] * us, p,
+                                                                      z[nx + nu] * ts * par[-1])
+    return ca.Function(f"continuity_{pr.dynamics.name()}", [z, par], [xf / xs], ["z", "P"], ["c"])
+
+
+def lagrangian_gradient(nlp: dict, g_ad: ca.MX) -> ca.Function:
+    """nlpsol's ``nlp_grad`` (f, g, and the gradients in x and p of ``lam_f f + lam_g^T g``), with the
+    derivatives taken through ``g_ad``, an expression equal to ``nlp["g"]`` that CasADi can
+    differentiate.  When g calls compiled code (an external function without derivatives) nlpsol
+    cannot build this function itself, though it builds it even when it never calls it (``calc_lam_p``
+    off): it is given in nlpsol's ``cache`` option."""
+    w, par = nlp["x"], nlp["p"]
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_ad.size1())
+    gamma = lam_f * nlp["f"] + ca.dot(lam_g, g_ad)
+    return ca.Function("nlp_grad", [w, par, lam_f, lam_g],
+                       [nlp["f"], nlp["g"], ca.gradient(gamma, w), ca.gradient(gamma, par)],
+                       ["x", "p", "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"])
 
 
 def _scatter(values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape: tuple) -> ca.MX:
@@ -70,13 +119,14 @@ def _block_functions(c: ca.Function) -> tuple:
 
 
 def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarray, next_index: np.ndarray,
-                      nlp: dict, n_rest: int, native: bool) -> Blocks:
+                      nlp: dict, n_rest: int, native: bool, g_value: ca.MX | None = None) -> Blocks:
     """Derivatives of ``nlp`` (``x``, ``p``, ``f``, ``g``) whose first rows are ``c(z_k, c_par) - x_{k+1}``.
 
     ``c(z, c_par)``: one interval's scaled constraint (SX); ``z`` (nz, N): its arguments in the
     NLP, ``c_par`` the parameters shared by all intervals; ``z_index`` (nz, N) and
     ``next_index`` (nx, N): positions of ``z_k`` and ``x_{k+1}`` in the decision vector; the
-    last ``n_rest`` rows of ``g`` are the rest (any constraints).
+    last ``n_rest`` rows of ``g`` are the rest (any constraints).  ``g_value``: the expression of
+    g that ``jac_g`` returns (default ``nlp["g"]``; one calling compiled code, equal to it).
     """
     w, par, g = nlp["x"], nlp["p"], nlp["g"]
     nz, n = z_index.shape
@@ -109,7 +159,8 @@ def block_derivatives(c: ca.Function, z: ca.MX, c_par: ca.MX, z_index: np.ndarra
     if rest_h.nnz():
         hess_lag = hess_lag + rest_h
     return Blocks(
-        jac_g=ca.Function("nlp_jac_g", [w, par], [g, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+        jac_g=ca.Function("nlp_jac_g", [w, par], [g if g_value is None else g_value, jac_g], ["x", "p"],
+                          ["g", "jac_g_x"]),
         hess_lag=ca.Function("nlp_hess_l", [w, par, lam_f, lam_g], [hess_lag],
                              ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         compile_time_s=compile_time, block_functions=tuple(fns))

@@ -25,8 +25,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ocp.blocks import continuity
 from ocp.problem import Guess, OptimalControlProblem, ProblemData, split_parameters
-from ocp.shooting import ShootingOptions, ShootingResult, _continuity, multiple_shooting
+from ocp.shooting import ShootingOptions, ShootingResult, multiple_shooting
 
 FATROP_OPTIONS = {"tol": 1e-8, "max_iter": 500, "print_level": 0}
 """fatrop's own options (Ipopt's names and meaning): the Ipopt transcription's defaults; a ``tol`` or
@@ -63,7 +64,7 @@ class FatropShooting:
         self.problem, self.options, self.reference = problem, options, multiple_shooting(problem, options)
         nx, nu, n = problem.nx, problem.nu, options.intervals
         par = ca.MX.sym("P", problem.n_parameters)
-        c = _continuity(problem, options.integrator, options.substeps, options.cvodes_tol)
+        c = continuity(problem, options.integrator, options.substeps, options.cvodes_tol)
         c_par = ca.vertcat(par, 1.0 / n)
         m = nx + 1 + nu
         w = ca.MX.sym("w", n * m + nx + 1)  # stages (x, t_f, u) scaled, then (x, t_f) at N

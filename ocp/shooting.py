@@ -45,8 +45,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ocp.blocks import block_derivatives
-from ocp.integrators import rk4
+from ocp.blocks import block_derivatives, continuity, interval_map, lagrangian_gradient
+from ocp.buffered import BufferedSolver
+from ocp.jit import compiled
 from ocp.problem import Guess, OptimalControlProblem, ProblemData, split_parameters
 
 INTEGRATORS = ("rk4", "cvodes")
@@ -58,6 +59,14 @@ EXPAND_STEPS = 40
 
 
 MAX_INTERVALS = 2000  # the most control intervals N: the NLP's memory and time grow with N (190 MB at 2000)
+WARM_MULT_PUSH = 1e-12
+"""Smallest bound multiplier of a warm start (Ipopt's warm_start_mult_bound_push).  A converged point's
+multipliers of far-from-bound variables are about mu / s (1e-11 at mu 3e-9): raised to 1e-9 they made
+z s about 1e-7 > tol, so a warm re-solve from a solution took one step to mu 9e-10 that moved the
+objective by 3e-7 (relative, N = 200 tether); at 1e-12 that solution passes the convergence test at
+iteration 0, and the warm starts from other data take the same iterations (measured, 10-13)."""
+
+
 @dataclass(frozen=True)
 class ShootingOptions:
     """Method settings.
@@ -130,10 +139,12 @@ class ShootingOptions:
             ipopt.update({"warm_start_init_point": "yes", "mu_init": 1e-6,
                           "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
                           "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
-                          "warm_start_mult_bound_push": 1e-9})
+                          "warm_start_mult_bound_push": WARM_MULT_PUSH})
         ipopt.update(dict(self.ipopt))
         opts = {f"ipopt.{k}": v for k, v in ipopt.items()}
-        opts.update({"print_time": False, "error_on_fail": False, "expand": self.expanded})
+        # lam_p (unused) would cost an evaluation of nlp_grad after every solve: 1 ms at N = 200 in the VM
+        opts.update({"print_time": False, "error_on_fail": False, "expand": self.expanded,
+                     "calc_lam_p": False})
         return opts
 
     @property
@@ -203,38 +214,6 @@ class ShootingResult:
                 "intervals": self.options.intervals, "objective": self.objective, "tf_s": self.tf}
 
 
-@lru_cache(maxsize=None)
-def _interval_map(f: ca.Function, options: ShootingOptions) -> ca.Function:
-    """F(x0, u, p, h) -> xf for one interval (RK4 or CVODES), built once."""
-    if options.integrator == "rk4":
-        step = rk4(f, options.substeps)
-        x0, u, p, h = (ca.SX.sym(n, step.size1_in(i)) for i, n in enumerate(("x0", "u", "p", "h")))
-        return ca.Function(f"interval_{step.name()}", [x0, u, p, h], [step(x0, u, p, h)[0]],
-                           ["x0", "u", "p", "h"], ["xf"])
-    nx, nu, n_p = (f.size1_in(i) for i in range(3))
-    x, u, p, h = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("p", n_p), ca.MX.sym("h")
-    dae = {"x": x, "p": ca.vertcat(u, p, h), "ode": h * f(x, u, p)}
-    integ = ca.integrator(f"cvodes_{f.name()}", "cvodes", dae, 0.0, 1.0,
-                          {"reltol": options.cvodes_tol, "abstol": options.cvodes_tol})
-    x0 = ca.MX.sym("x0", nx)
-    xf = integ(x0=x0, p=ca.vertcat(u, p, h))["xf"]
-    return ca.Function(f"interval_cvodes_{f.name()}", [x0, u, p, h], [xf], ["x0", "u", "p", "h"], ["xf"])
-
-
-@lru_cache(maxsize=None)
-def _continuity(pr: OptimalControlProblem, integrator: str, substeps: int, cvodes_tol: float) -> ca.Function:
-    """c(z, (P, 1/N)) = F(x x_scale, u u_scale, p, t_f t_scale / N) / x_scale of one interval, with
-    z = (x, u, t_f, s) scaled: continuity is c(z_k, .) = x_{k+1} (SX for rk4, MX for CVODES).  One
-    function for every N (and so are its blocks, :mod:`ocp.blocks`)."""
-    options = ShootingOptions(integrator=integrator, substeps=substeps, cvodes_tol=cvodes_tol)
-    sym = ca.SX if options.integrator == "rk4" else ca.MX
-    nx, nu = pr.nx, pr.nu
-    z, par = sym.sym("z", nx + nu + 1 + pr.n_static), sym.sym("P", pr.n_parameters + 1)
-    p, _, xs, us, ts = split_parameters(par, z[nx + nu + 1:], pr)[:5]
-    xf = _interval_map(pr.dynamics, options)(z[:nx] * xs, z[nx:nx + nu] * us, p, z[nx + nu] * ts * par[-1])
-    return ca.Function(f"continuity_{pr.dynamics.name()}", [z, par], [xf / xs], ["z", "P"], ["c"])
-
-
 class MultipleShooting:
     """The NLP of one (problem, options) pair, built once and solved many times.
 
@@ -254,9 +233,14 @@ class MultipleShooting:
         xu = ca.reshape(w[:n * (nx + nu)], nx + nu, n)
         x_nodes = ca.horzcat(xu[:nx, :], w[n * (nx + nu):n * (nx + nu) + nx])  # scaled, (nx, n+1)
         z = ca.vertcat(xu, ca.repmat(tf_s, 1, n), ca.repmat(s_s, 1, n))  # each interval's arguments
-        c = _continuity(pr, options.integrator, options.substeps, options.cvodes_tol)
+        c = continuity(pr, options.integrator, options.substeps, options.cvodes_tol)
         c_par = ca.vertcat(par, 1.0 / n)  # so that c's code is independent of N
-        g = [ca.vec(c.map(n)(z, ca.repmat(c_par, 1, n)) - x_nodes[:, 1:])]
+        # g compiled too, unless expanded: in the VM its 5 evaluations took 0.9 ms of a warm N = 200 call
+        native = compiled(c) if options.compiled and not options.expanded else None
+        self._compile_time = 0.0 if native is None else native.compile_time_s
+        g_native, g_c = (ca.vec(fn.map(n)(z, ca.repmat(c_par, 1, n)) - x_nodes[:, 1:])
+                         for fn in (c if native is None else native.function, c))
+        g = [g_c]
         x_phys = x_nodes * ca.repmat(xs, 1, n + 1)
         u_phys = xu[nx:, :] * ca.repmat(us, 1, n)
         tf = tf_s * ts
@@ -267,19 +251,20 @@ class MultipleShooting:
             u_nodes = ca.horzcat(u_phys, u_phys[:, n - 1])
             cp = pr.path.map(n + 1)(x_phys, u_nodes, ca.repmat(p, 1, n + 1))
             g.append(ca.vec(cp / ca.repmat(cs, 1, n + 1)))
-        nlp = {"x": w, "p": par, "f": pr.objective(xf, tf, q) / os_, "g": ca.vertcat(*g)}
-        self._nlp = nlp
+        self._nlp_ad = {"x": w, "p": par, "f": pr.objective(xf, tf, q) / os_, "g": ca.vertcat(*g)}  # SX c
+        nlp = self._nlp = {**self._nlp_ad, "g": ca.vertcat(g_native, *g[1:])}  # what Ipopt evaluates
+        self._grad = None if native is None else lagrangian_gradient(nlp, self._nlp_ad["g"])
         self.blocks = None  # the block Jacobian and Hessian (ocp.blocks), shared by the cold and warm solver
         if options.integrator == "rk4" and (options.compiled or not options.expanded):
             k, m = np.arange(n), nx + nu
             z_index = np.vstack([k * m + np.arange(m)[:, None], np.full((1 + ns, n), self.n_w - ns - 1)
                                  + np.arange(1 + ns)[:, None]])
             next_index = (k + 1) * m + np.arange(nx)[:, None]
-            self.blocks = block_derivatives(c, z, c_par, z_index, next_index, nlp,
-                                            nlp["g"].size1() - n * nx, options.compiled)
-        self._solvers = {False: self._nlpsol(False)}
+            self.blocks = block_derivatives(c, z, c_par, z_index, next_index, self._nlp_ad,
+                                            nlp["g"].size1() - n * nx, options.compiled, nlp["g"])
+        self._solvers = {False: BufferedSolver(self._nlpsol(False))}
         xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
-        interval = _interval_map(pr.dynamics, options)
+        interval = interval_map(pr.dynamics, options.integrator, options.substeps, options.cvodes_tol)
         self._adjoint0 = ca.Function("interval_jacobian", [xk, uk, pk, hk],
                                      [ca.jacobian(interval(xk, uk, pk, hk), xk)])
         self.n_g = nlp["g"].size1()
@@ -287,17 +272,19 @@ class MultipleShooting:
 
     def _nlpsol(self, warm: bool) -> ca.Function:
         blocks = {} if self.blocks is None else {"jac_g": self.blocks.jac_g, "hess_lag": self.blocks.hess_lag}
+        if self._grad is not None:
+            blocks["cache"] = {"nlp_grad": self._grad}
         return ca.nlpsol("multiple_shooting_warm" if warm else "multiple_shooting", "ipopt", self._nlp,
                          {**self.options.nlpsol_options(warm), **blocks})
 
     @property
     def compile_time_s(self) -> float:
-        """Compilation of the blocks in this build, s (0 when loaded from the cache or not native)."""
-        return 0.0 if self.blocks is None else self.blocks.compile_time_s
+        """Compilation of the blocks and of g in this build, s (0 if loaded from the cache or not native)."""
+        return self._compile_time + (0.0 if self.blocks is None else self.blocks.compile_time_s)
 
-    def _solver(self, warm: bool) -> ca.Function:
+    def _solver(self, warm: bool) -> BufferedSolver:
         if warm not in self._solvers:
-            self._solvers[warm] = self._nlpsol(warm)
+            self._solvers[warm] = BufferedSolver(self._nlpsol(warm))
         return self._solvers[warm]
 
     # --- packing ---------------------------------------------------------------------
@@ -359,11 +346,7 @@ class MultipleShooting:
             w0 = self._pack(x_g / data.state_scale, u_g / data.control_scale, g.tf / data.time_scale,
                             data.static_guess / data.static_scale)
             args["x0"] = np.clip(w0, lbx, ubx)
-        solver = self._solver(warm)
-        start = time.perf_counter()
-        sol = solver(**args)
-        wall = time.perf_counter() - start
-        stats = solver.stats()
+        sol, stats, wall = self._solver(warm)(args)
         return self._result(data, sol, stats, wall, warm, lbx, ubx, lbg, ubg)
 
     def _result(self, d, sol, stats, wall, warm, lbx, ubx, lbg, ubg) -> ShootingResult:

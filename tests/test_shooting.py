@@ -253,7 +253,7 @@ def test_block_derivatives_equal_casadis(substeps, native):
                        terminal_scale=[3.0], path_scale=[0.5], state_scale=[2.0, 0.3], control_scale=[1.5],
                        time_scale=2.5, objective_scale=4.0, static_scale=[1.7], static_lower=[0.1],
                        static_upper=[3.0])
-    reference = ca.nlpsol("reference", "ipopt", ms._nlp, {"expand": False})
+    reference = ca.nlpsol("reference", "ipopt", ms._nlp_ad, {"expand": False})  # CasADi's AD
     rng = np.random.default_rng(1)
     w, lam = rng.uniform(0.2, 1.2, ms.n_w), rng.normal(size=ms.n_g)
     par = data.nlp_parameters()
