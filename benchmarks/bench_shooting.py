@@ -18,11 +18,20 @@ in CasADi's virtual machine (``native=False``: a machine without a compiler).  W
 are also reported in process CPU time, less disturbed than wall time by other load.
 Opti's warm start takes the primal and the constraint multipliers but not the bound
 multipliers (Opti has no initial value for lam_x), so it restarts them: its warm ratio is
-not like for like.  Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve <= 15 ms.
+not like for like.  Two warm re-solves are timed: from the case's own solution (a converged point:
+the package's Ipopt accepts it at iteration 0, so this is the fixed cost of a call) and of a
+neighbouring case, L + ``NEAR_M`` (a step of the fine L sweep), from the same solution (the
+work of a warm start).  Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve
+<= 15 ms; (issue 28): warm re-solve <= 2 ms.
 The ``ROW |`` lines (``python -m benchmarks``) compare the package's cached run with each Opti, in CPU time
-of the process: build + first solve, and the warm re-solve.
+of the process: build + first solve, and the two warm re-solves.
 
-    python benchmarks/bench_shooting.py
+``--split`` instead times, in one process, where a warm call of the package goes (n = ``SPLIT_N``
+calls each, median and bootstrap 95 % interval, CPU): the whole ``solve``, the nlpsol call, the
+NLP function evaluations inside it (CasADi's ``t_proc_nlp_*``), and so Python (solve - call) and
+Ipopt with MUMPS (call - evaluations).
+
+    python benchmarks/bench_shooting.py [--split]
 """
 
 from __future__ import annotations
@@ -39,11 +48,13 @@ from pathlib import Path
 N = 200
 L = 31200.0
 TMAX = 2.5
+NEAR_M = 500.0
 REPEATS = 10
+SPLIT_N = 30
 VARIANTS = ("opti", "opti_sx", "vm", "default", "default")
 
 
-def opti_transcription(problem, guess, warm=False, expand=False):
+def opti_transcription(problem, guess, warm=False, expand=False, length=L):
     """The direct Opti version of the same NLP (scaled variables, RK4, bounds); ``expand``: SX-expanded."""
     import casadi as ca
     import numpy as np
@@ -52,7 +63,7 @@ def opti_transcription(problem, guess, warm=False, expand=False):
     from ocp.integrators import rk4
     from ocp.problems.tether_ocp import tether_data
 
-    d = tether_data(problem, L, TMAX)
+    d = tether_data(problem, length, TMAX)
     xs, us, ts = d.state_scale, d.control_scale[0], d.time_scale
     step = rk4(tether.deployment_dynamics(), 1)
     opti = ca.Opti()
@@ -101,19 +112,23 @@ def _opti(problem, guess, expand: bool) -> dict:
     sol = opti.solve_limited()
     cold, first_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     stats = opti.stats()
-    opti_w, _ = opti_transcription(problem, guess, warm=True, expand=expand)  # the warm instance, built once
-    warm, cpu = [], []
-    for _ in range(REPEATS):
-        opti_w.set_initial(sol.value_variables())
-        opti_w.set_initial(opti_w.lam_g, sol.value(opti.lam_g))
-        start, start_cpu = time.perf_counter(), time.process_time()
-        opti_w.solve_limited()
-        warm.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return {"build": build, "cold": cold, "first_cpu": first_cpu, "warm": min(warm), "warm_cpu": min(cpu),
-            "iterations": stats["iter_count"],
-            "warm_iterations": opti_w.stats()["iter_count"], "status": stats["return_status"],
-            "theta_deg": float(np.degrees(sol.value(X[0, N]))), "compile": 0.0}
+    out = {"build": build, "cold": cold, "first_cpu": first_cpu, "iterations": stats["iter_count"],
+           "status": stats["return_status"], "theta_deg": float(np.degrees(sol.value(X[0, N]))),
+           "compile": 0.0}
+    for key, length in (("warm", L), ("near", L + NEAR_M)):
+        opti_w, _ = opti_transcription(problem, guess, warm=True, expand=expand, length=length)  # built once
+        wall, cpu = [], []
+        for _ in range(REPEATS):
+            opti_w.set_initial(sol.value_variables())
+            opti_w.set_initial(opti_w.lam_g, sol.value(opti.lam_g))
+            start, start_cpu = time.perf_counter(), time.process_time()
+            opti_w.solve_limited()
+            wall.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+        st = opti_w.stats()
+        out.update({key: min(wall), f"{key}_cpu": min(cpu), f"{key}_iterations": st["iter_count"],
+                    f"{key}_status": st["return_status"]})
+    return out
 
 
 def _shooting(problem, guess, native: bool | None) -> dict:
@@ -131,16 +146,67 @@ def _shooting(problem, guess, native: bool | None) -> dict:
     cold = ms.solve(data, guess)
     cold_t, first_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     ms.solve(data, cold)  # builds the warm instance
-    warm, cpu = [], []
-    for _ in range(REPEATS):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        w = ms.solve(data, cold)
-        warm.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return {"build": build - ms.compile_time_s, "cold": cold_t, "first_cpu": first_cpu, "warm": min(warm),
-            "warm_cpu": min(cpu),
-            "iterations": cold.iterations, "warm_iterations": w.iterations, "status": cold.status,
-            "theta_deg": float(np.degrees(cold.objective)), "compile": ms.compile_time_s}
+    out = {"build": build - ms.compile_time_s, "cold": cold_t, "first_cpu": first_cpu,
+           "iterations": cold.iterations, "status": cold.status,
+           "theta_deg": float(np.degrees(cold.objective)), "compile": ms.compile_time_s}
+    for key, d in (("warm", data), ("near", tether_data(problem, L + NEAR_M, TMAX, options))):
+        wall, cpu = [], []
+        for _ in range(REPEATS):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            w = ms.solve(d, cold)
+            wall.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+        out.update({key: min(wall), f"{key}_cpu": min(cpu), f"{key}_iterations": w.iterations,
+                    f"{key}_status": w.status, f"{key}_violation": w.constraint_violation})
+    return out
+
+
+def split() -> None:
+    """Where the package's warm calls go (see the module doc), in this process."""
+    import numpy as np
+
+    from models.deorbit import DeorbitProblem
+    from models.scenario import Scenario
+    from ocp.problems.relay import solve_relay
+    from ocp.problems.tether_ocp import TetherOCPOptions, relay_guess, tether_data, tether_problem
+    from ocp.shooting import multiple_shooting
+
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    options = TetherOCPOptions(intervals=N)
+    ms = multiple_shooting(tether_problem(problem.model), options.shooting())
+    cold = ms.solve(tether_data(problem, L, TMAX, options), relay_guess(solve_relay(problem, L)))
+    solver = ms._solver(True)
+    rng = np.random.default_rng(0)
+
+    def ci(v):
+        low, high = 1e3 * np.quantile(np.median(rng.choice(v, (2000, len(v))), axis=1), [0.025, 0.975])
+        return f"{1e3 * np.median(v):.2f} ms [{low:.2f}, {high:.2f}]"
+
+    def evaluations(stats):
+        return sum(v for k, v in stats.items() if k.startswith("t_proc_nlp"))  # over the buffer's calls
+
+    print(f"N = {N} tether OCP, warm calls of the package, CPU time, median and bootstrap 95 % interval of "
+          f"n = {SPLIT_N}; load average {os.getloadavg()[0]:.2f}")
+    for name, length in (("own solution", L), (f"L + {NEAR_M:.0f} m", L + NEAR_M)):
+        data = tether_data(problem, length, TMAX, options)
+        lbx, ubx, lbg, ubg = ms._bounds(data)
+        args = {"x0": cold.w, "p": data.nlp_parameters(), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
+                "lam_x0": cold.lam_x, "lam_g0": cold.lam_g}
+        ms.solve(data, cold)
+        rows = {"solve": [], "call": [], "evaluations": []}
+        for _ in range(SPLIT_N):
+            start = time.process_time()
+            result = ms.solve(data, cold)
+            rows["solve"].append(time.process_time() - start)
+            before = evaluations(solver(args)[1])
+            start = time.process_time()
+            _, stats, _ = solver(args)
+            rows["call"].append(time.process_time() - start)
+            rows["evaluations"].append(evaluations(stats) - before)
+        rows["python"] = np.subtract(rows["solve"], rows["call"])
+        rows["ipopt and mumps"] = np.subtract(rows["call"], rows["evaluations"])
+        print(f"  {name}: {result.iterations} it, {result.status}; "
+              + "; ".join(f"{k} {ci(v)}" for k, v in rows.items()))
 
 
 def child(variant: str) -> None:
@@ -157,7 +223,10 @@ def child(variant: str) -> None:
 
 
 def main() -> None:
-    argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()  # --help says what it times
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])  # --help says what it times
+    parser.add_argument("--split", action="store_true", help="where a warm call's time goes, in one process")
+    if parser.parse_args().split:
+        return split()
     runs = []
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1]),  # this tree's code
            "TLO_JIT_CACHE": tempfile.mkdtemp(prefix="tlo_jit_bench_")}  # the first run compiles
@@ -167,25 +236,32 @@ def main() -> None:
         runs.append((variant, json.loads(proc.stdout.strip().splitlines()[-1])))
     peer = runs[0][1]
     print(f"N = {N} tether OCP (400 km, L = {L:.0f} m, Tmax = {TMAX} N), one fresh process each, "
-          f"warm: fastest of {REPEATS}")
+          f"warm: fastest of {REPEATS}, from the solution at L (own) and for L + {NEAR_M:.0f} m (near); "
+          f"load average {os.getloadavg()[0]:.2f}")
     for name, r in runs:
         first = r["build"] + r["cold"]
         extra = f", compiled in {r['compile']:.2f} s (not counted)" if r["compile"] > 0 else ""
         print(f"  {name:9s} build {r['build']:.3f} s + first solve {r['cold']:.3f} s = {first:.3f} s "
-              f"({r['iterations']} it, {r['status']}), warm {1e3 * r['warm']:.1f} ms (cpu "
-              f"{1e3 * r['warm_cpu']:.1f} ms, {r['warm_iterations']} it); theta_K {r['theta_deg']:.9f} deg"
-              f"{extra}")
+              f"({r['iterations']} it, {r['status']}); theta_K {r['theta_deg']:.9f} deg{extra}")
+        for key in ("warm", "near"):
+            print(f"            warm {'own' if key == 'warm' else 'near'}: {1e3 * r[key]:.1f} ms (cpu "
+                  f"{1e3 * r[key + '_cpu']:.2f} ms), {r[key + '_iterations']} it, {r[key + '_status']}"
+                  + (f", violation {r[key + '_violation']:.1e}" if key + "_violation" in r else ""))
         if not name.startswith("opti"):
             peer_first = peer["build"] + peer["cold"]
-            met = ("met" if ok else "missed" for ok in (first <= min(1.0, peer_first), r["warm"] <= 0.015))
-            print(f"            Opti / this: build + first solve {peer_first / first:.2f}x, warm "
-                  f"{peer['warm'] / r['warm']:.2f}x (Opti restarts lam_x); targets: first <= 1.0 s and "
-                  f"<= Opti: {next(met)}, warm <= 15 ms: {next(met)}")
+            met = ("met" if ok else "missed" for ok in (first <= min(1.0, peer_first), r["warm"] <= 0.015,
+                                                          r["warm_cpu"] <= 0.002, r["near_cpu"] <= 0.002))
+            print(f"            Opti / this: build + first solve {peer_first / first:.2f}x, warm own "
+                  f"{peer['warm'] / r['warm']:.2f}x, near {peer['near'] / r['near']:.2f}x (Opti restarts "
+                  f"lam_x); targets: first <= 1.0 s and <= Opti: {next(met)}, warm <= 15 ms: {next(met)}, "
+                  f"warm <= 2 ms CPU: own {next(met)}, near {next(met)}")
     ours = runs[-1][1]  # the package's second run: its compiled blocks loaded from the cache
     for name, r in runs[:2]:
         peer_name = f"casadi.Opti, {'SX expanded' if name == 'opti_sx' else 'MX'}, Ipopt"
         for what, key, it, unit in (("fresh process, build + first solve", "first_cpu", "iterations", "s"),
-                                    ("warm re-solve", "warm_cpu", "warm_iterations", "ms")):
+                                    ("warm re-solve, own solution", "warm_cpu", "warm_iterations", "ms"),
+                                    (f"warm re-solve, L + {NEAR_M:.0f} m", "near_cpu", "near_iterations",
+                                     "ms")):
             scale = 1.0 if unit == "s" else 1e3
             peer_cell = peer_name + " (lam_x not warm-started)" * (unit == "ms")
             print(f"ROW | free OCP, N = {N}, {what} | {scale * ours[key]:.3g} {unit} ({ours[it]} it) "

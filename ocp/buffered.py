@@ -1,4 +1,4 @@
-"""An ``nlpsol`` called through CasADi's ``Function.buffer``: numpy memory in and out.
+"""A CasADi function (here ``nlpsol``) called through CasADi's ``Function.buffer``: numpy memory in and out.
 
 ``solver(**args)`` converts every numpy vector to a ``DM`` and every output back (SWIG
 typemaps, about 0.1 ms per vector of 1200 numbers, measured: 1.2 ms of a warm call of the
@@ -19,13 +19,14 @@ import casadi as ca
 import numpy as np
 
 
-class BufferedSolver:
-    """``solver`` (any CasADi function, here an ``nlpsol``) with numpy arguments and results by name."""
+class Buffered:
+    """``fn`` with numpy arguments and results by name: each the nonzeros of the input or output, in
+    CasADi's (column-major) order."""
 
-    def __init__(self, solver: ca.Function):
-        self.solver, (self._buffer, self._run), self._lock = solver, solver.buffer(), threading.Lock()
-        self._in = [(solver.name_in(i), solver.numel_in(i)) for i in range(solver.n_in())]
-        self._out = [(solver.name_out(i), solver.numel_out(i)) for i in range(solver.n_out())]
+    def __init__(self, fn: ca.Function):
+        self.function, (self._buffer, self._run), self._lock = fn, fn.buffer(), threading.Lock()
+        self._in = [(fn.name_in(i), fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._out = [(fn.name_out(i), fn.nnz_out(i)) for i in range(fn.n_out())]
 
     def __call__(self, args: dict) -> tuple[dict, dict, float]:
         """(results by output name, stats, wall time of the call in s) for ``args`` by input name.
@@ -37,7 +38,7 @@ class BufferedSolver:
             a = np.asarray(args.get(name, 0.0), dtype=float).ravel()
             a = np.full(n, a[0]) if a.size == 1 and n != 1 else np.ascontiguousarray(a)
             if a.size != n:
-                raise ValueError(f"{name} has {a.size} numbers, the solver takes {n}")
+                raise ValueError(f"{name} has {a.size} numbers, {self.function.name()} takes {n}")
             arrays.append(a)
         out = {name: np.empty(n) for name, n in self._out}
         with self._lock:

@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.blocks import block_derivatives, continuity, interval_map, lagrangian_gradient
-from ocp.buffered import BufferedSolver
+from ocp.buffered import Buffered
 from ocp.jit import compiled
 from ocp.problem import Guess, OptimalControlProblem, ProblemData, split_parameters
 
@@ -262,11 +262,13 @@ class MultipleShooting:
             next_index = (k + 1) * m + np.arange(nx)[:, None]
             self.blocks = block_derivatives(c, z, c_par, z_index, next_index, self._nlp_ad,
                                             nlp["g"].size1() - n * nx, options.compiled, nlp["g"])
-        self._solvers = {False: BufferedSolver(self._nlpsol(False))}
+        self._solvers = {False: Buffered(self._nlpsol(False))}
         xk, uk, pk, hk = (ca.MX.sym(s, k) for s, k in (("x", nx), ("u", nu), ("p", n_p), ("h", 1)))
         interval = interval_map(pr.dynamics, options.integrator, options.substeps, options.cvodes_tol)
-        self._adjoint0 = ca.Function("interval_jacobian", [xk, uk, pk, hk],
-                                     [ca.jacobian(interval(xk, uk, pk, hk), xk)])
+        xf_, tf_, q_ = ca.MX.sym("xf", nx), ca.MX.sym("tf"), ca.MX.sym("q", pr.nq)
+        self._finish = Buffered(ca.Function("finish", [xk, uk, pk, hk, xf_, tf_, q_], [
+            ca.densify(ca.jacobian(interval(xk, uk, pk, hk), xk)), pr.objective(xf_, tf_, q_)],
+            ["x0", "u0", "p", "h", "xf", "tf", "q"], ["jac0", "phi"]))  # the costate at t_0, the objective
         self.n_g = nlp["g"].size1()
         self.build_time_s = time.perf_counter() - start
 
@@ -282,9 +284,9 @@ class MultipleShooting:
         """Compilation of the blocks and of g in this build, s (0 if loaded from the cache or not native)."""
         return self._compile_time + (0.0 if self.blocks is None else self.blocks.compile_time_s)
 
-    def _solver(self, warm: bool) -> BufferedSolver:
+    def _solver(self, warm: bool) -> Buffered:
         if warm not in self._solvers:
-            self._solvers[warm] = BufferedSolver(self._nlpsol(warm))
+            self._solvers[warm] = Buffered(self._nlpsol(warm))
         return self._solvers[warm]
 
     # --- packing ---------------------------------------------------------------------
@@ -361,11 +363,12 @@ class MultipleShooting:
         static = ss * d.static_scale
         params, q = d.with_static(static)
         lam = lam_g[:n * nx].reshape(n, nx) * d.objective_scale / d.state_scale
-        jac0 = np.asarray(self._adjoint0(x[0], u[0], params, tf / n))
-        costates = np.vstack([jac0.T @ lam[0], lam])
+        fin = self._finish({"x0": x[0], "u0": u[0], "p": params, "h": tf / n, "xf": x[n], "tf": tf,
+                            "q": q})[0]
+        costates = np.vstack([fin["jac0"].reshape(nx, nx, order="F").T @ lam[0], lam])
         viol = float(np.max(np.concatenate([lbg - g, g - ubg, lbx - w, w - ubx]), initial=0.0))
         status = str(stats.get("return_status", "unknown"))
-        obj = float(self.problem.objective(x[n], tf, q))
+        obj = float(fin["phi"][0])
         return ShootingResult(
             t=np.linspace(0.0, tf, n + 1), x=x, u=u, costates=costates, tf=tf, objective=obj,
             status=status, success=bool(stats.get("success", False)) and status == "Solve_Succeeded",
