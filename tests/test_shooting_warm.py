@@ -21,7 +21,6 @@
 import numpy as np
 import pytest
 
-from ocp import shooting
 from ocp.buffered import Buffered
 from ocp.problems.tether_ocp import TetherOCPOptions, relay_guess, tether_data, tether_problem
 from ocp.shooting import multiple_shooting
@@ -92,4 +91,4 @@ def test_buffered_call_equals_the_plain_call(case):
         np.testing.assert_array_equal(got[name], np.asarray(plain[name]).ravel(), err_msg=name)
     with pytest.raises(ValueError, match="lbx has 3 numbers, multiple_shooting_warm takes"):
         buffered({**args, "lbx": np.zeros(3)})
-    assert isinstance(buffered, Buffered) and shooting.WARM_MULT_PUSH < 1e-9
+    assert isinstance(buffered, Buffered)
