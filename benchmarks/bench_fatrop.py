@@ -65,8 +65,9 @@ def main() -> None:
     diff = abs(rows["ipopt"]["objective"] - rows["fatrop"]["objective"])
     print(f"objectives differ by {diff:.1e} rad ({'within' if diff <= 1e-9 else 'NOT within'} 1e-9); "
           f"fatrop / Ipopt: cold {rows['fatrop']['cold_cpu_s'] / rows['ipopt']['cold_cpu_s']:.2f}x, warm "
-          f"{rows['fatrop']['warm_cpu_ms'] / rows['ipopt']['warm_cpu_ms']:.2f}x CPU; target warm <= 2 ms: "
-          + ", ".join(f"{k} {'met' if v['warm_ms'] <= 2 else 'not met'}" for k, v in rows.items()))
+          f"{rows['fatrop']['warm_cpu_ms'] / rows['ipopt']['warm_cpu_ms']:.2f}x CPU; target warm <= 2 ms "
+          "CPU: "
+          + ", ".join(f"{k} {'met' if v['warm_cpu_ms'] <= 2 else 'not met'}" for k, v in rows.items()))
     np.testing.assert_(rows["fatrop"]["status"] == "Solve_Succeeded", "fatrop did not converge")
 
 
