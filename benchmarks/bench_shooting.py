@@ -172,10 +172,7 @@ def split() -> None:
     from ocp.shooting import multiple_shooting
 
     problem = DeorbitProblem.circular(Scenario(), 400.0)
-    options = TetherOCPOptions(intervals=N)
-    ms = multiple_shooting(tether_problem(problem.model), options.shooting())
-    cold = ms.solve(tether_data(problem, L, TMAX, options), relay_guess(solve_relay(problem, L)))
-    solver = ms._solver(True)
+    guess = relay_guess(solve_relay(problem, L))
     rng = np.random.default_rng(0)
 
     def ci(v):
@@ -186,28 +183,36 @@ def split() -> None:
         return sum(v for k, v in stats.items() if k.startswith("t_proc_nlp"))  # over the buffer's calls
 
     print(f"N = {N} tether OCP, warm calls of the package, CPU time, median and bootstrap 95 % interval of "
-          f"n = {SPLIT_N}; load average {os.getloadavg()[0]:.2f}")
-    for name, length in (("own solution", L), (f"L + {NEAR_M:.0f} m", L + NEAR_M)):
-        data = tether_data(problem, length, TMAX, options)
-        lbx, ubx, lbg, ubg = ms._bounds(data)
-        args = {"x0": cold.w, "p": data.nlp_parameters(), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
-                "lam_x0": cold.lam_x, "lam_g0": cold.lam_g}
-        ms.solve(data, cold)
-        rows = {"solve": [], "call": [], "evaluations": []}
-        for _ in range(SPLIT_N):
-            start = time.process_time()
-            result = ms.solve(data, cold)
-            rows["solve"].append(time.process_time() - start)
-            before = evaluations(solver(args)[1])
-            start = time.process_time()
-            _, stats, _ = solver(args)
-            rows["call"].append(time.process_time() - start)
-            rows["evaluations"].append(evaluations(stats) - before)
-        rows["python"] = np.subtract(rows["solve"], rows["call"])
-        rows["ipopt and mumps"] = np.subtract(rows["call"], rows["evaluations"])
-        print(f"  {name}: {result.iterations} it, {result.status}; "
-              + "; ".join(f"{k} {ci(v)}" for k, v in rows.items()))
-
+          f"n = {SPLIT_N}; load average {os.getloadavg()[0]:.2f}; plain call: solver(**args) with numpy "
+          "arrays, the others through the buffer")
+    for native in (None, False):
+        options = TetherOCPOptions(intervals=N, native=native)
+        ms = multiple_shooting(tether_problem(problem.model), options.shooting())
+        cold = ms.solve(tether_data(problem, L, TMAX, options), guess)
+        solver = ms._solver(True)
+        for name, length in (("own solution", L), (f"L + {NEAR_M:.0f} m", L + NEAR_M)):
+            data = tether_data(problem, length, TMAX, options)
+            lbx, ubx, lbg, ubg = ms._bounds(data)
+            args = {"x0": cold.w, "p": data.nlp_parameters(), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
+                    "lam_x0": cold.lam_x, "lam_g0": cold.lam_g}
+            ms.solve(data, cold)
+            rows = {"solve": [], "call": [], "plain call": [], "evaluations": []}
+            for _ in range(SPLIT_N):
+                start = time.process_time()
+                result = ms.solve(data, cold)
+                rows["solve"].append(time.process_time() - start)
+                before = evaluations(solver(args)[1])
+                start = time.process_time()
+                _, stats, _ = solver(args)
+                rows["call"].append(time.process_time() - start)
+                rows["evaluations"].append(evaluations(stats) - before)
+                start = time.process_time()
+                solver.function(**args)
+                rows["plain call"].append(time.process_time() - start)
+            rows["python"] = np.subtract(rows["solve"], rows["call"])
+            rows["ipopt and mumps"] = np.subtract(rows["call"], rows["evaluations"])
+            print(f"  {'vm' if native is False else 'default'}, {name}: {result.iterations} it, "
+                  f"{result.status}; " + "; ".join(f"{k} {ci(v)}" for k, v in rows.items()))
 
 def child(variant: str) -> None:
     from models.deorbit import DeorbitProblem
