@@ -142,7 +142,7 @@ class ShootingOptions:
                           "warm_start_mult_bound_push": WARM_MULT_PUSH})
         ipopt.update(dict(self.ipopt))
         opts = {f"ipopt.{k}": v for k, v in ipopt.items()}
-        # lam_p (unused) would cost an evaluation of nlp_grad after every solve: 1 ms at N = 200 in the VM
+        # lam_p (unused) would cost an evaluation of nlp_grad, through g's VM map, after every solve
         opts.update({"print_time": False, "error_on_fail": False, "expand": self.expanded,
                      "calc_lam_p": False})
         return opts
@@ -235,7 +235,7 @@ class MultipleShooting:
         z = ca.vertcat(xu, ca.repmat(tf_s, 1, n), ca.repmat(s_s, 1, n))  # each interval's arguments
         c = continuity(pr, options.integrator, options.substeps, options.cvodes_tol)
         c_par = ca.vertcat(par, 1.0 / n)  # so that c's code is independent of N
-        # g compiled too, unless expanded: in the VM its 5 evaluations took 0.9 ms of a warm N = 200 call
+        # g compiled too, unless expanded: in the VM it was the largest evaluation of a warm call (perf)
         native = compiled(c) if options.compiled and not options.expanded else None
         self._compile_time = 0.0 if native is None else native.compile_time_s
         g_native, g_c = (ca.vec(fn.map(n)(z, ca.repmat(c_par, 1, n)) - x_nodes[:, 1:])
