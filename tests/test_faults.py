@@ -207,7 +207,7 @@ def test_silent_scheduler_exits_3_within_the_connect_timeout(tmp_path):
     handshake).  Timed from the event of the connection (not from the start of Python, which at load 16
     takes many seconds): the run ends with 3 within DASK_TIMEOUT_S + 1 s and its exit."""
     pytest.importorskip("distributed")
-    from studies.runner.cli import DASK_TIMEOUT_S
+    from studies.runner.executors import DASK_TIMEOUT_S
 
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import errno
 import json
-import logging
 import math
 import os
 import sqlite3
@@ -26,15 +25,15 @@ import traceback
 import warnings
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack
 from pathlib import Path
 
 from models.scenario import ELASTIC_KEYS
 from ocp.problems.orbit_raising import MAX_STEPS, MIN_STEPS
 from ocp.shooting import MAX_INTERVALS
 from studies import load_all, load_case
-from studies.runner.codehash import StoredOnly
 from studies.runner.engine import CaseEngine, CaseStore, EnvironmentFault, code_version, json_ready
+from studies.runner.executors import StoredOnly, dask_executor
 from studies.runner.inputs import from_json, resolve_mission, scenario_arguments
 from studies.runner.lifecycle import (
     POLL_S,
@@ -155,7 +154,7 @@ def _run_studies(names: list[str], args) -> int:
     mission = resolve_mission(args, keys, "the studies " + ", ".join(st.name for st in studies))
     out = _out_folder(args.out)
     with ExitStack() as stack:
-        executor = stack.enter_context(_dask_executor(args.scheduler)) if args.scheduler else None
+        executor = stack.enter_context(dask_executor(args.scheduler)) if args.scheduler else None
         executor = StoredOnly(out / ".cases.sqlite") if args.replot else executor
         store = CaseStore(out / ".cases.sqlite", fresh=args.fresh)
         stack.callback(store.close)
@@ -174,46 +173,6 @@ def _run_studies(names: list[str], args) -> int:
     if not args.quiet:
         print(f"index: {out / 'index.md'}", file=sys.stderr)
     return 0
-
-
-DASK_TIMEOUT_S = 5
-"""Seconds to reach a Dask scheduler before giving up (exit 3)."""
-
-
-def _within(seconds: float, fn, *args, **kw):
-    """``fn(*args, **kw)`` in a daemon thread (left behind if it hangs); TimeoutError after ``seconds``."""
-    done = Future()
-
-    def call():
-        try:
-            done.set_result(fn(*args, **kw))
-        except BaseException as exc:  # handed to the caller
-            done.set_exception(exc)
-
-    threading.Thread(target=call, daemon=True, name="dask-connect").start()
-    return done.result(timeout=seconds)
-
-
-@contextmanager
-def _dask_executor(address: str):
-    """A concurrent.futures executor on the Dask scheduler at ``address``."""
-    try:
-        from distributed import Client
-    except ImportError:
-        raise EnvironmentFault("--scheduler needs Dask: pip install 'tether-lowthrust-ocp[dask]'") from None
-    try:  # in a daemon thread: Client's own timeout does not bound a scheduler that accepts and never answers
-        client = _within(DASK_TIMEOUT_S + 1, Client, address, timeout=DASK_TIMEOUT_S)
-    except (OSError, TimeoutError) as exc:
-        raise EnvironmentFault(f"cannot reach the Dask scheduler at {address!r} within {DASK_TIMEOUT_S} s "
-                               f"({str(exc) or 'no answer'}); start it, or check --scheduler") from None
-    for name in ("distributed", "distributed.client", "tornado", "tornado.application"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)  # a lost scheduler: our one line, not theirs
-    with client:
-        executor = client.get_executor(pure=False)
-        try:
-            yield executor
-        finally:
-            executor.shutdown(wait=False)
 
 
 def _run_each(studies, mission, engine, out, args, writer) -> None:

@@ -15,7 +15,6 @@ import hashlib
 import inspect
 import linecache
 import sys
-from concurrent.futures import Executor
 from pathlib import Path
 from typing import Callable
 
@@ -140,17 +139,3 @@ def _names(obj) -> set[str]:
         names.update(code.co_names)
         codes.extend(c for c in code.co_consts if inspect.iscode(c))
     return names
-
-
-class StoredOnly(Executor):
-    """The executor of ``run --replot``: every case must come from the store; a case to compute
-    raises :class:`studies.runner.engine.EnvironmentFault` (exit 3) naming the store and the remedy."""
-
-    def __init__(self, store: Path):
-        self.store = store
-
-    def submit(self, fn, /, *args, **kwargs):
-        from studies.runner.engine import EnvironmentFault
-
-        raise EnvironmentFault(f"--replot: a case is not in the case store {self.store} (its inputs or the "
-                               "code it runs changed, or it was never run); run without --replot")
