@@ -31,11 +31,11 @@ class Buffered:
     def __call__(self, args: dict) -> tuple[dict, dict, float]:
         """(results by output name, stats, wall time of the call in s) for ``args`` by input name.
 
-        A missing input is zeros; a scalar is broadcast; any other size than the input's is refused
-        (the buffer reads exactly that many numbers)."""
+        A missing input is CasADi's default for it (an nlpsol's lbx: -inf); a scalar is broadcast; any
+        other size than the input's is refused (the buffer reads exactly that many numbers)."""
         arrays = []
-        for name, n in self._in:
-            a = np.asarray(args.get(name, 0.0), dtype=float).ravel()
+        for i, (name, n) in enumerate(self._in):
+            a = np.asarray(args.get(name, self.function.default_in(i)), dtype=float).ravel()
             a = np.full(n, a[0]) if a.size == 1 and n != 1 else np.ascontiguousarray(a)
             if a.size != n:
                 raise ValueError(f"{name} has {a.size} numbers, {self.function.name()} takes {n}")

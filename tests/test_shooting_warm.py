@@ -18,6 +18,7 @@
    vector of the wrong size.
 """
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -92,3 +93,12 @@ def test_buffered_call_equals_the_plain_call(case):
     with pytest.raises(ValueError, match="lbx has 3 numbers, multiple_shooting_warm takes"):
         buffered({**args, "lbx": np.zeros(3)})
     assert isinstance(buffered, Buffered)
+
+
+def test_a_missing_buffered_input_is_casadis_default():
+    """An nlpsol's omitted lbx/ubx are -inf/+inf (CasADi's defaults), not zeros: min (x - 2)^2 is x = 2."""
+    x = ca.SX.sym("x")
+    solver = ca.nlpsol("h28_default", "ipopt", {"x": x, "f": (x - 2) ** 2},
+                       {"ipopt.print_level": 0, "print_time": False})
+    got, stats, _ = Buffered(solver)({"x0": 0.0})
+    assert stats["success"] and got["x"][0] == pytest.approx(2.0, abs=1e-8)
