@@ -35,12 +35,13 @@ from tests.descent_reference import Reference  # noqa: E402
 
 
 def _cut_states(problem, sol, setup, d):
+    """The ECI states at the cut of perturbation rows ``d`` (the dispersion chain's, its law and lock
+    rule) and their descent parameters."""
+    cut = dp.run_chain(problem.model, d, dp.nominal_vector(problem, sol, 60), 60, law=sol.law)
+    x_cut, p, s = (np.asarray(cut[k]) for k in ("x_cut", "p", "s"))
     n = d.shape[0]
-    c = dp.nominal_vector(problem, sol)
-    x_cut, p, s, t_cut, _ = (np.asarray(v) for v in ld.cut_chain(60).map(n)(d.T, np.tile(c[:, None], (1, n))))
-    eci = np.asarray(ld.cut_to_eci(setup.orientation).map(n)(x_cut, p, s.ravel(), np.zeros(n))).T
-    mass = 1.0 / (p[3] * s.ravel())
-    return eci, ld.descent_parameters(setup, mass)
+    eci = np.asarray(ld.cut_to_eci(setup.orientation).map(n)(x_cut.T, p.T, s, np.full(n, problem.nu0))).T
+    return eci, ld.descent_parameters(setup, 1.0 / (p[:, 3] * s))
 
 
 def main() -> None:
@@ -84,9 +85,9 @@ def main() -> None:
     print(f"one descent: scipy at rtol {chosen[0]:.0e} takes {chosen[1]:.2f} s = {chosen[1] / t_ours:.0f} x "
           "the package")
     d = dp.sample(2000, 1, 3, dp.Dispersions())
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     landings = ld.land(problem, sol, setup, d)
-    t_chain = time.perf_counter() - start
+    t_chain, cpu_chain = time.perf_counter() - start, time.process_time() - start_cpu
     eci_n, p_n = _cut_states(problem, sol, setup, d)
     start, start_cpu = time.perf_counter(), time.process_time()
     dd.descend(eci_n, p_n, cap, atm)
@@ -99,7 +100,7 @@ def main() -> None:
         per.append(time.perf_counter() - start)
     t_scipy = 2000 * statistics.median(per)
     print(f"2000 footprint samples ({int((landings.status == 'landed').sum())} landed): whole chain "
-          f"{t_chain:.2f} s, descent alone {t_descent:.2f} s (2 threads; CPU {cpu_descent:.2f} s, so "
+          f"{t_chain:.2f} s (CPU {cpu_chain:.2f} s), descent alone {t_descent:.2f} s (2 threads; CPU {cpu_descent:.2f} s, so "
           f"{cpu_descent / 2:.2f} s on 2 free cores); scipy about {t_scipy:.0f} s = "
           f"{t_scipy / t_descent:.0f} x the package's descent")
 
