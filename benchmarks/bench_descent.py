@@ -100,7 +100,8 @@ def main() -> None:
         per.append(time.perf_counter() - start)
     t_scipy = 2000 * statistics.median(per)
     print(f"2000 footprint samples ({int((landings.status == 'landed').sum())} landed): whole chain "
-          f"{t_chain:.2f} s (CPU {cpu_chain:.2f} s), descent alone {t_descent:.2f} s (2 threads; CPU {cpu_descent:.2f} s, so "
+          f"{t_chain:.2f} s (CPU {cpu_chain:.2f} s), descent alone {t_descent:.2f} s (2 threads; CPU "
+          f"{cpu_descent:.2f} s, so "
           f"{cpu_descent / 2:.2f} s on 2 free cores); scipy about {t_scipy:.0f} s = "
           f"{t_scipy / t_descent:.0f} x the package's descent")
 
