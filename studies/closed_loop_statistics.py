@@ -47,6 +47,13 @@ LOCK_RATE_OK_M_S = 0.1
 """The issue's target: the payout rate at the lock at most this, m/s."""
 
 
+def _flown(reduce, values: np.ndarray) -> float:
+    """``reduce`` over the samples that were flown (a sample not flown has no lock: NaN); NaN if none was.
+    The fractions below count a sample not flown as failing its test."""
+    flown = values[np.isfinite(values)]
+    return float(reduce(flown)) if flown.size else float("nan")
+
+
 def statistics(chunks: list[dict], corridor_deg: tuple = CORRIDOR_DEG) -> dict:
     """One cell's statistics over its chunks' samples; the corridor fraction within ``corridor_deg``."""
     cat = {k: np.concatenate([np.asarray(c.get(k, []), dtype=float) for c in chunks])
@@ -69,15 +76,15 @@ def statistics(chunks: list[dict], corridor_deg: tuple = CORRIDOR_DEG) -> dict:
             "max_set_point_N": float(cat["max_set_point"].max()),
             "bound_violations": int(cat["violations"].sum()),
             "saturated_steps_mean": float(cat["saturated"].mean()),
-            "lock_rate_max_m_s": float(np.abs(cat["lock_rate"]).max()),
+            "lock_rate_max_m_s": _flown(np.max, np.abs(cat["lock_rate"])),
             "lock_rate_ok_fraction": float(np.mean(cat["lock_rate"] <= LOCK_RATE_OK_M_S)),
-            "reserve_max_m": float(cat["lock_length_m"].max() - chunks[0]["length_m"]),
-            "snatch_tension_max_N": float(cat["snatch_tension"].max()),
-            "lock_peak_tension_max_N": float(cat["lock_peak_tension"].max()),
+            "reserve_max_m": _flown(np.max, cat["lock_length_m"]) - chunks[0]["length_m"],
+            "snatch_tension_max_N": _flown(np.max, cat["snatch_tension"]),
+            "lock_peak_tension_max_N": _flown(np.max, cat["lock_peak_tension"]),
             "lock_peak_below_tmax_fraction": float(np.mean(cat["lock_peak_tension"] < tmax)),
             "lock_peak_below_breaking_fraction": float(np.mean(cat["lock_peak_tension"] < breaking)),
             "breaking_load_N": breaking,
-            "least_payout_rate_m_s": float(cat["min_rate"].min()),
+            "least_payout_rate_m_s": _flown(np.min, cat["min_rate"]),
             "theta_error_at_lock_rms_deg":
                 float(np.degrees(np.sqrt(np.mean(cat["theta_error_at_lock"] ** 2)))) if steps else nan,
             "theta_within_3sigma_fraction": float(cat["theta_within_3sigma"].sum() / steps) if steps else nan,

@@ -334,3 +334,21 @@ def test_a_samples_time_history_is_its_flight_to_the_lock(nom):
             assert T.max() <= nom.tmax_N + 1e-9
             assert abs(r[-1] - run["r"][-1]) <= 50.0 * np.max(np.diff(t))  # payout well under 50 m/s
             assert ("theta_error_rad" in h) == (name != "open_loop")
+
+
+def test_a_sample_not_flown_leaves_the_lock_maxima_over_the_flown_ones():
+    """A cell with one sample not flown (no lock: NaN) reports the lock's maxima over the samples flown,
+    not NaN, and counts that sample as failing the lock-rate test (39 of 40 pass)."""
+    from studies.closed_loop_statistics import statistics
+
+    rng = np.random.default_rng(0)
+    rate = rng.uniform(0.0, 0.05, 40)
+    rate[7] = np.nan
+    chunk = {"entry_angle_deg": -1.5 + 0.01 * rng.standard_normal(40), "lock_rate": rate,
+             "lock_peak_tension": np.where(np.isnan(rate), np.nan, 2.0), "lock_length_m": np.full(40, 3.0e4),
+             "max_set_point": np.full(40, 1.5), "violations": np.zeros(40), "saturated": np.zeros(40),
+             "min_rate": rate, "snatch_tension": np.full(40, 2.0), "tmax_N": 2.5, "breaking_load_N": 400.0,
+             "length_m": 3.0e4}
+    got = statistics([chunk])
+    assert got["lock_rate_max_m_s"] == np.nanmax(rate) and got["lock_peak_tension_max_N"] == 2.0
+    assert got["lock_rate_ok_fraction"] == 39 / 40 and got["lock_peak_below_tmax_fraction"] == 39 / 40
