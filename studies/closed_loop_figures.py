@@ -64,7 +64,8 @@ def histogram(records: dict, groups: list, corridor: tuple, tether: str, altitud
                 ax.set_ylabel("fraction per 0.005 deg")
             if gi == len(groups) - 1:
                 ax.set_xlabel("entry angle, deg")
-    fig.legend(loc="outside lower center", ncol=2)
+    if labelled:  # none when every cell failed (the red crosses say so)
+        fig.legend(loc="outside lower center", ncol=2)
     fig.suptitle(f"Entry angle under dispersions by controller, {tether} tether")
     return caption(fig, f"Entry angle under dispersions by controller and case, {tether} tether: "
                         "dotted the nominal, dashed the corridor, angles beyond the axes in the edge bins, a "
