@@ -59,7 +59,7 @@ def main() -> None:
     X1 = flight.history["X"][0]  # after the first block: locked, k fixed
     t_start, t_end = X1[nphys], flight.history["X"][-1][nphys]
     k = X1[nphys + 1]
-    ode = mf._functions(n, law, atm)[0]
+    ode = mf.functions(n, law, atm)[0]
     f = ode.expand() if hasattr(ode, "expand") else ode
 
     def rhs(t, y):

@@ -62,24 +62,9 @@ def perturbed_relay_law() -> ca.Function:
 def _start(problem, p, options: PlantOptions, d) -> tuple[np.ndarray, int]:
     """The perturbed start (module doc): length r0 + d_r0, in-plane angle theta0, and the relative
     velocities of Vr0 (along the line) and V_theta0 (turning), less their mass-weighted mean."""
-    s, n, ix = problem.scenario, options.n_beads, dp.SOURCES
-    r0 = s.r0_m + d[ix["r0"][0]]
-    theta0 = d[ix["theta0"][0]]
-    x0, k0 = massive.initial_state(n, p, problem.orbit.perigee_radius_m, np.radians(options.inclination_deg),
-                                   problem.nu0, np.radians(options.out_of_plane_deg), r0, theta0)
-    b = n + 2
-    pos, vel = x0[:3 * b].reshape(b, 3), x0[3 * b:6 * b].reshape(b, 3)
-    rel = pos - pos[0]
-    dist = np.linalg.norm(rel, axis=1)
-    out = dist > 1e-6
-    e = rel[-1] / dist[-1]
-    hh = np.cross(pos[0], vel[0])
-    hh /= np.linalg.norm(hh)
-    vr0 = max(s.Vr0_m_s + d[ix["Vr0"][0]], 0.0)
-    add = out[:, None] * (vr0 * e + d[ix["V_theta0"][0]] * np.cross(hh, rel))
-    m = np.asarray(massive.body_masses(n, ca.DM(x0), k0, 1.0, p)).ravel()
-    vel = vel + add - (m @ add) / m.sum()
-    return np.r_[pos.ravel(), vel.ravel(), x0[-1]], k0
+    s, ix = problem.scenario, dp.SOURCES
+    return mf.start_state(problem, p, options, s.r0_m + d[ix["r0"][0]], d[ix["theta0"][0]],
+                          max(s.Vr0_m_s + d[ix["Vr0"][0]], 0.0), d[ix["V_theta0"][0]])
 
 
 def run(problem, sol, perturbations: np.ndarray, options: PlantOptions = PlantOptions(),
