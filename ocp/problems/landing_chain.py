@@ -123,8 +123,14 @@ def land_cut_states(x_cut, p_tether, s, nu0, t_cut, setup: LandingSetup, *, nati
     s, t_cut = np.broadcast_to(s, (n,)).astype(float), np.broadcast_to(t_cut, (n,)).astype(float)
     eci = np.asarray(cut_to_eci(setup.orientation).map(n)(x_cut.T, p_tether.T, s, np.full(n, nu0))).T
     mass = _capsule_mass(p_tether[:, 3], s) if setup.mass_from_tether else np.full(n, setup.capsule.mass_kg)
-    result = dd.descend(eci, descent_parameters(setup, mass), setup.capsule, setup.atmosphere, setup.options,
-                        native=native)
+    return land_eci_states(eci, mass, t_cut, setup, native=native)
+
+
+def land_eci_states(eci, mass_kg, t_cut, setup: LandingSetup, *, native=True) -> Landings:
+    """Descend from ECI cut states (rows ``(r, v)``, m and m/s, in the frame of ``setup.orientation``) of
+    capsules of ``mass_kg`` (array) cut ``t_cut`` (s, array) after the start of deployment."""
+    result = dd.descend(eci, descent_parameters(setup, mass_kg), setup.capsule, setup.atmosphere,
+                        setup.options, native=native)
     omega, o = setup.earth.rotation, setup.orientation
     t_land = t_cut + result.time_s
     ecef = o.to_ecef(result.x_land[:, dm.X_R], t_land, omega)

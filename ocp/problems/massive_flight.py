@@ -29,7 +29,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from models import entry, massive
+from models import entry, massive, orbits
 from models.massive import P, PlantOptions
 from ocp.problems.massive_step import AUX, BLOCK, block, functions, layout, step_size
 
@@ -153,10 +153,17 @@ def start_state(problem, p: np.ndarray, options: PlantOptions, r0_m: float, in_p
     """(x0, k0): :func:`models.massive.initial_state` with the line of length ``r0_m`` at ``in_plane_rad``
     from the vertical, plus relative velocities of ``vr0_m_s`` along the line (every line element moving
     out at it) and of ``v_theta0_rad_s`` (the chord turning about the base), less their mass-weighted
-    mean (the centre of mass kept on its circular orbit)."""
-    n = options.n_beads
-    x0, k0 = massive.initial_state(n, p, problem.orbit.perigee_radius_m, np.radians(options.inclination_deg),
-                                   problem.nu0, np.radians(options.out_of_plane_deg), r0_m, in_plane_rad)
+    mean (the centre of mass kept on its orbit).
+
+    An elliptic base orbit (eccentricity e, focal parameter p_f): the centre of mass at the start's
+    true anomaly nu0 (radius ``p_f / (1 + e cos nu0)``, argument of perigee 0) with its Kepler velocity
+    (radial ``sqrt(mu / p_f) e sin nu0``, transverse ``R nu0'``), every body co-rotating with the orbital
+    frame at ``nu0' = sqrt(mu / p_f^3) (1 + e cos nu0)^2`` (:mod:`models.orbits`)."""
+    n, orbit, nu0 = options.n_beads, problem.orbit, problem.nu0
+    e_orb = orbit.eccentricity
+    radius = orbit.perigee_radius_m if e_orb == 0 else float(orbits.radius(nu0, e_orb, orbit.focal_parameter))
+    x0, k0 = massive.initial_state(n, p, radius, np.radians(options.inclination_deg), nu0,
+                                   np.radians(options.out_of_plane_deg), r0_m, in_plane_rad)
     b = n + 2
     pos, vel = x0[:3 * b].reshape(b, 3), x0[3 * b:6 * b].reshape(b, 3)
     rel = pos - pos[0]
@@ -168,14 +175,20 @@ def start_state(problem, p: np.ndarray, options: PlantOptions, r0_m: float, in_p
     add = out[:, None] * (vr0_m_s * e + v_theta0_rad_s * np.cross(hh, rel))
     m = np.asarray(massive.body_masses(n, ca.DM(x0), k0, 1.0, p)).ravel()
     vel = vel + add - (m @ add) / m.sum()
+    if e_orb > 0:  # from the circular orbit's speed and rate at that radius to the ellipse's
+        mu, r_cm = p[P["mu"]], m @ pos / m.sum()
+        xh = r_cm / np.linalg.norm(r_cm)
+        yh = np.cross(hh, xh)
+        rate = float(orbits.orbital_rate(nu0, e_orb, orbit.focal_parameter, mu))
+        v_r = float(orbits.radial_speed(nu0, e_orb, orbit.focal_parameter, mu))
+        vel = vel + v_r * xh + (radius * rate - np.sqrt(mu / radius)) * yh \
+            + (rate - np.sqrt(mu / radius**3)) * np.cross(hh, pos - r_cm)
     return np.r_[pos.ravel(), vel.ravel(), x0[-1]], k0
 
 
 def _setup(problem, schedule: Schedule, options: PlantOptions, omega_earth: float | None,
            duration_s: float | None = None):
     s = problem.scenario
-    if problem.orbit.eccentricity > 1e-9:
-        raise ValueError("the massive plant flies circular base orbits only (eccentricity 0)")
     w_e = entry.EARTH_ROTATION_RAD_S if omega_earth is None else omega_earth
     p = massive.parameters(s, options, schedule.length_m, w_e)
     n = options.n_beads

@@ -147,9 +147,10 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     # 1. lock: the hold (its length reached in the stage before it) or the final lock (the last stage)
     brake = t_cmd - (1 - p[P["exit_flux"]]) * p[P["lambda"]] * v1**2
     free = (1 - lk) * (1 - done)
+    l_stage = ca.if_else(release, out_m, aux["l_stage"])
     hold_now = free * (stage < 0.5) * (out_m >= hold_length)
     final_now = free * (1 - hold_now) * ca.logic_or(ca.logic_or(t1 >= t_lock_cmd, ca.logic_and(
-        v1 <= 0, out_m > aux["l_stage"] + ARM_M)), out_m >= (1 + REEL_RESERVE) * (n + 1) * lseg)
+        v1 <= 0, out_m > l_stage + ARM_M)), out_m >= (1 + REEL_RESERVE) * (n + 1) * lseg)
     lock_now = hold_now + final_now
     t_out = ca.fmax(brake + p[P["lambda"]] * v1**2, 0)  # the line's tension just outside the deployer
     stretched = 1 + t_out / p[P["EA"]]
@@ -194,7 +195,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         "snap_t": ca.if_else(cross, tt, aux["snap_t"]),
         "dtheta_lock": ca.if_else(final_now, (theta1 - aux["th_prev"]) / h, aux["dtheta_lock"]),
         "stage": stage1,
-        "l_stage": ca.if_else(release, length_now, aux["l_stage"]),
+        "l_stage": l_stage,
         "hold_end": ca.if_else(hold_now, t1 + hold_s, aux["hold_end"]),
         "t_hold": ca.if_else(hold_now, t1, aux["t_hold"]),
         "l_hold": ca.if_else(hold_now, length_now, aux["l_hold"]),

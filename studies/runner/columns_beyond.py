@@ -69,8 +69,19 @@ declare_columns(
     C("key", "", "a mission-file key of that section", key=True),
     C("value", "", "its value as the mission file gives it"),
     C("chosen", "", "True where no cited source gives the value: the package's choice, with its reason"),
+    C("tether", "", "massless (the paper's eq. (1)) or massive (the lumped-mass plant, models.massive)",
+      key=True),
+    C("hold_start_s", "s", "massive plant: time from the start of deployment when the brake hold stopped "
+      "the reel"),
+    C("hold_end_s", "s", "massive plant: time from the start of deployment when the hold let the reel go"),
+    C("hold_length_m", "m", "massive plant: deployed (unstretched) length held by the brake hold", digits=5),
+    C("hold_rate_m_s", "m/s", "massive plant: payout rate the brake hold stopped (the snatch)", digits=3),
+    C("d_landing_vs_eq1_km", "km",
+      "great-circle distance from the landing on the massless tether (eq. (1)) to the massive plant's",
+      digits=3),
 )
-declare_study_meanings("yes2", status="converged: both deployments solved and landed",
+declare_study_meanings("yes2", status="converged: the deployment solved (massless) or flown (massive plant) "
+                                      "and landed; a shift row: both of its tether's deployments did",
                        source="where the mission file's value comes from ('chosen: ...' where none does)")
 declare_study_meanings(
     "closed_loop", altitude_km="Table 1's circular altitude; on a mission, its semi-major axis's altitude",
