@@ -58,3 +58,35 @@ def test_a_light_capsule_lands_at_its_terminal_speed(yes2):
     unstable = dataclasses.replace(setup, options=dataclasses.replace(setup.options, chute_step_s=1.0))
     bad = ld.land_cut_states(*cut, unstable)
     assert bad.status[0] != "landed"
+
+
+MASSLESS_BEFORE = {"planned": {"entry_angle_deg": -1.2847225082555012, "latitude_deg": 56.21194439049069,
+                               "longitude_deg": 22.71074676840232, "downrange_km": 10375.030997344813},
+                   "flown": {"entry_angle_deg": -1.3414735240813964, "latitude_deg": 56.260864730329324,
+                             "longitude_deg": 22.82710341972897, "downrange_km": 9942.502326378488}}
+"""The study's massless rows at commit b03540a (before the massive rows): ``studies run yes2``'s
+yes2_cases.csv; its shift was 9.06157242902317 km."""
+
+
+def test_the_study_flies_both_tethers_and_keeps_the_massless_rows():
+    """studies.yes2's case: the massless rows as before the massive ones existed (1e-9 relative: the same
+    chain), and a massive row per deployment, flown through the hold to the ground, with its shift."""
+    from studies.yes2 import FLOWN_LENGTH_M, _yes2_case
+
+    mission = missions.load("yes2")
+    rec = _yes2_case({}, {"mission": mission.to_dict(), "flown_length_m": FLOWN_LENGTH_M})
+    assert rec["status"] == "converged", rec["reason"]
+    for row in rec["rows"]:
+        for key, value in MASSLESS_BEFORE[row["case"]].items():
+            assert row[key] == pytest.approx(value, rel=1e-9), (row["case"], key)
+    assert rec["shift_km"] == pytest.approx(9.06157242902317, rel=1e-9)
+    heavy = rec["massive_rows"]
+    assert [r["case"] for r in heavy] == ["planned", "flown"]
+    for row in heavy:
+        assert row["status"] == "converged", row["reason"]
+        assert row["hold_end_s"] - row["hold_start_s"] == pytest.approx(mission.law.hold_s, abs=row["step_s"])
+        assert row["deployment_time_s"] > row["hold_end_s"]
+        assert np.isfinite([row["latitude_deg"], row["longitude_deg"], row["downrange_km"],
+                            row["entry_angle_deg"]]).all()
+    shift = rec["massive_shift"]
+    assert shift["shift_km"] == pytest.approx(np.hypot(shift["along_km"], shift["cross_km"]), rel=1e-12)
