@@ -116,3 +116,42 @@ def test_the_final_lock_is_in_the_last_stage_near_the_law_length(yes2_hold):
     assert -0.05 < flight.lock_rate_m_s <= 0.0
     assert flight.lock_length_m == pytest.approx(mission.length_m, rel=0.03)
     assert flight.cut_time_s > flight.deployment_time_s
+
+
+def test_no_cut_while_the_reel_is_held(yes2_hold):
+    """A hold of 2000 s, longer than half a libration (about 1600 s at 270 km): the chord passes the
+    vertical while the reel is held, and the cut still waits for the final lock after it."""
+    mission, sol, sched, options, _ = yes2_hold
+    problem = mission.problem()
+    flight = mf.fly(problem, dataclasses.replace(sched, hold_s=2000.0), options, keep_history=True)
+    assert flight.hold["hold_end_s"] < flight.deployment_time_s < flight.cut_time_s
+    X = flight.history["X"]
+    n, nphys = options.n_beads, 6 * (options.n_beads + 2) + 1
+    aux = {name: X[:, nphys + i] for i, name in enumerate(AUX)}
+    inside = (aux["t"] > flight.hold["hold_start_s"]) & (aux["t"] < flight.hold["hold_end_s"])
+    p = massive.parameters(problem.scenario, options, sched.length_m, 0.0)
+    swing = _swing(n).map(int(inside.sum()))
+    theta = np.asarray(swing(X[inside, :nphys].T, aux["k"][inside], 1.0, p)).ravel()
+    assert theta.min() < 0 < theta.max()  # the chord passed the vertical in the hold
+
+
+def test_the_start_pays_out_at_vr0_on_the_elliptic_orbit():
+    """yes2's start (260 x 300 km, at perigee, Vr0 = 3 m/s): the capsule moves out from the base at
+    Vr0 along the line, and the centre of mass is at perigee with the vis-viva speed
+    sqrt(mu (2 / r_p - 1 / a)), horizontal (to 1e-9 relative: rounding)."""
+    mission = missions.load("yes2")
+    problem = mission.problem()
+    options = dataclasses.replace(LINE, inclination_deg=mission.orbit.inclination_deg)
+    s, orbit = problem.scenario, problem.orbit
+    p = massive.parameters(s, options, mission.length_m, 0.0)
+    x0, k0 = mf.start_state(problem, p, options, s.r0_m, 0.0, s.Vr0_m_s, 0.0)
+    n = options.n_beads
+    pos, vel = x0[:3 * (n + 2)].reshape(n + 2, 3), x0[3 * (n + 2):6 * (n + 2)].reshape(n + 2, 3)
+    line = (pos[-1] - pos[0]) / np.linalg.norm(pos[-1] - pos[0])
+    assert (vel[-1] - vel[0]) @ line == pytest.approx(s.Vr0_m_s, rel=1e-9)
+    m = np.asarray(massive.body_masses(n, ca.DM(x0), k0, 1.0, p)).ravel()
+    r_cm, v_cm = m @ pos / m.sum(), m @ vel / m.sum()
+    vis_viva = np.sqrt(s.mu_earth_m3_s2 * (2 / orbit.perigee_radius_m - 1 / orbit.semi_major_axis))
+    assert np.linalg.norm(r_cm) == pytest.approx(orbit.perigee_radius_m, rel=1e-9)
+    assert np.linalg.norm(v_cm) == pytest.approx(vis_viva, rel=1e-9)
+    assert abs(r_cm @ v_cm) / (np.linalg.norm(r_cm) * np.linalg.norm(v_cm)) < 1e-9
