@@ -76,9 +76,9 @@ def _on_massive_plant(problem: DeorbitProblem, sol: RelaySolution, mission) -> d
     from ocp.problems.massive_dispersion import PLANT
     from ocp.problems.massive_flight import fly, relay_schedule
 
-    if sol.law.name != "relay":
-        raise ValueError(f"--plant massive flies the relay law only (the plant has no brake hold), got "
-                         f"law {sol.law.name!r}")
+    if sol.law.name not in ("relay", "two_stage"):
+        raise ValueError(f"--plant massive flies the relay and the two-stage law (T1 to r_n then T2, with "
+                         f"one brake hold at most), got law {sol.law.name!r}")
     if not sol.converged:
         return {"plant_status": "not_converged", "plant_reason": "the paper-model solution did not converge"}
     flight = fly(problem, relay_schedule(sol), PlantOptions(**PLANT,

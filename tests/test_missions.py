@@ -172,15 +172,19 @@ def test_low_thrust_follows_the_scenario_mu():
 def test_plant_massive_flies_the_paper_designed_relay_law(capsys):
     """--plant massive: the relay program designed on eq. (1) flown on the massive, dragged tether; both
     results are in the record, the change is reported (a fraction of a degree at 400 km), and a law the
-    plant cannot fly (a brake hold) is refused."""
+    plant cannot fly (a ramp) is refused; the two-stage law, its brake hold included, flies."""
     code, out, _ = _case(capsys, "deorbit", "--altitude-km", "400", "--length-m", "31200", "--plant",
                          "massive")
     assert code == 0 and out["plant_status"] == "converged", out.get("plant_reason")
     change = out["plant_entry_angle_deg"] - out["entry_angle_deg"]
     assert out["plant_d_entry_angle_deg"] == pytest.approx(change)
     assert 1e-3 < abs(out["plant_d_entry_angle_deg"]) < 1.0
-    code, _, err = _case(capsys, "deorbit", "--mission", "yes2", "--plant", "massive")
-    assert code == 2 and "flies the relay law only" in err
+    code, _, err = _case(capsys, "deorbit", "--altitude-km", "400", "--length-m", "31200", "--law", "ramp",
+                         "--plant", "massive")
+    assert code == 2 and "flies the relay and the two-stage law" in err and "'ramp'" in err
+    code, out, _ = _case(capsys, "deorbit", "--mission", "yes2", "--plant", "massive")
+    assert code == 0 and out["plant_status"] == "converged", out.get("plant_reason")
+    assert out["plant_hold_end_s"] - out["plant_hold_start_s"] == pytest.approx(180.0, abs=1.0)
 
 
 def test_readme_mission_example_runs_and_prints_what_it_says(capsys):
