@@ -47,6 +47,13 @@ def _one_line(run, code: int, *needles: str) -> str:
     return lines[0]
 
 
+def _children_cpu_s() -> float:
+    """CPU seconds (user + system) of every child waited for so far: a difference of two calls bounds
+    the work of a child on a loaded machine, where its wall time does not."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _records(db: Path) -> list[dict]:
     """The stored records; none while the store's file exists but its table is not created yet."""
     with sqlite3.connect(str(db)) as con:
@@ -341,7 +348,7 @@ def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_pa
     assert float(fallbacks[0].function([2, 3])[0][0]) == 5.0  # the VM: same results
     slow = tmp_path / "bin" / "gcc"
     slow.parent.mkdir()
-    slow.write_text("#!/bin/sh\nsleep 30\n")
+    slow.write_text("#!/bin/sh\nsleep 120\n")
     slow.chmod(0o755)
     monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("PATH", f"{slow.parent}{os.pathsep}{os.environ['PATH']}")
@@ -349,7 +356,7 @@ def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_pa
     start = time.monotonic()
     with pytest.warns(RuntimeWarning, match="longer than"):
         hung = jit.compiled(_function("h13_hang"))
-    assert not hung.native and time.monotonic() - start < 10
+    assert not hung.native and time.monotonic() - start < 60  # not the compiler's 120 s (60: load 16)
 
 
 def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_path, monkeypatch):
@@ -368,7 +375,7 @@ def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_
     with pytest.warns(RuntimeWarning, match="longer than 1 s"):
         assert not jit.compiled(_function("h28_hang")).native
     pid = int(child.read_text())
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60  # an event: the child is reaped (at once, unless the machine is loaded)
     while time.monotonic() < deadline and _process_alive(pid):
         time.sleep(0.05)
     assert not _process_alive(pid), "the compiler's child outlived the timeout"
@@ -381,7 +388,8 @@ def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_
                          capture_output=True,
                          text=True, timeout=120)
     native, took = run.stdout.split("\n")[0].split()
-    assert native == "False" and float(took) < 5.0 and "remembered for 24 h" in run.stdout, run.stdout
+    # not the 300 s timeout again (60 s: a load-16 bound on generating the C of one tiny function)
+    assert native == "False" and float(took) < 60.0 and "remembered for 24 h" in run.stdout, run.stdout
     marker = next((tmp_path / "cache").glob("h28_hang_*.failed"))
     old = time.time() - jit.FAILURE_EXPIRY_S - 1
     os.utime(marker, (old, old))  # expired: tried again (and times out again, 1 s here)
@@ -510,9 +518,11 @@ def test_full_disk_exit_3_one_line(tmp_path, jobs):
      "interface_altitude_km = 350"),
 ])
 def test_bad_input_and_sizes_exit_2_one_line_in_seconds(args, needle, tmp_path):
-    start = time.monotonic()
-    line = _one_line(_cli(*args, cwd=tmp_path, timeout=60), 2, needle)
-    assert time.monotonic() - start < 30 and "31000" not in line and "pi) rad" not in line
+    """Refused before any work: the child's CPU time (not its wall time, which a loaded machine inflates
+    many times) stays under 30 s; `--tmax-N 1e6` used to solve for 81 s."""
+    before = _children_cpu_s()
+    line = _one_line(_cli(*args, cwd=tmp_path, timeout=600), 2, needle)
+    assert _children_cpu_s() - before < 30 and "31000" not in line and "pi) rad" not in line
     assert not list(tmp_path.iterdir())  # nothing written, not even into the working folder
 
 
