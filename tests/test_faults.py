@@ -658,6 +658,25 @@ def test_the_api_names_a_wrong_type_or_size_and_takes_numpy_scalars():
     assert SIZE_BOUNDS["intervals"][:2] == (2, 2000) and SIZE_BOUNDS["steps_per_revolution"][:2] == (8, 512)
 
 
+@pytest.mark.parametrize("orbit, key", [({"altitude_km": 6000.0}, "altitude_km"),
+                                        ({"perigee_km": 6000.0, "apogee_km": 6000.0}, "perigee_km"),
+                                        ({"perigee_km": 400.0, "apogee_km": 50000.0}, "apogee_km")])
+def test_a_mission_orbit_takes_the_altitudes_the_model_takes(orbit, key):
+    """The re-run audit of issue 28: `case optimal --altitude-km 6000` (its orbit goes through the mission)
+    was refused as outside [0, 5000] km while `case deorbit --altitude-km 6000` converged; the model takes
+    base orbits up to the Moon's distance (elliptic_sma's apogees reach 5700 km).  One range: the mission's
+    orbit accepts what the model accepts, and refuses beyond it naming the mission key."""
+    from models.deorbit import MAX_ALTITUDE_KM, DeorbitProblem
+    from ocp.problems.mission import Orbit
+
+    assert isinstance(Orbit(**orbit).problem(Scenario()), DeorbitProblem)
+    bound = f"must be a number in \\[0.0, {MAX_ALTITUDE_KM}\\]"
+    with pytest.raises(ValueError, match=f"'orbit.{key}' = .* {bound}"):
+        Orbit(**{**orbit, key: 1.01 * MAX_ALTITUDE_KM})
+    with pytest.raises(ValueError, match="must be at most"):  # the model's own refusal, the same bound
+        DeorbitProblem.circular(Scenario(), 1.01 * MAX_ALTITUDE_KM)
+
+
 def test_a_signal_only_sets_a_flag_and_the_runner_raises_at_its_safe_point(caplog):
     """Issue 28: SIGTERM during `all --jobs 2` raised the handler's KeyboardInterrupt inside logging's
     lock.  The handler now raises nowhere; check_interrupt (after a case, while waiting) does."""

@@ -37,7 +37,7 @@ import numpy as np
 
 from models import descent as dm
 from models.constants import G0
-from models.deorbit import DeorbitProblem
+from models.deorbit import MAX_ALTITUDE_KM, DeorbitProblem
 from models.orientation import OrbitOrientation
 from models.scenario import Scenario
 from ocp.problems.descent_march import DescentOptions
@@ -74,9 +74,9 @@ class Orbit:
     """The base orbit: circular (``altitude_km``) or elliptic (``perigee_km``, ``apogee_km``), km above
     the scenario's Earth radius; the base's true anomaly at the start and the inclination, deg."""
 
-    altitude_km: float | None = _key(None, 0.0, 5000.0, "the circular orbit's altitude", "km")
-    perigee_km: float | None = _key(None, 0.0, 5000.0, "the elliptic orbit's perigee altitude", "km")
-    apogee_km: float | None = _key(None, 0.0, 40000.0, "the elliptic orbit's apogee altitude", "km")
+    altitude_km: float | None = _key(None, 0.0, MAX_ALTITUDE_KM, "the circular orbit's altitude", "km")
+    perigee_km: float | None = _key(None, 0.0, MAX_ALTITUDE_KM, "the elliptic orbit's perigee altitude", "km")
+    apogee_km: float | None = _key(None, 0.0, MAX_ALTITUDE_KM, "the elliptic orbit's apogee altitude", "km")
     true_anomaly_deg: float = _key(0.0, -360.0, 360.0, "the paper starts at the perigee", "deg")
     inclination_deg: float = _key(0.0, 0.0, 180.0, "the paper gives none (the planar chain ignores it)",
                                   "deg")
