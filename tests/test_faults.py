@@ -361,11 +361,13 @@ def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_pa
 
 def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_path, monkeypatch):
     """Issue 28: on timeout only the compiler was killed (its children orphaned), and every new process
-    waited COMPILE_TIMEOUT_S again for every library.  The fake gcc starts a child and hangs."""
+    waited COMPILE_TIMEOUT_S again for every library.  The fake gcc starts a child and hangs; the child
+    holds none of the compiler's pipes, so killing the compiler alone returns at once and leaves it alive
+    (with the pipes held, that mutant waited the child's 300 s and then passed)."""
     child = tmp_path / "child.pid"
     fake = tmp_path / "bin" / "gcc"
     fake.parent.mkdir()
-    fake.write_text(f"#!/bin/sh\nsleep 300 &\necho $! > {child}\nsleep 300\n")
+    fake.write_text(f"#!/bin/sh\nsleep 300 </dev/null >/dev/null 2>&1 &\necho $! > {child}\nsleep 300\n")
     fake.chmod(0o755)
     env = {"TLO_JIT_CACHE": str(tmp_path / "cache"), "PATH": f"{fake.parent}{os.pathsep}{os.environ['PATH']}"}
     for key, value in env.items():
@@ -378,7 +380,9 @@ def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_
     deadline = time.monotonic() + 60  # an event: the child is reaped (at once, unless the machine is loaded)
     while time.monotonic() < deadline and _process_alive(pid):
         time.sleep(0.05)
-    assert not _process_alive(pid), "the compiler's child outlived the timeout"
+    if _process_alive(pid):
+        os.kill(pid, signal.SIGKILL)  # no orphan left behind by a failing run
+        pytest.fail("the compiler's child outlived the timeout")
     # a new process (default timeout 300 s) does not wait: the failure is remembered next to the library
     code = ("import time, warnings, casadi as ca; from ocp import jit; x = ca.SX.sym('x', 2); "
             "f = ca.Function('h28_hang', [x], [x * x + 1.0]); t = time.monotonic(); "
