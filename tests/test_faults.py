@@ -361,13 +361,14 @@ def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_pa
 
 def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_path, monkeypatch):
     """Issue 28: on timeout only the compiler was killed (its children orphaned), and every new process
-    waited COMPILE_TIMEOUT_S again for every library.  The fake gcc starts a child and hangs; the child
-    holds none of the compiler's pipes, so killing the compiler alone returns at once and leaves it alive
+    waited COMPILE_TIMEOUT_S again for every library.  The fake gcc starts a child and hangs; neither
+    holds the compiler's pipes, so killing the compiler alone returns at once and leaves the child alive
     (with the pipes held, that mutant waited the child's 300 s and then passed)."""
     child = tmp_path / "child.pid"
     fake = tmp_path / "bin" / "gcc"
     fake.parent.mkdir()
-    fake.write_text(f"#!/bin/sh\nsleep 300 </dev/null >/dev/null 2>&1 &\necho $! > {child}\nsleep 300\n")
+    quiet = "</dev/null >/dev/null 2>&1"
+    fake.write_text(f"#!/bin/sh\nsleep 300 {quiet} &\necho $! > {child}\nexec {quiet}\nsleep 300\n")
     fake.chmod(0o755)
     env = {"TLO_JIT_CACHE": str(tmp_path / "cache"), "PATH": f"{fake.parent}{os.pathsep}{os.environ['PATH']}"}
     for key, value in env.items():
