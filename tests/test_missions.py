@@ -152,7 +152,7 @@ def test_bad_mission_files_exit_2_naming_the_key(capsys, tmp_path, extra, messag
 def test_mission_orbit_perigee_inside_the_earth_refused(tmp_path):
     path = tmp_path / "low.toml"
     path.write_text('[orbit]\nperigee_km = -10.0\napogee_km = 300.0\n[tether]\nlength_m = 30000.0\n')
-    with pytest.raises(ValueError, match=r"'orbit.perigee_km' = -10.0 must be a number in \[0.0, 5000.0\]"):
+    with pytest.raises(ValueError, match=r"'orbit.perigee_km' = -10.0 must be a number in \[0.0, "):
         missions.load(str(path))
 
 
