@@ -47,6 +47,13 @@ def _one_line(run, code: int, *needles: str) -> str:
     return lines[0]
 
 
+def _children_cpu_s() -> float:
+    """CPU seconds (user + system) of every child waited for so far: a difference of two calls bounds
+    the work of a child on a loaded machine, where its wall time does not."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _records(db: Path) -> list[dict]:
     """The stored records; none while the store's file exists but its table is not created yet."""
     with sqlite3.connect(str(db)) as con:
@@ -341,7 +348,7 @@ def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_pa
     assert float(fallbacks[0].function([2, 3])[0][0]) == 5.0  # the VM: same results
     slow = tmp_path / "bin" / "gcc"
     slow.parent.mkdir()
-    slow.write_text("#!/bin/sh\nsleep 30\n")
+    slow.write_text("#!/bin/sh\nsleep 120\n")
     slow.chmod(0o755)
     monkeypatch.setenv("TLO_JIT_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("PATH", f"{slow.parent}{os.pathsep}{os.environ['PATH']}")
@@ -349,16 +356,19 @@ def test_unwritable_cache_or_hanging_compiler_falls_back_with_one_warning(tmp_pa
     start = time.monotonic()
     with pytest.warns(RuntimeWarning, match="longer than"):
         hung = jit.compiled(_function("h13_hang"))
-    assert not hung.native and time.monotonic() - start < 10
+    assert not hung.native and time.monotonic() - start < 60  # not the compiler's 120 s (60: load 16)
 
 
 def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_path, monkeypatch):
     """Issue 28: on timeout only the compiler was killed (its children orphaned), and every new process
-    waited COMPILE_TIMEOUT_S again for every library.  The fake gcc starts a child and hangs."""
+    waited COMPILE_TIMEOUT_S again for every library.  The fake gcc starts a child and hangs; neither
+    holds the compiler's pipes, so killing the compiler alone returns at once and leaves the child alive
+    (with the pipes held, that mutant waited the child's 300 s and then passed)."""
     child = tmp_path / "child.pid"
     fake = tmp_path / "bin" / "gcc"
     fake.parent.mkdir()
-    fake.write_text(f"#!/bin/sh\nsleep 300 &\necho $! > {child}\nsleep 300\n")
+    quiet = "</dev/null >/dev/null 2>&1"
+    fake.write_text(f"#!/bin/sh\nsleep 300 {quiet} &\necho $! > {child}\nexec {quiet}\nsleep 300\n")
     fake.chmod(0o755)
     env = {"TLO_JIT_CACHE": str(tmp_path / "cache"), "PATH": f"{fake.parent}{os.pathsep}{os.environ['PATH']}"}
     for key, value in env.items():
@@ -368,10 +378,12 @@ def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_
     with pytest.warns(RuntimeWarning, match="longer than 1 s"):
         assert not jit.compiled(_function("h28_hang")).native
     pid = int(child.read_text())
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60  # an event: the child is reaped (at once, unless the machine is loaded)
     while time.monotonic() < deadline and _process_alive(pid):
         time.sleep(0.05)
-    assert not _process_alive(pid), "the compiler's child outlived the timeout"
+    if _process_alive(pid):
+        os.kill(pid, signal.SIGKILL)  # no orphan left behind by a failing run
+        pytest.fail("the compiler's child outlived the timeout")
     # a new process (default timeout 300 s) does not wait: the failure is remembered next to the library
     code = ("import time, warnings, casadi as ca; from ocp import jit; x = ca.SX.sym('x', 2); "
             "f = ca.Function('h28_hang', [x], [x * x + 1.0]); t = time.monotonic(); "
@@ -381,7 +393,8 @@ def test_a_hanging_compiler_is_killed_whole_and_remembered_across_processes(tmp_
                          capture_output=True,
                          text=True, timeout=120)
     native, took = run.stdout.split("\n")[0].split()
-    assert native == "False" and float(took) < 5.0 and "remembered for 24 h" in run.stdout, run.stdout
+    # not the 300 s timeout again (60 s: a load-16 bound on generating the C of one tiny function)
+    assert native == "False" and float(took) < 60.0 and "remembered for 24 h" in run.stdout, run.stdout
     marker = next((tmp_path / "cache").glob("h28_hang_*.failed"))
     old = time.time() - jit.FAILURE_EXPIRY_S - 1
     os.utime(marker, (old, old))  # expired: tried again (and times out again, 1 s here)
@@ -510,9 +523,11 @@ def test_full_disk_exit_3_one_line(tmp_path, jobs):
      "interface_altitude_km = 350"),
 ])
 def test_bad_input_and_sizes_exit_2_one_line_in_seconds(args, needle, tmp_path):
-    start = time.monotonic()
-    line = _one_line(_cli(*args, cwd=tmp_path, timeout=60), 2, needle)
-    assert time.monotonic() - start < 30 and "31000" not in line and "pi) rad" not in line
+    """Refused before any work: the child's CPU time (not its wall time, which a loaded machine inflates
+    many times) stays under 30 s; `--tmax-N 1e6` used to solve for 81 s."""
+    before = _children_cpu_s()
+    line = _one_line(_cli(*args, cwd=tmp_path, timeout=600), 2, needle)
+    assert _children_cpu_s() - before < 30 and "31000" not in line and "pi) rad" not in line
     assert not list(tmp_path.iterdir())  # nothing written, not even into the working folder
 
 
@@ -646,6 +661,25 @@ def test_the_api_names_a_wrong_type_or_size_and_takes_numpy_scalars():
             call()
         assert needle in str(caught.value), (needle, str(caught.value))
     assert SIZE_BOUNDS["intervals"][:2] == (2, 2000) and SIZE_BOUNDS["steps_per_revolution"][:2] == (8, 512)
+
+
+@pytest.mark.parametrize("orbit, key", [({"altitude_km": 6000.0}, "altitude_km"),
+                                        ({"perigee_km": 6000.0, "apogee_km": 6000.0}, "perigee_km"),
+                                        ({"perigee_km": 400.0, "apogee_km": 50000.0}, "apogee_km")])
+def test_a_mission_orbit_takes_the_altitudes_the_model_takes(orbit, key):
+    """The re-run audit of issue 28: `case optimal --altitude-km 6000` (its orbit goes through the mission)
+    was refused as outside [0, 5000] km while `case deorbit --altitude-km 6000` converged; the model takes
+    base orbits up to the Moon's distance (elliptic_sma's apogees reach 5700 km).  One range: the mission's
+    orbit accepts what the model accepts, and refuses beyond it naming the mission key."""
+    from models.deorbit import MAX_ALTITUDE_KM, DeorbitProblem
+    from ocp.problems.mission import Orbit
+
+    assert isinstance(Orbit(**orbit).problem(Scenario()), DeorbitProblem)
+    bound = f"must be a number in \\[0.0, {MAX_ALTITUDE_KM}\\]"
+    with pytest.raises(ValueError, match=f"'orbit.{key}' = .* {bound}"):
+        Orbit(**{**orbit, key: 1.01 * MAX_ALTITUDE_KM})
+    with pytest.raises(ValueError, match="must be at most"):  # the model's own refusal, the same bound
+        DeorbitProblem.circular(Scenario(), 1.01 * MAX_ALTITUDE_KM)
 
 
 def test_a_signal_only_sets_a_flag_and_the_runner_raises_at_its_safe_point(caplog):
