@@ -31,7 +31,7 @@ import numpy as np
 
 from models import entry, massive, orbits
 from models.massive import P, PlantOptions
-from ocp.problems.massive_step import AUX, BLOCK, block, functions, layout, step_size
+from ocp.problems.massive_step import AUX, BLOCK, block, functions, layout, rk4_step, step_size
 
 SWING_MARGIN_S = 3000.0
 """Time allowed after the lock for the swing to the vertical, s (a quarter libration is about 900 s)."""
@@ -222,14 +222,8 @@ def _finish(problem, n, p, h, X, pa, law, atm, blocks_run, build_s, run_s, nativ
     if done:
         frac = aux["th_a"] / (aux["th_a"] - aux["th_b"]) if aux["th_a"] != aux["th_b"] else 1.0
         hf = frac * h
-        f = lambda x, t: np.asarray(ode(x, t, aux["k"], 1.0, pa)).ravel()  # noqa: E731
-        t0 = aux["snap_t"]
-        k1 = f(snap, t0)
-        k2 = f(snap + hf / 2 * k1, t0 + hf / 2)
-        k3 = f(snap + hf / 2 * k2, t0 + hf / 2)
-        k4 = f(snap + hf * k3, t0 + hf)
-        x_cut = snap + hf / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        cut_t = t0 + hf
+        x_cut, cut_t = rk4_step(lambda x, t: np.asarray(ode(x, t, aux["k"], 1.0, pa)).ravel(), snap,
+                                aux["snap_t"], hf)
     else:
         x_cut, cut_t = X[:nphys], nan
     b = n + 2

@@ -85,6 +85,15 @@ def layout(n: int, nq: int) -> tuple[int, int, int]:
     return nphys, nphys + len(AUX) + nphys, len(massive.PARAM_NAMES) + nq + len(EXTRA)
 
 
+def rk4_step(f, x, t, h):
+    """One classical RK4 step of ``dx/dt = f(x, t)`` over h s, on numbers or CasADi symbols: (x, t) after."""
+    k1 = f(x, t)
+    k2 = f(x + h / 2 * k1, t + h / 2)
+    k3 = f(x + h / 2 * k2, t + h / 2)
+    k4 = f(x + h * k3, t + h)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+
+
 @lru_cache(maxsize=None)
 def functions(n: int, law: ca.Function, atmosphere: tuple):
     """(ode, step, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot``; ``step(X, pa) -> X``."""
@@ -113,15 +122,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     done, lk, kk, tt, stage = aux["done"], aux["locked"], aux["k"], aux["t"], aux["stage"]
     he = h * (1 - done)
 
-    def f(x, tau):
-        return ode(x, tau, kk, lk, pa)
-
-    k1 = f(x0, tt)
-    k2 = f(x0 + he / 2 * k1, tt + he / 2)
-    k3 = f(x0 + he / 2 * k2, tt + he / 2)
-    k4 = f(x0 + he * k3, tt + he)
-    x1 = x0 + he / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    t1 = tt + he
+    x1, t1 = rk4_step(lambda x, tau: ode(x, tau, kk, lk, pa), x0, tt, he)
     geo = ca.Function("geo", [phys, k, t, pa], [*law_and_rate(phys), massive.segment_geometry(n, phys)[1],
                                                 massive.masks(n, k)[2]])
     t_cmd, v1, length1, exit1 = geo(x1, kk, t1, pa)
