@@ -58,6 +58,8 @@ def test_case_not_converged_exit_one():
     (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--set", "Tmax_N=0.01"), "Tmax_N"),
     (("case", "deorbit", "--altitude-km", "400", "--length-m", "31200", "--scenario", "/nonexistent.toml"),
      "does not exist"),
+    (("case", "deorbit", "--tether", "elastic", "--set", "tether_axial_stiffness_N=1e7"),
+     "tether_axial_stiffness_N"),
     (("run", "no_such_study"), "unknown study"),
     (("case", "deorbit", "--perigee-km", "382", "--length-m", "30000"), "--apogee-km"),
     (("case", "deorbit", "--perigee-km", "50", "--apogee-km", "400", "--length-m", "30000"), "perigee"),

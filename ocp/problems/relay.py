@@ -23,12 +23,13 @@ those of :mod:`ocp.problems.release`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache, partial
 
 import casadi as ca
 import numpy as np
 
+from models import elastic
 from models.entry import EntryConditions
 from models.tether import NU, THETA, V_R, V_THETA, R, TetherModel, reel_at_rest
 from ocp.integrators import rk4, rk4_fold
@@ -335,6 +336,7 @@ def solve_relay(problem, length_m: float, *, guess=None, law: TensionLaw = RELAY
     """
     problem.check_length(length_m)
     law.check(problem, length_m)
+    options = stable_options(problem, options)
     c = numbers(problem, length_m, None, law)
     z0 = _guess_z(guess, len(law.unknowns)) if guess is not None else cold_guess(problem, length_m, law)
     if isinstance(guess, RelaySolution) and "r" in law.conditions and np.all(np.isfinite(guess.dz_dL)):
@@ -353,6 +355,7 @@ def design_length(problem, *, target_deg: float | None = None, guess=None, law: 
     if "r" not in law.conditions:
         raise ValueError(f"design mode needs a law that imposes r = L; law {law.name!r} does not")
     law.check(problem, None)
+    options = stable_options(problem, options)
     nz = len(law.unknowns)
     c = numbers(problem, None, target_deg, law)
     if guess is None:
@@ -379,14 +382,40 @@ def _guess_z(guess, n: int, length_guess_m: float | None = None) -> np.ndarray:
 
 
 ELASTIC_STEPS_PER_PHASE = 1200
-"""RK4 steps for the elastic tether: h sigma <= about 1 at r0 (sigma = 0.64 rad/s for the
-default E S at r0 = 3 km, phase 1 about 1900 s); 600 steps give the same theta_K to 1e-9 deg,
-300 are unstable (h sigma > 2.8)."""
+"""RK4 steps for the elastic tether at the default E S: h sigma <= about 1 at r0 (sigma = 0.64 rad/s
+at r0 = 3 km, phase 1 about 1900 s); 600 steps give the same theta_K to 1e-9 deg, 300 are unstable
+(h sigma > 2.8).  A stiffer line gets more (:func:`stable_options`)."""
+ELASTIC_PHASE_S = 1900.0
+"""The phase duration the elastic step count is sized for, s (phase 1 at Table 1's 400 km row)."""
+ELASTIC_MAX_STEPS = 12000
+"""Most RK4 steps a phase for the elastic tether (about 5 s a solve): E S up to about 2e6 N with the
+default capsule and r0.  A line that stiff is rigid: at 1e6 N (8500 steps) the elastic and the rigid
+400 km entry angles differ by 4e-6 deg."""
 
 
 def options_for(model: TetherModel) -> RelayOptions:
     """Relay method settings for a tether model: the elastic one needs fine steps."""
     return RelayOptions(ELASTIC_STEPS_PER_PHASE) if model.name == "elastic" else RelayOptions()
+
+
+def stable_options(problem, options: RelayOptions) -> RelayOptions:
+    """``options`` with, for the elastic tether, at least the RK4 steps its axial mode needs to be
+    stable and resolved: h sigma <= 1 over :data:`ELASTIC_PHASE_S`, sigma = sqrt(E S M2 / r0)
+    (:func:`models.elastic.frequency`).  A line needing more than :data:`ELASTIC_MAX_STEPS` is
+    refused (ValueError naming ``tether_axial_stiffness_N`` and its usable range)."""
+    if problem.model.name != "elastic":
+        return options
+    s = problem.scenario
+    sigma = elastic.frequency(s.r0_m, s)
+    steps = int(np.ceil(ELASTIC_PHASE_S * sigma))
+    if steps > ELASTIC_MAX_STEPS:
+        stiffest = s.tether_axial_stiffness_N * (ELASTIC_MAX_STEPS / steps) ** 2
+        raise ValueError(
+            f"tether_axial_stiffness_N = {s.tether_axial_stiffness_N:g} N is too stiff for the elastic "
+            f"tether: its axial mode (sigma = {sigma:.3g} rad/s at r0_m) needs {steps} RK4 steps a phase, "
+            f"more than {ELASTIC_MAX_STEPS}; with this capsule and r0_m the elastic model takes at most "
+            f"{stiffest:.3g} N, and a line that stiff is rigid: use --tether rigid")
+    return replace(options, steps_per_phase=max(options.steps_per_phase, steps))
 
 
 def base_at_lock_and_cut(problem, solution: RelaySolution) -> dict:
