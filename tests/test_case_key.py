@@ -120,6 +120,36 @@ def test_every_study_keeps_its_cases_through_a_figure_edit_and_only_table1_loses
     assert changed == ["studies.table1._table1_case"]
 
 
+MID_RUN = """
+import json
+from pathlib import Path
+from studies import load_all, table1
+from studies.runner import codehash
+load_all()
+def keys():
+    codehash.source_hash.cache_clear()  # the snapshot, not the memo, holds the code
+    return codehash.case_code_version(table1._table1_case), codehash.source_hash(("models", "ocp", "studies"))
+before = keys()
+with open("models/tether.py", "a") as fh:
+    fh.write("# a change of the physics\\n")
+study = Path("studies/table1.py")
+study.write_text(study.read_text().replace("def _read_entry(", "def _edited():\\n    return 1\\n\\n\\n"
+                                           "def _read_entry(", 1))
+print(json.dumps([before, keys()]))
+"""
+
+
+def test_an_edit_during_a_run_keys_no_case_on_code_the_run_did_not_import(tmp_path):
+    """The keys of one process stay those of the code it imported, whatever is edited on disk meanwhile
+    (a case stored mid-run under the edited code's key would be reused by the next run, computed by the
+    old code); the next process keys on the edit."""
+    tree = _tree(tmp_path)
+    before, after = json.loads(_python(tree, MID_RUN))
+    assert after == before
+    again = json.loads(_python(tree, KEYS))
+    assert again["studies.table1._table1_case"] != before[0]
+
+
 @pytest.mark.parametrize("jobs", ["1", "2"])  # in the main process, and in the writers (each its study)
 def test_replot_computes_nothing_a_case_not_stored_is_exit_3(tmp_path, jobs):
     run = subprocess.run([sys.executable, "-m", "studies", "run", "entry_hypotheses", "--quick", "--quiet",

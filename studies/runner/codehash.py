@@ -5,6 +5,10 @@ models/ and ocp/ are hashed whole (every case may reach any of them through a so
 ``studies/`` only what the case function reaches: the function itself and the functions, classes,
 constants and ``studies`` modules it names, followed name by name.  Figure, table, report and
 output code is not reached from a case function, so editing it keeps every stored case.
+
+Every source is read once, when this module is imported (:data:`SOURCES`), and hashed from there: the
+code a process runs is the code it imported, so an edit made while a run goes on does not key that
+run's cases on code they did not run (the next run keys on the edit).
 """
 
 from __future__ import annotations
@@ -20,17 +24,49 @@ from typing import Callable
 
 LIBRARY = ("models", "ocp")
 """The folders every case may run (physics, methods, problem solvers): hashed whole into each key."""
+ROOT = Path(__file__).resolve().parents[2]
+"""The package's root: the folder that holds models/, ocp/ and studies/."""
 
 
+def _read_sources() -> dict[str, bytes]:
+    """Path relative to :data:`ROOT` -> contents of every ``.py`` file under models/, ocp/ and studies/."""
+    return {str(path.relative_to(ROOT)): path.read_bytes()
+            for folder in (*LIBRARY, "studies") for path in sorted((ROOT / folder).rglob("*.py"))}
+
+
+SOURCES = _read_sources()
+"""The package's sources as this process found them when it imported this module."""
+
+
+@functools.cache
 def source_hash(folders: tuple[str, ...]) -> str:
-    """Hash of the ``.py`` sources under ``folders`` of the package's root (paths and contents)."""
-    root = Path(__file__).resolve().parents[2]
+    """Hash of the ``.py`` sources under ``folders`` of the package's root (paths and contents, as
+    :data:`SOURCES` holds them)."""
     digest = hashlib.sha256()
     for folder in folders:
-        for path in sorted((root / folder).rglob("*.py")):
-            digest.update(str(path.relative_to(root)).encode())
-            digest.update(path.read_bytes())
+        for relative in sorted(r for r in SOURCES if Path(r).parts[0] == folder):
+            digest.update(relative.encode())
+            digest.update(SOURCES[relative])
     return digest.hexdigest()[:16]
+
+
+def _text(path: str) -> str | None:
+    """The source of the file at ``path`` as :data:`SOURCES` holds it (None for a file outside it)."""
+    try:
+        relative = str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return None
+    data = SOURCES.get(relative)
+    return None if data is None else data.decode()
+
+
+def _getsource(obj) -> str:
+    """``inspect.getsource`` of ``obj`` read from :data:`SOURCES`, not from its file as it is now."""
+    path = inspect.getsourcefile(obj)
+    text = _text(path) if path else None
+    if text is not None:  # linecache never re-reads an entry without a modification time
+        linecache.cache[path] = (len(text), None, text.splitlines(True), path)
+    return inspect.getsource(obj)
 
 
 def case_code_version(fn: Callable) -> str:
@@ -68,11 +104,11 @@ def _reached_sources(fn: Callable) -> dict[str, str]:
         if label in found:
             continue
         if inspect.ismodule(obj):
-            found[label] = Path(obj.__file__).read_text()
+            text = _text(obj.__file__)
+            found[label] = Path(obj.__file__).read_text() if text is None else text
             continue
-        linecache.checkcache()
         try:
-            found[label] = inspect.getsource(obj)
+            found[label] = _getsource(obj)
         except (OSError, TypeError):  # no source file (a REPL, a generated function): its bytecode
             code = getattr(obj, "__code__", None)
             found[label] = (repr((code.co_code, code.co_consts)) if code is not None
@@ -108,7 +144,7 @@ def _definition(module: str, name: str, depth: int = 0) -> str:
     path = getattr(spec, "__file__", None)
     if not path or depth > 5:
         return ""
-    source, tree = _parsed(path, Path(path).stat().st_mtime_ns)
+    source, tree = _parsed(path)
     parts = []
     for node in tree.body:
         if isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
@@ -124,8 +160,9 @@ def _definition(module: str, name: str, depth: int = 0) -> str:
 
 
 @functools.lru_cache(maxsize=64)
-def _parsed(path: str, mtime_ns: int) -> tuple[str, ast.Module]:
-    source = Path(path).read_text()
+def _parsed(path: str) -> tuple[str, ast.Module]:
+    source = _text(path)
+    source = Path(path).read_text() if source is None else source
     return source, ast.parse(source)
 
 
