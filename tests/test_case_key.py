@@ -127,7 +127,7 @@ from studies import load_all, table1
 from studies.runner import codehash
 load_all()
 def keys():
-    codehash.source_hash.cache_clear()  # the snapshot, not the memo, holds the code
+    getattr(codehash.source_hash, "cache_clear", lambda: None)()  # the snapshot holds the code, not a memo
     return codehash.case_code_version(table1._table1_case), codehash.source_hash(("models", "ocp", "studies"))
 before = keys()
 with open("models/tether.py", "a") as fh:
