@@ -9,16 +9,19 @@ column of :data:`SINGLE_COLUMN_IN`, a double one of :data:`DOUBLE_COLUMN_IN`), o
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
 import matplotlib
 import matplotlib.colors
-import matplotlib.image
+import matplotlib.mathtext
 import matplotlib.style
 import matplotlib.text
 import matplotlib.ticker
 import numpy as np
+import PIL.Image
+import PIL.PngImagePlugin
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -27,6 +30,32 @@ from studies.runner.columns import axis_label  # noqa: F401  (re-exported: the s
 STYLE = Path(__file__).with_name("paper.mplstyle")
 """The style file, shipped as package data."""
 matplotlib.style.use(STYLE)
+
+
+def _share_parsed_math() -> None:
+    """One cache of parsed math text (``$\\theta_K$`` ...) for the process.  matplotlib keeps 50 per
+    parser, and every renderer has its parser, so each figure's PNG and PDF parsed each label again
+    (264 parses for a replot of every study).  The parse depends only on the parser's output type and
+    the cache's own key, so the shared cache returns what a parser of that type would.  Left as it is
+    when matplotlib's private ``_parse_cached`` is not the cached function this expects."""
+    cached = getattr(matplotlib.mathtext.MathTextParser, "_parse_cached", None)
+    parse = getattr(cached, "__wrapped__", None)
+    if parse is None:
+        return
+    parsers = {}
+
+    @functools.lru_cache(maxsize=2048)
+    def shared(output_type, *key):
+        return parse(parsers[output_type], *key)
+
+    def parse_cached(self, *key):
+        parsers.setdefault(self._output_type, self)
+        return shared(self._output_type, *key)
+
+    matplotlib.mathtext.MathTextParser._parse_cached = parse_cached
+
+
+_share_parsed_math()
 SINGLE_COLUMN_IN = 3.5
 """Width of a figure that fills one column of a two-column page, inches."""
 DOUBLE_COLUMN_IN = 7.0
@@ -123,12 +152,25 @@ def save(fig: Figure, stem: Path) -> list[str]:
         fig.set_layout_engine(None)  # keep the positions just computed: no layout pass in savefig
     width, height = fig.get_size_inches()
     if content.x0 >= 0 and content.y0 >= 0 and content.x1 <= width and content.y1 <= height:
-        matplotlib.image.imsave(stem.with_suffix(".png"), _crop(pixels, box, dpi, fig.get_facecolor()),
-                                dpi=dpi)
+        _write_png(stem.with_suffix(".png"), _crop(pixels, box, dpi, fig.get_facecolor()), dpi)
         png = stem.name + ".png"
     else:
         png = _savefig(fig, stem, ".png", box)
     return [png, _savefig(fig, stem, ".pdf", box)]
+
+
+PNG_COMPRESS_LEVEL = 1
+"""zlib level of the PNGs: 1 encodes about 1.4x faster than Pillow's default 6; stored as RGB where
+opaque, the files stay smaller than RGBA at level 6 (this package's 33 figures: 2.78 against 2.95 MB)."""
+
+
+def _write_png(path: Path, rgba: np.ndarray, dpi: float) -> None:
+    """``rgba`` (rows from the top, uint8) as a PNG at ``dpi``: RGB where every pixel is opaque."""
+    pixels = np.ascontiguousarray(rgba[..., :3]) if np.all(rgba[..., 3] == 255) else rgba
+    info = PIL.PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}")
+    PIL.Image.fromarray(pixels).save(path, format="png", compress_level=PNG_COMPRESS_LEVEL,
+                                     dpi=(dpi, dpi), pnginfo=info)
 
 
 def _savefig(fig, stem: Path, suffix: str, box) -> str:
