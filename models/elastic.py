@@ -163,6 +163,35 @@ def frequency(length_m, scenario) -> float:
     return float(np.sqrt(scenario.tether_axial_stiffness_N * scenario.inverse_reduced_mass / length_m))
 
 
+DESIGN_SIGMA_RAD_S = 0.65
+"""The axial frequency at r0 that fixed-step counts for this model are chosen for, rad/s (the default
+E S, 2e4 N, gives 0.643 rad/s: the relay's 1200 RK4 steps over phase 1's 1900 s are h sigma ~ 1)."""
+MAX_STEPS = 12000
+"""Most fixed steps a phase :func:`steps_for` gives (about 5 s a relay solve): E S up to about 2e6 N with
+the default capsule and r0.  A line that stiff is rigid: at 1e6 N (8400 steps) the elastic and rigid
+400 km entry angles differ by 4e-6 deg."""
+
+
+def steps_for(steps: int, problem) -> int:
+    """``steps`` fixed steps a phase, chosen for :data:`DESIGN_SIGMA_RAD_S`, scaled by sigma / that on a
+    stiffer line (sigma = :func:`frequency` at r0), so h sigma stays what they were chosen for: RK4 is
+    unstable past h sigma = 2.8 (the relay at 1e6 N with 1200 steps does not converge).  Unchanged for
+    another tether model; ValueError naming ``tether_axial_stiffness_N`` past :data:`MAX_STEPS`."""
+    if problem.model.name != "elastic":
+        return steps
+    s = problem.scenario
+    sigma = frequency(s.r0_m, s)
+    needed = int(np.ceil(steps * sigma / DESIGN_SIGMA_RAD_S)) if sigma > DESIGN_SIGMA_RAD_S else steps
+    if needed > MAX_STEPS:
+        stiffest = s.tether_axial_stiffness_N * (MAX_STEPS / needed) ** 2
+        raise ValueError(
+            f"tether_axial_stiffness_N = {s.tether_axial_stiffness_N:g} N is too stiff for the elastic "
+            f"tether: its axial mode (sigma = {sigma:.3g} rad/s at r0_m) needs {needed} steps a phase, "
+            f"more than {MAX_STEPS}; with this capsule and r0_m the elastic model takes at most "
+            f"{stiffest:.3g} N, and a line that stiff is rigid: use --tether rigid")
+    return needed
+
+
 def snatch_tension(rate_m_s, length_m, scenario):
     """Peak tension when a reel paying out at ``rate_m_s`` is stopped at once at length r, N (array-wise):
     the capsule's reduced mass 1/M2 arrested by the tether's spring E S / r, undamped and without the

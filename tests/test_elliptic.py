@@ -221,16 +221,21 @@ def test_elastic_relay_bvp_default_tether(problem_400, relay_400):
 def test_a_stiff_elastic_line_gets_the_steps_it_needs_and_too_stiff_a_line_is_refused(problem_400, relay_400):
     """E S 1e6 N: the axial mode is 7x faster than at the default, so the relay BVP needs 7x the RK4
     steps (with the default 1200 the solve does not converge: 301 iterations); with them the entry is
-    the rigid one (the strain F / E S ~ 1e-5, so within 1e-4 deg).  1e7 N would need 27 000 steps a
+    the rigid one (the strain F / E S ~ 1e-5, so within 1e-4 deg).  The default line keeps its steps
+    (the elastic study's half-step check stays a half-step check).  1e7 N would need 26 600 steps a
     phase: refused, the key named."""
+    assert elastic.steps_for(1200, problem_400) == 1200  # the rigid tether: its own
+    default = DeorbitProblem(problem_400.scenario, problem_400.orbit, elastic.elastic())
+    assert (elastic.steps_for(1200, default), elastic.steps_for(600, default)) == (1200, 600)
     stiff = problem_400.scenario.replace(tether_axial_stiffness_N=1e6)
     ep = DeorbitProblem(stiff, problem_400.orbit, elastic.elastic())
+    assert elastic.steps_for(1200, ep) == pytest.approx(1200 * 7.07 * 0.643 / 0.65, abs=10)
     sol = solve_relay(ep, L400, guess=relay_400, options=ELASTIC_OPTIONS)
     assert sol.converged, sol.reason
     assert abs(sol.entry.flight_path_angle_deg - relay_400.entry.flight_path_angle_deg) < 1e-4
     too_stiff = DeorbitProblem(stiff.replace(tether_axial_stiffness_N=1e7), problem_400.orbit,
                                elastic.elastic())
-    with pytest.raises(ValueError, match=r"tether_axial_stiffness_N = 1e\+07 N .* at most 1\.9\d?e\+06 N"):
+    with pytest.raises(ValueError, match=r"tether_axial_stiffness_N = 1e\+07 N .* at most 2\.0\d?e\+06 N"):
         solve_relay(too_stiff, L400, guess=relay_400, options=ELASTIC_OPTIONS)
 
 

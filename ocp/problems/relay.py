@@ -90,8 +90,7 @@ def phases(model: TetherModel, z, c, steps: int, integrator=None, law: TensionLa
 
     ``z`` the law's scaled unknowns (``ts w`` last), ``c`` the numbers of :func:`layout`;
     ``integrator`` ``(f, steps) -> F(x0, u, p, duration) -> (xf, X)``, by default unrolled RK4 up
-    to :data:`UNROLLED_STEPS` and folded above.
-    """
+    to :data:`UNROLLED_STEPS` and folded above."""
     idx, _ = layout(model, law)
     p, w_ref = c[idx["p"]], c[idx["w_ref"]]
     integrator = integrator or (rk4 if steps <= UNROLLED_STEPS else rk4_fold)
@@ -310,10 +309,8 @@ def _solution(problem, options, design, res: RootResult, c, law: TensionLaw = RE
 def _tangent(res: RootResult, nz: int) -> np.ndarray:
     """dz/dL of the fixed-length problem at a converged answer, per metre; NaN otherwise.
 
-    Its residuals depend on L only through (r - L) / LENGTH_SCALE, the first one, so
-    J dz/dL = e_0 / LENGTH_SCALE with J the Jacobian in the law's unknowns (the leading block in
-    design mode too).
-    """
+    Its residuals depend on L only through (r - L) / LENGTH_SCALE, the first one, so J dz/dL =
+    e_0 / LENGTH_SCALE with J the Jacobian in the law's unknowns (the leading block in design mode too)."""
     if not res.success or res.jacobian is None:
         return np.full(nz, np.nan)
     try:
@@ -332,11 +329,11 @@ def solve_relay(problem, length_m: float, *, guess=None, law: TensionLaw = RELAY
     ``guess`` is a previous solution (or its ``z``) to warm-start from; by default the law's
     :meth:`~ocp.problems.laws.TensionLaw.guess`.  A solution at another length is first moved along
     its tangent ``dz_dL`` (a first-order predictor: from 100 m away Newton then needs one step).
-    Never raises on non-convergence: see ``converged``.
-    """
+    Never raises on non-convergence: see ``converged``.  The elastic tether's steps follow its
+    stiffness (:func:`models.elastic.steps_for`)."""
     problem.check_length(length_m)
     law.check(problem, length_m)
-    options = stable_options(problem, options)
+    options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
     c = numbers(problem, length_m, None, law)
     z0 = _guess_z(guess, len(law.unknowns)) if guess is not None else cold_guess(problem, length_m, law)
     if isinstance(guess, RelaySolution) and "r" in law.conditions and np.all(np.isfinite(guess.dz_dL)):
@@ -350,12 +347,11 @@ def design_length(problem, *, target_deg: float | None = None, guess=None, law: 
                   options: RelayOptions = RelayOptions()) -> RelaySolution:
     """Design mode: tether length L with the law's unknowns so that the entry angle hits a target.
 
-    ``target_deg`` defaults to the scenario's target; a cold start solves L = ``length_guess_m`` first.
-    """
+    ``target_deg`` defaults to the scenario's target; a cold start solves L = ``length_guess_m`` first."""
     if "r" not in law.conditions:
         raise ValueError(f"design mode needs a law that imposes r = L; law {law.name!r} does not")
     law.check(problem, None)
-    options = stable_options(problem, options)
+    options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
     nz = len(law.unknowns)
     c = numbers(problem, None, target_deg, law)
     if guess is None:
@@ -382,40 +378,14 @@ def _guess_z(guess, n: int, length_guess_m: float | None = None) -> np.ndarray:
 
 
 ELASTIC_STEPS_PER_PHASE = 1200
-"""RK4 steps for the elastic tether at the default E S: h sigma <= about 1 at r0 (sigma = 0.64 rad/s
-at r0 = 3 km, phase 1 about 1900 s); 600 steps give the same theta_K to 1e-9 deg, 300 are unstable
-(h sigma > 2.8).  A stiffer line gets more (:func:`stable_options`)."""
-ELASTIC_PHASE_S = 1900.0
-"""The phase duration the elastic step count is sized for, s (phase 1 at Table 1's 400 km row)."""
-ELASTIC_MAX_STEPS = 12000
-"""Most RK4 steps a phase for the elastic tether (about 5 s a solve): E S up to about 2e6 N with the
-default capsule and r0.  A line that stiff is rigid: at 1e6 N (8500 steps) the elastic and the rigid
-400 km entry angles differ by 4e-6 deg."""
+"""RK4 steps for the elastic tether: h sigma <= about 1 at r0 (sigma = 0.64 rad/s for the default E S at
+r0 = 3 km, phase 1 about 1900 s), 600 give theta_K to 1e-9 deg, 300 are unstable (h sigma > 2.8); a stiffer
+line gets more (:func:`models.elastic.steps_for`)."""
 
 
 def options_for(model: TetherModel) -> RelayOptions:
     """Relay method settings for a tether model: the elastic one needs fine steps."""
     return RelayOptions(ELASTIC_STEPS_PER_PHASE) if model.name == "elastic" else RelayOptions()
-
-
-def stable_options(problem, options: RelayOptions) -> RelayOptions:
-    """``options`` with, for the elastic tether, at least the RK4 steps its axial mode needs to be
-    stable and resolved: h sigma <= 1 over :data:`ELASTIC_PHASE_S`, sigma = sqrt(E S M2 / r0)
-    (:func:`models.elastic.frequency`).  A line needing more than :data:`ELASTIC_MAX_STEPS` is
-    refused (ValueError naming ``tether_axial_stiffness_N`` and its usable range)."""
-    if problem.model.name != "elastic":
-        return options
-    s = problem.scenario
-    sigma = elastic.frequency(s.r0_m, s)
-    steps = int(np.ceil(ELASTIC_PHASE_S * sigma))
-    if steps > ELASTIC_MAX_STEPS:
-        stiffest = s.tether_axial_stiffness_N * (ELASTIC_MAX_STEPS / steps) ** 2
-        raise ValueError(
-            f"tether_axial_stiffness_N = {s.tether_axial_stiffness_N:g} N is too stiff for the elastic "
-            f"tether: its axial mode (sigma = {sigma:.3g} rad/s at r0_m) needs {steps} RK4 steps a phase, "
-            f"more than {ELASTIC_MAX_STEPS}; with this capsule and r0_m the elastic model takes at most "
-            f"{stiffest:.3g} N, and a line that stiff is rigid: use --tether rigid")
-    return replace(options, steps_per_phase=max(options.steps_per_phase, steps))
 
 
 def base_at_lock_and_cut(problem, solution: RelaySolution) -> dict:
