@@ -268,8 +268,10 @@ def density_drag(rho_fn, pos, vel, cda, p):
     return -0.5 * ca.repmat(rho_fn(h) * cda * speed, 3, 1) * v_rel
 
 
-def rhs(n: int, x, k, locked, tension_law, p, rho_fn):
-    """xdot = (V, A, l0') of the massive plant (see module doc); ``rho_fn`` h -> rho (SX)."""
+def rhs(n: int, x, k, locked, tension_law, p, rho_fn, line_tension: bool = False):
+    """xdot = (V, A, l0') of the massive plant (see module doc); ``rho_fn`` h -> rho (SX).  With
+    ``line_tension``: (xdot, the largest line tension, N: the segments' and, paying out, the exit's
+    ``T_b + lambda v^2`` just outside the deployer)."""
     b = n + 2
     pos, vel = unpack(n, x)
     _, length, e, _ = segment_geometry(n, x)
@@ -306,7 +308,10 @@ def rhs(n: int, x, k, locked, tension_law, p, rho_fn):
     acc[:, 0] = a_base
     a_head = ca.sum2(acc * ca.repmat(hd, 3, 1))
     acc = acc + (_paying_head(n, x, k, v, pos, vel, hd, m, g, force, a_base, p) - a_head) @ hd * (1 - locked)
-    return ca.vertcat(ca.reshape(vel, 3 * b, 1), ca.reshape(acc, 3 * b, 1), (1 - locked) * v)
+    xdot = ca.vertcat(ca.reshape(vel, 3 * b, 1), ca.reshape(acc, 3 * b, 1), (1 - locked) * v)
+    if not line_tension:
+        return xdot
+    return xdot, ca.mmax(t + exit_seg * (1 - locked) * p[P["lambda"]] * v**2)
 
 
 def _paying_head(n, x, k, v, pos, vel, hd, m, g, force, a_base, p):

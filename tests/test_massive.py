@@ -108,8 +108,9 @@ def _functions(n, p):
 
 def test_locked_line_conserves_energy_and_angular_momentum():
     """Drag off, no damping, a 5 km line of 0.19 g/m on 5 beads, 3000 s: relative drift of the total
-    energy below 1e-10 and of |H| below 1e-11 (RK4 at omega h = 1 on the axial modes; |E| is the
-    orbital energy, so the bounds watch the orbit and the swing)."""
+    energy below 1e-10 and of |H| below 1e-11 (the leapfrog of an undamped line at omega h = 0.9 on the
+    axial modes, ocp.problems.massive_step.H_OMEGA_UNDAMPED; |E| is the orbital energy, so the bounds
+    watch the orbit and the swing)."""
     opts = PlantOptions(n_beads=5, inclination_deg=30.0, tether_linear_density_kg_m=0.19e-3,
                         in_plane_deg=10.0)
     problem, flight, p = _locked_run(opts, 5000.0, 3000.0, damping=0.0)

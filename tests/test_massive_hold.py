@@ -1,7 +1,7 @@
 """The brake hold on the massive plant (ocp.problems.massive_step, ocp.problems.massive_flight).
 
-(a) A one-stage relay law flies as before the hold existed: the numbers of the plant at commit b03540a
-    (before the hold), and a hold the line never reaches changes nothing.
+(a) A one-stage relay law flies as before the hold existed: the pinned numbers of the plant without a
+    hold, and a hold the line never reaches changes nothing.
 (b) The two-stage law of the ``yes2`` mission (designed on eq. (1)): the reel is at rest at the deployer
     for the hold's duration while the swing goes on, then pays out; the final lock is in the last
     stage, at the passive stop, near the law's length.
@@ -25,11 +25,14 @@ from ocp.problems.relay import solve_relay
 LINE = PlantOptions(n_beads=5, tether_linear_density_kg_m=0.19e-3)
 """5 beads of 0.19 g/m line, drag and J2 off (cheap; the hold's logic does not depend on the count)."""
 
-BEFORE = {"entry_angle_deg": -1.3707474359532066, "lock_length_m": 30834.247299933486,
-          "cut_time_s": 3434.5730450114074, "deployment_time_s": 2394.485669775176,
-          "peak_tension_N": 13.172825776960018}
-"""The 400 km, 31.2 km relay case on :data:`LINE` flown at commit b03540a (before the hold):
-``fly(problem, relay_schedule(solve_relay(problem, 31200.0)), LINE).summary()``."""
+BEFORE = {"entry_angle_deg": -1.3707738705606634, "lock_length_m": 30834.792067891532,
+          "cut_time_s": 3434.5933736162788, "deployment_time_s": 2394.579650268538,
+          "peak_tension_N": 13.167014626512207}
+"""The 400 km, 31.2 km relay case on :data:`LINE`:
+``fly(problem, relay_schedule(solve_relay(problem, 31200.0)), LINE).summary()`` with the leapfrog step
+(ocp.problems.massive_step).  The RK4 step before it (commit b03540a, before the hold) gave the entry
+angle -1.3707474 deg; at a quarter and an eighth of their steps both integrators give -1.370775 deg,
+1e-6 deg from this one (RK4 was 2.7e-5 deg from it)."""
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +42,7 @@ def relay_400():
 
 
 def test_a_one_stage_law_flies_as_before_the_hold(relay_400):
-    """Within 1e-9 relative of the numbers before the hold (the same compiled arithmetic: a law without a
+    """Within 1e-9 relative of the pinned numbers (the same compiled arithmetic: a law without a
     hold starts in its last stage; the bound only allows another compiler's rounding), and a hold the
     line never reaches (at 1000 km: the flight stays in the stage before it, whose rate lock is the last
     stage's) gives the same flight to the last bit."""

@@ -1,10 +1,10 @@
 """Fly a deployment on the massive tether plant (:mod:`models.massive`) to the cut and the interface.
 
-Method: the compiled step of :mod:`ocp.problems.massive_step` (RK4, then the release at a hold's end,
-the lock, the birth of beads and the cut at the vertical), in blocks of
+Method: the compiled step of :mod:`ocp.problems.massive_step` (a leapfrog step, then the release at a
+hold's end, the lock, the birth of beads and the cut at the vertical), in blocks of
 :data:`~ocp.problems.massive_step.BLOCK` steps called until the cut; :func:`fly_batch` maps a block
-over samples (threads).  The cut is finished by one RK4 step of the interpolated fraction of ``h``
-from the step before; the capsule then flies its two-body orbit to the interface
+over the samples still flying (threads).  The cut is finished by one leapfrog step of the interpolated
+fraction of ``h`` from the step before; the capsule then flies its two-body orbit to the interface
 (:func:`models.entry.entry_conditions`, as :mod:`ocp.problems.release` does).
 
 The start (:func:`start_state`): the line of length r0 on the vertical, every body co-rotating with
@@ -31,7 +31,7 @@ import numpy as np
 
 from models import entry, massive, orbits
 from models.massive import P, PlantOptions
-from ocp.problems.massive_step import AUX, BLOCK, block, functions, layout, rk4_step, step_size
+from ocp.problems.massive_step import AUX, BLOCK, block, functions, layout, step_size
 
 SWING_MARGIN_S = 3000.0
 """Time allowed after the lock for the swing to the vertical, s (a quarter libration is about 900 s)."""
@@ -205,25 +205,35 @@ def _setup(problem, schedule: Schedule, options: PlantOptions, omega_earth: floa
     aux = {**dict.fromkeys(AUX, 0.0), "k": k0, "stage": 0.0 if schedule.has_hold else 2.0,
            "l_stage": p[P["r0"]],
            **dict.fromkeys(("t_lock", "theta_K", "l_lock", "v_lock", "dtheta_lock"), np.nan)}
-    X0 = np.r_[x0, [aux[a] for a in AUX], x0 * 0]
     atm = (options.f107, options.ap, options.atmosphere)
+    rate0 = _start_rate(n, schedule.tension, atm, x0[:, None], np.array([k0]), pa[:, None])[:, 0]
+    X0 = np.r_[x0, [aux[a] for a in AUX], rate0, x0 * 0, rate0 * 0]
     return n, p, h, X0, pa, int(np.ceil(horizon / h / BLOCK)), atm
+
+
+def _start_rate(n, law, atm, x0, k0, pa) -> np.ndarray:
+    """The leapfrog's rate ``(a, l0')`` at the start, a column per sample (paying out, not locked)."""
+    ode = functions(n, law, atm)[0]
+    if x0.shape[1] > 1:
+        ode = ode.map(x0.shape[1])
+    return np.asarray(ode(x0, 0.0, k0[None, :], 0.0, pa))[3 * (n + 2):, :].reshape(3 * (n + 2) + 1, -1)
 
 
 def _finish(problem, n, p, h, X, pa, law, atm, blocks_run, build_s, run_s, native, history,
             has_hold: bool) -> MassiveFlight:
     s = problem.scenario
     nphys, _, _ = layout(n, law.size1_in(3))
-    aux = dict(zip(AUX, X[nphys:nphys + len(AUX)]))
-    snap = X[nphys + len(AUX):]
-    ode, _, label = functions(n, law, atm)
+    at, nrate = nphys + len(AUX), 3 * (n + 2) + 1
+    aux = dict(zip(AUX, X[nphys:at]))
+    _, _, cut, label = functions(n, law, atm)
     nan = float("nan")
     done = aux["done"] > 0.5
     if done:
         frac = aux["th_a"] / (aux["th_a"] - aux["th_b"]) if aux["th_a"] != aux["th_b"] else 1.0
         hf = frac * h
-        x_cut, cut_t = rk4_step(lambda x, t: np.asarray(ode(x, t, aux["k"], 1.0, pa)).ravel(), snap,
-                                aux["snap_t"], hf)
+        x_cut = np.asarray(cut(X[at + nrate:at + nrate + nphys], X[at + nrate + nphys:], aux["snap_t"],
+                               aux["k"], pa, hf)).ravel()
+        cut_t = aux["snap_t"] + hf
     else:
         x_cut, cut_t = X[:nphys], nan
     b = n + 2
@@ -297,12 +307,14 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
     """Monte Carlo: one flight per row of ``qs`` (the schedule's numbers), mapped over threads.
 
     ``starts``: ``(x0, k0)`` per row (:func:`models.massive.initial_state`; default the problem's);
-    ``plant_columns``: ``{name in PARAM_NAMES: values per row}``.  Times are the batch's per sample."""
+    ``plant_columns``: ``{name in PARAM_NAMES: values per row}``.  Each block is mapped over the rows
+    still flying only (a row that has cut or diverged leaves the batch).  Times are the batch's per
+    sample."""
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     n, p, h, X0, pa0, max_blocks, atm = _setup(problem, schedule, plant_options, omega_earth)
     nq, batch = schedule.q.size, qs.shape[0]
     t0 = time.perf_counter()
-    step_block, _, native = block(n, schedule.tension, atm, batch, threads)
+    _, _, native = block(n, schedule.tension, atm)
     build_s = time.perf_counter() - t0
     t_run, c_run = time.perf_counter(), time.process_time()
     pa = np.repeat(pa0[:, None], batch, axis=1)
@@ -311,18 +323,24 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
         pa[P[name], :] = values
     X = np.repeat(X0[:, None], batch, axis=1)
     nphys = layout(n, nq)[0]
-    done_i = nphys + AUX.index("done")
+    done_i, at, nrate = nphys + AUX.index("done"), nphys + len(AUX), 3 * (n + 2) + 1
     X[nphys + AUX.index("l_stage")] = pa[P["r0"]]  # the first stage begins at each row's r0
     if starts is not None:
         X[:nphys] = np.array([x for x, _ in starts]).T
         X[nphys + AUX.index("k")] = [k for _, k in starts]
-    blocks = 0
-    while blocks < max_blocks and not np.all((X[done_i] > 0.5) | ~np.isfinite(X[done_i])):
-        X = np.asarray(step_block(X, pa))
-        blocks += 1
+    if starts is not None or plant_columns:
+        X[at:at + nrate] = _start_rate(n, schedule.tension, atm, X[:nphys], X[nphys + AUX.index("k")], pa)
+    blocks = np.zeros(batch, dtype=int)
+    live = np.arange(batch)
+    while live.size and blocks[live[0]] < max_blocks:
+        step_block = block(n, schedule.tension, atm, live.size, threads)[0]
+        X[:, live] = np.asarray(step_block(X[:, live], pa[:, live]))
+        blocks[live] += 1
+        flying = (X[done_i, live] < 0.5) & np.all(np.isfinite(X[:nphys, live]), axis=0)
+        live = live[flying]
     run_s, cpu_s = (time.perf_counter() - t_run) / batch, (time.process_time() - c_run) / batch
     flights = [_finish(problem, n, pa[:len(massive.PARAM_NAMES), j], h, X[:, j], pa[:, j], schedule.tension,
-                       atm, blocks, build_s, run_s, native, {}, schedule.has_hold) for j in range(batch)]
+                       atm, blocks[j], build_s, run_s, native, {}, schedule.has_hold) for j in range(batch)]
     for f in flights:
         f.cpu_time_s = cpu_s
     return flights

@@ -1,6 +1,8 @@
-"""The compiled step of the massive tether plant (:mod:`models.massive`): RK4, then the discrete maps.
+"""The compiled step of the massive tether plant (:mod:`models.massive`): leapfrog, then the discrete maps.
 
-One step: classical RK4 of the plant's SX right-hand side over a fixed step ``h``, then, in this order:
+One step: a drift-kick-drift leapfrog (Stormer-Verlet) of the plant's SX right-hand side over a fixed
+step ``h`` (:func:`leapfrog_step`: one evaluation of the forces a step, where RK4 takes four), then, in
+this order:
 
 0. release (a law with a hold only): at the hold's end (``hold_s`` after it began) the reel is let go:
    the exit segment is the paying rod again (its unstretched length ``l0`` kept; the half of its line
@@ -18,12 +20,12 @@ One step: classical RK4 of the plant's SX right-hand side over a fixed step ``h`
 2. birth: the rule of :mod:`models.massive` (a bead on the exit chord when ``l0 > (1 + beta) l_seg``);
 3. cut: after the final lock (never during a hold), where the base-to-capsule chord passes the centre
    of mass's local vertical (:func:`models.massive.swing_angle` changes sign); the flight
-   (:mod:`ocp.problems.massive_flight`) finishes it by one RK4 step of the interpolated fraction of
-   ``h`` from the step before.
+   (:mod:`ocp.problems.massive_flight`) finishes it by one leapfrog step of the interpolated fraction
+   of ``h`` from the step before.
 
 Steps: a ``mapaccum`` of :data:`BLOCK` steps compiled to C (:mod:`ocp.jit`), built once per bead count,
-law and atmosphere; ``h = H_OMEGA / omega_max`` (:func:`step_size`).  A law without a hold starts in
-its last stage (``stage`` 2) and flies exactly as before the hold existed.
+law and atmosphere; ``h = H_OMEGA / (omega_max (1 + 5 zeta))`` (:func:`step_size`).  A law without a
+hold starts in its last stage (``stage`` 2) and flies exactly as before the hold existed.
 """
 
 from __future__ import annotations
@@ -38,11 +40,30 @@ from models.massive import P
 from ocp.jit import compiled
 
 BLOCK = 250
-"""RK4 steps per compiled call."""
+"""Leapfrog steps per compiled call."""
 
-H_OMEGA = 2.5
-"""Step times the fastest axial angular frequency (RK4: stable to 2.83 on the imaginary axis; at 1, 2
-and 2.5 the 400 km relay flight's entry angle agrees to 3e-5 deg: RK4 damps the top axial modes)."""
+H_OMEGA = 1.8
+"""Step times the fastest axial angular frequency, before the damping's factor ``1 + 5 zeta``
+(:func:`step_size`).  The leapfrog with the damping force at the predicted half-step velocity is stable
+on the damped oscillator ``x'' = -w^2 x - 2 z w x'`` to ``h w = 2.0, 1.74, 1.17, 0.34`` at
+``z = 0, 0.07, 0.28, 1.41`` (the spectral radius of its 3 x 3 step map); the chain's top (zigzag) mode
+has ``z = sqrt(2) zeta``, and ``1.8 / (1 + 5 zeta)`` is at most 0.9 of that limit for zeta in [0, 1]."""
+
+H_OMEGA_UNDAMPED = 0.9
+"""The step factor of an undamped line (zeta = 0), rising linearly to :data:`H_OMEGA` at zeta =
+:data:`ZETA_FULL`.  The leapfrog has no numerical damping: a line that goes slack (the bilinear spring of
+a segment) gains energy at its slack-taut crossings above about ``h w = 1`` (a 5 km undamped line on 5
+beads, 3000 s: relative energy drift 1e-12 at 1.0, 3e-10 at 1.4, 4e-9 at 1.8, where the line buckles);
+with zeta = 0.05 at ``h w = 1.44`` it drifts by 2e-14 of the orbit's energy and stays straight."""
+
+ZETA_FULL = 0.05
+"""The damping ratio from which the step factor is :data:`H_OMEGA`."""
+
+LAW_SAMPLES = 8
+"""Points of a step where the tension law is averaged for the step's brake force (:func:`functions`):
+a relay's switch inside a step then weighs each tension by its time, to h / 16 (sampled at the half step
+alone, the switch time's error of up to h / 2 moved the massless limit's entry angle 1.5e-4 deg at
+Table 1's 5th case)."""
 
 ARM_M = 100.0
 """The passive stop is armed once the line is this much longer than where its stage began (r0, or the
@@ -56,7 +77,8 @@ runs out if it has not stopped (tether drag at 250 km keeps it going)."""
 AUX = ("t", "k", "locked", "done", "t_lock", "theta_K", "peak_T", "th_a", "th_b", "l_lock", "th_prev",
        "v_lock", "snap_t", "dtheta_lock", "stage", "l_stage", "hold_end", "t_hold", "l_hold", "v_hold",
        "t_release")
-"""The discrete state beside the physical one.  ``stage``: 0 before the hold, 1 in it, 2 the last
+"""The discrete state beside the physical one.  ``peak_T``: the largest line tension where the forces are
+evaluated (the half steps; :func:`models.massive.rhs`), N.  ``stage``: 0 before the hold, 1 in it, 2 the last
 stage; ``l_stage`` the deployed length where the payout stage began (m); ``hold_end`` the time the hold
 ends (s); ``t_hold``, ``l_hold``, ``v_hold`` the hold's start time, length and the payout rate the brake
 stopped (s, m, m/s), ``t_release`` the time the reel was let go (s)."""
@@ -66,37 +88,59 @@ EXTRA = ("h", "t_lock_cmd", "cut_on", "hold_length", "hold_s")
 
 
 def step_size(p: np.ndarray, n: int) -> float:
-    """h = H_OMEGA / (omega_max (1 + 3 zeta)), s: the bead chain's top axial mode ``2 c / l_seg``
-    (c = sqrt(EA / lambda)), the short exit segment after a lock, or the massless line's spring on the
-    reduced mass, with room for the damping's real eigenvalue (the top mode's rate: about 2.8 zeta omega)."""
+    """h = H_OMEGA / (omega_max (1 + 5 zeta)), s (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`),
+    omega_max the bead chain's top axial mode ``2 c / l_seg`` (c = sqrt(EA / lambda)), the short exit
+    segment after a lock, or the massless line's spring on the reduced mass."""
     ea, lam, lseg, beta = p[P["EA"]], p[P["lambda"]], p[P["l_seg"]], p[P["beta"]]
     m2 = 1 / p[P["m_A"]] + 1 / p[P["M_s"]]
     omega = np.sqrt(ea / p[P["r0"]] * m2)  # the massless line, shortest at r0
     if lam > 0:
         omega = max(omega, np.sqrt(ea / (beta * lseg) * m2))
         c = np.sqrt(ea / lam)
-        omega = max(omega, c / lseg * max(2.0, 1 / np.sqrt(beta * (0.5 + beta))))
-    return float(min(1.0, H_OMEGA / (omega * (1 + 3 * p[P["zeta"]]))))
+        # the chain's top mode with the exit segment locked at its shortest, beta l_seg: the largest
+        # eigenvalue of its stiffness over mass, (c / l_seg)^2 (2 / beta + ~beta) (max(4, 2 / beta + 1.3 beta)
+        # bounds it from above within 1 % for beta in [0.05, 1.25]; the old 1 / (beta (0.5 + beta)) was
+        # 20 % low at beta = 0.25)
+        omega = max(omega, c / lseg * np.sqrt(max(4.0, 2 / beta + 1.3 * beta)))
+    zeta = p[P["zeta"]]
+    factor = min(H_OMEGA, H_OMEGA_UNDAMPED + (H_OMEGA - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL)
+    return float(min(1.0, factor / (omega * (1 + 5 * zeta))))
 
 
 def layout(n: int, nq: int) -> tuple[int, int, int]:
-    """(physical state size; step state size: physical, AUX, the snapshot before the cut; parameter size)."""
+    """(physical state size; step state size: physical, AUX, the last rate (:func:`leapfrog_step`), the
+    snapshot before the cut (physical and rate); parameter size)."""
     nphys = 6 * (n + 2) + 1
-    return nphys, nphys + len(AUX) + nphys, len(massive.PARAM_NAMES) + nq + len(EXTRA)
+    nrate = 3 * (n + 2) + 1
+    return nphys, nphys + len(AUX) + 2 * nrate + nphys, len(massive.PARAM_NAMES) + nq + len(EXTRA)
 
 
-def rk4_step(f, x, t, h):
-    """One classical RK4 step of ``dx/dt = f(x, t)`` over h s, on numbers or CasADi symbols: (x, t) after."""
-    k1 = f(x, t)
-    k2 = f(x + h / 2 * k1, t + h / 2)
-    k3 = f(x + h / 2 * k2, t + h / 2)
-    k4 = f(x + h * k3, t + h)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), t + h
+def leapfrog_step(f, x, rate, t, h):
+    """One drift-kick-drift leapfrog step over h s of ``x = (q, u, l0)`` (positions, velocities, the exit
+    length) with ``q' = u`` and ``(u', l0') = f(x, t)[0]``, on CasADi symbols: (x, f's outputs at the half
+    step, t) after.
+
+        q_m = q + h/2 u,   u_p = u + h/2 a_prev,   l_m = l0 + h/2 l0'_prev,
+        (a, l0') = f((q_m, u_p, l_m), t + h/2),
+        u+ = u + h a,   q+ = q_m + h/2 u+,   l0+ = l0 + h l0'.
+
+    Second order; symplectic (and exactly conserving angular momentum) for forces of position alone.
+    The velocity-dependent forces (segment damping, drag, the deployer's recoil) and the exit length,
+    whose rate is the payout speed, are taken at the half step predicted from the last step's rate
+    ``(a_prev, l0'_prev)``, an O(h^2) error: the step stays second order with one evaluation of f.
+    The discrete maps between steps make ``a_prev`` of a bead just born or locked stale for one step
+    (an O(h^2) error once per event)."""
+    nb = (x.shape[0] - 1) // 2
+    q, u, l0 = x[:nb], x[nb:2 * nb], x[-1]
+    out = f(ca.vertcat(q + h / 2 * u, u + h / 2 * rate[:nb], l0 + h / 2 * rate[-1]), t + h / 2)
+    u1 = u + h * out[0][:nb]
+    return ca.vertcat(q + h / 2 * (u + u1), u1, l0 + h * out[0][-1]), out, t + h
 
 
 @lru_cache(maxsize=None)
 def functions(n: int, law: ca.Function, atmosphere: tuple):
-    """(ode, step, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot``; ``step(X, pa) -> X``."""
+    """(ode, step, cut, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot``; ``step(X, pa) -> X``;
+    ``cut(phys, rate, t, k, pa, h) -> phys``: one locked leapfrog step of h s (the cut's partial step)."""
     rho_fn, label = msis.source(*atmosphere)
     nq = law.size1_in(3)
     nphys, nx, npa = layout(n, nq)
@@ -106,34 +150,47 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     p, q = pa[:npl], pa[npl:npl + nq]
     h, t_lock_cmd, cut_on, hold_length, hold_s = (pa[npl + nq + i] for i in range(len(EXTRA)))
 
-    def law_and_rate(x):
+    def brake(x, tau, kk, span, length_rate):
+        """The law at x (time tau) averaged over :data:`LAW_SAMPLES` points of ``span`` s centred on tau
+        (its deployed length moving at ``length_rate``); with no span the law itself."""
         _, _, _, rate = massive.segment_geometry(n, x)
-        _, _, exit_seg, _ = massive.masks(n, k)
-        v = ca.sum2(exit_seg * rate)
-        return law(t, x[-1] + k * p[P["l_seg"]], v, q), v
+        v, length = ca.sum2(massive.masks(n, kk)[2] * rate), x[-1] + kk * p[P["l_seg"]]
+        if span is None:
+            return law(tau, length, v, q)
+        offsets = (np.arange(LAW_SAMPLES) + 0.5) / LAW_SAMPLES - 0.5
+        return sum(law(tau + o * span, length + o * span * length_rate, v, q) for o in offsets) / LAW_SAMPLES
 
-    tension, _ = law_and_rate(phys)
+    tension = ca.SX.sym("T")
+    xdot, line_tension = massive.rhs(n, phys, k, locked, tension, p, rho_fn, line_tension=True)
+    nb = 3 * (n + 2)
+    nrate = nb + 1
+    forces = ca.Function("massive_forces", [phys, t, k, locked, pa, tension], [xdot[nb:], line_tension])
     ode = ca.Function("massive_ode", [phys, t, k, locked, pa],
-                      [massive.rhs(n, phys, k, locked, tension, p, rho_fn)])
+                      [ca.substitute(xdot, tension, brake(phys, t, k, None, 0.0))])
+    rate, hs = ca.SX.sym("rate", nrate), ca.SX.sym("h")
+    cut = ca.Function("massive_cut", [phys, rate, t, k, pa, hs], [leapfrog_step(
+        lambda x, tau: forces(x, tau, k, 1.0, pa, 0.0), phys, rate, t, hs)[0]])
 
     X = ca.SX.sym("X", nx)
     x0 = X[:nphys]
-    aux = dict(zip(AUX, ca.vertsplit(X[nphys:nphys + len(AUX)])))
+    at = nphys + len(AUX)
+    aux = dict(zip(AUX, ca.vertsplit(X[nphys:at])))
+    rate0 = X[at:at + nrate]
     done, lk, kk, tt, stage = aux["done"], aux["locked"], aux["k"], aux["t"], aux["stage"]
     he = h * (1 - done)
 
-    x1, t1 = rk4_step(lambda x, tau: ode(x, tau, kk, lk, pa), x0, tt, he)
-    geo = ca.Function("geo", [phys, k, t, pa], [*law_and_rate(phys), massive.segment_geometry(n, phys)[1],
-                                                massive.masks(n, k)[2]])
-    t_cmd, v1, length1, exit1 = geo(x1, kk, t1, pa)
+    x1, (rate1, half_tension), t1 = leapfrog_step(
+        lambda x, tau: forces(x, tau, kk, lk, pa, brake(x, tau, kk, he, rate0[-1])), x0, rate0, tt, he)
     lseg = p[P["l_seg"]]
     out_m = x1[-1] + kk * lseg
-    chord = ca.sum2(exit1 * length1)
     pos, vel = massive.unpack(n, x1)
     bodies = ca.DM(np.arange(n + 2)).T
     head_hot = ca.fabs(bodies - (n - kk + 1)) < 0.5
     x_head, v_head = ca.sum2(pos * ca.repmat(head_hot, 3, 1)), ca.sum2(vel * ca.repmat(head_hot, 3, 1))
+    chord = ca.sqrt(ca.sumsqr(x_head - pos[:, 0]) + 1e-12)  # the exit segment's (massive.segment_geometry)
     e_exit = (x_head - pos[:, 0]) / chord
+    v1 = ca.dot(e_exit, v_head - vel[:, 0])
+    t_cmd = law(t1, out_m, v1, q)
     base_side = bodies < n - kk + 0.5  # the base and the stowed beads that ride with it
 
     def base_and_half_line(l0):
@@ -179,15 +236,12 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     # 3. cut (armed by the final lock only) and bookkeeping
     theta1 = massive.swing_angle(n, x1, k1n, lk1, p)
     cross = lk * (stage > 1.5) * (1 - done) * cut_on * (aux["th_prev"] * theta1 <= 0)
-    seg_t, v_after = massive.tensions(n, x1, k1n, lk1, law(t1, x1[-1] + k1n * lseg, v1, q), p)
-    _, _, exit_after, _ = massive.masks(n, k1n)
-    line_t = seg_t + exit_after * (1 - lk1) * p[P["lambda"]] * v_after**2
     length_now = x1[-1] + k1n * lseg
     new_aux = {
         "t": t1, "k": k1n, "locked": lk1, "done": done + cross,
         "t_lock": ca.if_else(final_now, t1, aux["t_lock"]),
         "theta_K": ca.if_else(final_now, theta1, aux["theta_K"]),
-        "peak_T": ca.if_else(done, aux["peak_T"], ca.fmax(aux["peak_T"], ca.mmax(line_t))),
+        "peak_T": ca.if_else(done, aux["peak_T"], ca.fmax(aux["peak_T"], half_tension)),
         "th_a": ca.if_else(cross, aux["th_prev"], aux["th_a"]),
         "th_b": ca.if_else(cross, theta1, aux["th_b"]),
         "l_lock": ca.if_else(final_now, length_now, aux["l_lock"]),
@@ -203,23 +257,30 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         "v_hold": ca.if_else(hold_now, v1, aux["v_hold"]),
         "t_release": ca.if_else(release, t1, aux["t_release"]),
     }
-    snap = ca.if_else(cross, x0, X[nphys + len(AUX):])
+    snap = ca.if_else(cross, ca.vertcat(x0, rate0), X[at + nrate:])
     x_keep = ca.if_else(done, x0, x1)
-    out = ca.vertcat(x_keep, *[new_aux[a] for a in AUX], snap)
-    step = ca.Function("massive_step", [X, pa], [out])
-    return ode, step, label
+    rate_keep = ca.if_else(done, rate0, ca.vertcat(rate1[:nb], (1 - lk1) * rate1[-1]))
+    out = ca.vertcat(x_keep, *[new_aux[a] for a in AUX], rate_keep, snap)
+    step = ca.Function("massive_step", [X, pa], [out], {"cse": True})
+    return ode, step, cut, label
+
+
+@lru_cache(maxsize=None)
+def _compiled_block(n: int, law: ca.Function, atmosphere: tuple):
+    """The compiled block of :data:`BLOCK` steps on one column (:mod:`ocp.jit`)."""
+    _, step, _, _ = functions(n, law, atmosphere)
+    X, pa = ca.MX.sym("X", step.size1_in(0)), ca.MX.sym("pa", step.size1_in(1))
+    chain = step.mapaccum("massive_chain", BLOCK)
+    fn = ca.Function(f"massive_block_{n}_{law.name()}", [X, pa], [chain(X, pa)[:, -1]])
+    return compiled(fn)
 
 
 @lru_cache(maxsize=None)
 def block(n: int, law: ca.Function, atmosphere: tuple, batch: int = 1, threads: int = 1):
     """(the compiled block of :data:`BLOCK` steps, mapped over ``batch`` columns; its compile time, s;
     whether it is native code)."""
-    _, step, _ = functions(n, law, atmosphere)
-    X, pa = ca.MX.sym("X", step.size1_in(0)), ca.MX.sym("pa", step.size1_in(1))
-    chain = step.mapaccum("massive_chain", BLOCK)
-    fn = ca.Function(f"massive_block_{n}_{law.name()}", [X, pa], [chain(X, pa)[:, -1]])
-    comp = compiled(fn)
+    comp = _compiled_block(n, law, atmosphere)
     out = comp.function
     if batch > 1:  # the compiled block, mapped on threads (generated C would run a map serially)
-        out = out.map(batch, "thread", threads)
+        out = out.map(batch, "thread", min(threads, batch))
     return out, comp.compile_time_s, comp.native
