@@ -1,4 +1,4 @@
-"""Massive tether plant: the package's compiled fixed-step RK4 against scipy's solve_ivp on the same model.
+"""Massive tether plant: the package's compiled fixed-step leapfrog against scipy's solve_ivp, same model.
 
 Case: the locked swing of the 31.2 km, 0.19 g/m line on 20 beads at 400 km (the phase every
 deployment ends with), from 50 deg in plane, for 1100 s (about the swing to the vertical).  The same
@@ -8,9 +8,12 @@ capsule's position; scipy is timed at the loosest rtol that is at least as accur
 (RK45 and DOP853), the package at its default step (:func:`ocp.problems.massive_flight.step_size`).
 Prints both times and their ratio.  First, the issue's speed case: the paper's 400 km relay law flown
 on the default plant (20 beads, 31.2 km of 0.19 g/m line, E S 2e5 N) to the cut, processor time of
-the warm run (target: at most 2 s on one core).
+the warm run (target: at most 2 s on one core).  Last, the issue's Monte Carlo case: ``case dispersion
+--plant massive --samples 500`` (the paper mission, every drag and J2 on: 500 samples and the 51
+one-at-a-time rows, one batch on 2 threads), its processor and wall time in all and per flight (target:
+at most 60 s on 2 cores; the processor time is both threads').
 
-Run: python benchmarks/bench_massive.py
+Run: python benchmarks/bench_massive.py [--dispersion-samples N]  (0 skips the Monte Carlo)
 """
 
 import argparse
@@ -24,6 +27,8 @@ from models.deorbit import DeorbitProblem
 from models.massive import PlantOptions
 from models.scenario import Scenario
 from ocp.problems import massive_flight as mf
+from ocp.problems import mission as missions
+from ocp.problems.monte_carlo import N_PERTURBATION
 from ocp.problems.relay import solve_relay
 
 N, LENGTH_M, DURATION_S = 20, 31200.0, 1100.0
@@ -41,8 +46,29 @@ def deployment() -> None:
           f"entry angle {flight.entry.flight_path_angle_deg:.5f} deg ({flight.status})")
 
 
+def dispersion(samples: int) -> None:
+    from studies.dispersion import _dispersion_case, chunk_cases, mission_case
+
+    case = {**mission_case(missions.load("paper"), samples), "plant": "massive"}
+    chunks = chunk_cases(case)
+    _dispersion_case(Scenario().to_dict(), {**chunks[0], "count": 1})  # compile / load once
+    c0, t0 = time.process_time(), time.perf_counter()
+    records = [_dispersion_case(Scenario().to_dict(), ch) for ch in chunks]
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    flights = samples + 1 + 2 * N_PERTURBATION  # the one-at-a-time rows fly in the first chunk's batch
+    ok = sum(s == "converged" for r in records for s in r["flight_status"])
+    print(f"dispersion --plant massive: {samples} samples + {flights - samples} one-at-a-time rows, "
+          f"{ok} of {flights} flights converged: cpu {cpu:.1f} s, wall {wall:.1f} s; per flight cpu "
+          f"{cpu / flights:.3f} s, wall {wall / flights:.3f} s")
+
+
 def main() -> None:
-    argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()  # --help says what it times
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])  # --help says what it times
+    parser.add_argument("--dispersion-samples", type=int, default=500,
+                        help="samples of the Monte Carlo case (default 500; 0 skips it)")
+    args = parser.parse_args()
+    if not 0 <= args.dispersion_samples <= 10**5:
+        parser.error(f"--dispersion-samples must be in [0, 100000], got {args.dispersion_samples}")
     deployment()
     scen = Scenario().replace(r0_m=LENGTH_M)
     problem = DeorbitProblem.circular(scen, 400.0)
@@ -70,8 +96,8 @@ def main() -> None:
 
     ref = solve_ivp(rhs, (t_start, t_end), X1[:nphys], "DOP853", rtol=1e-12, atol=1e-9)
     err_pkg = np.linalg.norm(capsule(flight.history["X"][-1][:nphys]) - capsule(ref.y[:, -1]))
-    print(f"package: RK4 h = {h:.4f} s, {flight.steps} steps, {t_pkg:.3f} s, capsule error {err_pkg:.2e} m "
-          f"(native: {flight.native})")
+    print(f"package: leapfrog h = {h:.4f} s, {flight.steps} steps, {t_pkg:.3f} s, "
+          f"capsule error {err_pkg:.2e} m (native: {flight.native})")
     for method in ("RK45", "DOP853"):
         for rtol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
             t0 = time.perf_counter()
@@ -84,6 +110,8 @@ def main() -> None:
                 break
         else:
             print(f"scipy {method}: no rtol down to 1e-10 reached the package's accuracy")
+    if args.dispersion_samples:
+        dispersion(args.dispersion_samples)
 
 
 if __name__ == "__main__":

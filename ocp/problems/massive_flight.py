@@ -225,14 +225,14 @@ def _finish(problem, n, p, h, X, pa, law, atm, blocks_run, build_s, run_s, nativ
     nphys, _, _ = layout(n, law.size1_in(3))
     at, nrate = nphys + len(AUX), 3 * (n + 2) + 1
     aux = dict(zip(AUX, X[nphys:at]))
-    _, _, cut, label = functions(n, law, atm)
+    _, _, _, cut, label = functions(n, law, atm)
     nan = float("nan")
     done = aux["done"] > 0.5
     if done:
         frac = aux["th_a"] / (aux["th_a"] - aux["th_b"]) if aux["th_a"] != aux["th_b"] else 1.0
         hf = frac * h
         x_cut = np.asarray(cut(X[at + nrate:at + nrate + nphys], X[at + nrate + nphys:], aux["snap_t"],
-                               aux["k"], pa, hf)).ravel()
+                               aux["k"], pa, hf, aux["t_slow"])).ravel()
         cut_t = aux["snap_t"] + hf
     else:
         x_cut, cut_t = X[:nphys], nan

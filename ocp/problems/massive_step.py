@@ -23,6 +23,14 @@ this order:
    (:mod:`ocp.problems.massive_flight`) finishes it by one leapfrog step of the interpolated fraction
    of ``h`` from the step before.
 
+The slow forces (J2 and drag, :data:`SLOW`) are split off (Strang): every :data:`SLOW_STEPS` steps
+they kick the velocities once, by their acceleration at that instant times ``SLOW_STEPS h``, between
+two halves of steps under the rest of the forces; the cut's partial step brings their impulse to the
+cut's time.  The split's error is second order in ``SLOW_STEPS h`` (1.14 s): on the 400 km relay flight
+with every drag and J2 on (20 beads, 0.19 g/m), 5e-7 deg in the entry angle against the same leapfrog
+with every force in every step; the density (a degree-24 Chebyshev series at 23 points) and the drag
+were 40 % of a step's operations.
+
 Steps: a ``mapaccum`` of :data:`BLOCK` steps compiled to C (:mod:`ocp.jit`), built once per bead count,
 law and atmosphere; ``h = H_OMEGA / (omega_max (1 + 5 zeta))`` (:func:`step_size`).  A law without a
 hold starts in its last stage (``stage`` 2) and flies exactly as before the hold existed.
@@ -59,6 +67,13 @@ with zeta = 0.05 at ``h w = 1.44`` it drifts by 2e-14 of the orbit's energy and 
 ZETA_FULL = 0.05
 """The damping ratio from which the step factor is :data:`H_OMEGA`."""
 
+SLOW = ("J2", "CdA_capsule", "CdA_base", "Cd_d_tether")
+"""The slow forces, J2 and every drag (with the atmosphere): an operator split, Strang's, their kick of
+:data:`SLOW_STEPS` steps between two halves of that many steps of the rest (:func:`_compiled_block`)."""
+
+SLOW_STEPS = 50
+"""Steps per slow kick (even, a divisor of :data:`BLOCK`)."""
+
 LAW_SAMPLES = 8
 """Points of a step where the tension law is averaged for the step's brake force (:func:`functions`):
 a relay's switch inside a step then weighs each tension by its time, to h / 16 (sampled at the half step
@@ -76,12 +91,13 @@ runs out if it has not stopped (tether drag at 250 km keeps it going)."""
 
 AUX = ("t", "k", "locked", "done", "t_lock", "theta_K", "peak_T", "th_a", "th_b", "l_lock", "th_prev",
        "v_lock", "snap_t", "dtheta_lock", "stage", "l_stage", "hold_end", "t_hold", "l_hold", "v_hold",
-       "t_release")
+       "t_release", "t_slow")
 """The discrete state beside the physical one.  ``peak_T``: the largest line tension where the forces are
 evaluated (the half steps; :func:`models.massive.rhs`), N.  ``stage``: 0 before the hold, 1 in it, 2 the last
 stage; ``l_stage`` the deployed length where the payout stage began (m); ``hold_end`` the time the hold
 ends (s); ``t_hold``, ``l_hold``, ``v_hold`` the hold's start time, length and the payout rate the brake
-stopped (s, m, m/s), ``t_release`` the time the reel was let go (s)."""
+stopped (s, m, m/s), ``t_release`` the time the reel was let go (s); ``t_slow`` the time to which the
+slow forces' impulse has been given (s, :data:`SLOW_STEPS`)."""
 
 EXTRA = ("h", "t_lock_cmd", "cut_on", "hold_length", "hold_s")
 """The numbers after the plant's p and the law's q in the step's parameter vector (s, s, flag, m, s)."""
@@ -139,8 +155,10 @@ def leapfrog_step(f, x, rate, t, h):
 
 @lru_cache(maxsize=None)
 def functions(n: int, law: ca.Function, atmosphere: tuple):
-    """(ode, step, cut, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot``; ``step(X, pa) -> X``;
-    ``cut(phys, rate, t, k, pa, h) -> phys``: one locked leapfrog step of h s (the cut's partial step)."""
+    """(ode, step, kick, cut, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot`` (the whole
+    plant); ``step(X, pa) -> X`` (the fast forces: every force but J2 and drag); ``kick(X, pa) -> X`` (J2 and
+    drag over :data:`SLOW_STEPS` steps); ``cut(phys, rate, t, k, pa, h, t_slow) -> phys``: one locked
+    leapfrog step of h s (the cut's partial step) with the slow forces' impulse brought to its end."""
     rho_fn, label = msis.source(*atmosphere)
     nq = law.size1_in(3)
     nphys, nx, npa = layout(n, nq)
@@ -161,15 +179,21 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         return sum(law(tau + o * span, length + o * span * length_rate, v, q) for o in offsets) / LAW_SAMPLES
 
     tension = ca.SX.sym("T")
-    xdot, line_tension = massive.rhs(n, phys, k, locked, tension, p, rho_fn, line_tension=True)
+    p_fast = ca.vertcat(*[0 if name in SLOW else p[i] for i, name in enumerate(massive.PARAM_NAMES)])
+    xdot, line_tension = massive.rhs(n, phys, k, locked, tension, p_fast, lambda alt: 0 * alt,
+                                     line_tension=True)
+    law_now = brake(phys, t, k, None, 0.0)
+    full = ca.substitute(massive.rhs(n, phys, k, locked, tension, p, rho_fn), tension, law_now)
     nb = 3 * (n + 2)
     nrate = nb + 1
     forces = ca.Function("massive_forces", [phys, t, k, locked, pa, tension], [xdot[nb:], line_tension])
-    ode = ca.Function("massive_ode", [phys, t, k, locked, pa],
-                      [ca.substitute(xdot, tension, brake(phys, t, k, None, 0.0))])
-    rate, hs = ca.SX.sym("rate", nrate), ca.SX.sym("h")
-    cut = ca.Function("massive_cut", [phys, rate, t, k, pa, hs], [leapfrog_step(
-        lambda x, tau: forces(x, tau, k, 1.0, pa, 0.0), phys, rate, t, hs)[0]])
+    ode = ca.Function("massive_ode", [phys, t, k, locked, pa], [full])
+    slow = ca.Function("massive_slow", [phys, t, k, locked, pa],
+                       [full[nb:2 * nb] - ca.substitute(xdot[nb:2 * nb], tension, law_now)], {"cse": True})
+    rate, hs, t_slow = ca.SX.sym("rate", nrate), ca.SX.sym("h"), ca.SX.sym("t_slow")
+    x_cut = leapfrog_step(lambda x, tau: forces(x, tau, k, 1.0, pa, 0.0), phys, rate, t, hs)[0]
+    x_cut[nb:2 * nb] += (t + hs - t_slow) * slow(x_cut, t + hs, k, 1.0, pa)
+    cut = ca.Function("massive_cut", [phys, rate, t, k, pa, hs, t_slow], [x_cut])
 
     X = ca.SX.sym("X", nx)
     x0 = X[:nphys]
@@ -256,21 +280,30 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         "l_hold": ca.if_else(hold_now, length_now, aux["l_hold"]),
         "v_hold": ca.if_else(hold_now, v1, aux["v_hold"]),
         "t_release": ca.if_else(release, t1, aux["t_release"]),
+        "t_slow": aux["t_slow"],
     }
     snap = ca.if_else(cross, ca.vertcat(x0, rate0), X[at + nrate:])
     x_keep = ca.if_else(done, x0, x1)
     rate_keep = ca.if_else(done, rate0, ca.vertcat(rate1[:nb], (1 - lk1) * rate1[-1]))
     out = ca.vertcat(x_keep, *[new_aux[a] for a in AUX], rate_keep, snap)
     step = ca.Function("massive_step", [X, pa], [out], {"cse": True})
-    return ode, step, cut, label
+    # the slow forces' kick over SLOW_STEPS steps (none once the flight is done)
+    ds = SLOW_STEPS * h * (1 - done)
+    kicked = ca.vertcat(X[:nb], X[nb:2 * nb] + ds * slow(x0, tt, kk, lk, pa), X[2 * nb:])
+    kicked[nphys + AUX.index("t_slow")] += ds
+    kick = ca.Function("massive_kick", [X, pa], [kicked])
+    return ode, step, kick, cut, label
 
 
 @lru_cache(maxsize=None)
 def _compiled_block(n: int, law: ca.Function, atmosphere: tuple):
-    """The compiled block of :data:`BLOCK` steps on one column (:mod:`ocp.jit`)."""
-    _, step, _, _ = functions(n, law, atmosphere)
+    """The compiled block of :data:`BLOCK` steps on one column (:mod:`ocp.jit`): BLOCK / SLOW_STEPS times
+    SLOW_STEPS / 2 steps, the slow kick, SLOW_STEPS / 2 steps (Strang's splitting)."""
+    _, step, kick, _, _ = functions(n, law, atmosphere)
     X, pa = ca.MX.sym("X", step.size1_in(0)), ca.MX.sym("pa", step.size1_in(1))
-    chain = step.mapaccum("massive_chain", BLOCK)
+    half = step.mapaccum("massive_half", SLOW_STEPS // 2)
+    split = ca.Function("massive_split", [X, pa], [half(kick(half(X, pa)[:, -1], pa), pa)[:, -1]])
+    chain = split.mapaccum("massive_chain", BLOCK // SLOW_STEPS)
     fn = ca.Function(f"massive_block_{n}_{law.name()}", [X, pa], [chain(X, pa)[:, -1]])
     return compiled(fn)
 
