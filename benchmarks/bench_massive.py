@@ -28,6 +28,7 @@ from models.massive import PlantOptions
 from models.scenario import Scenario
 from ocp.problems import massive_flight as mf
 from ocp.problems import mission as missions
+from ocp.problems.massive_dispersion import PLANT
 from ocp.problems.monte_carlo import N_PERTURBATION
 from ocp.problems.relay import solve_relay
 
@@ -49,17 +50,27 @@ def deployment() -> None:
 def dispersion(samples: int) -> None:
     from studies.dispersion import _dispersion_case, chunk_cases, mission_case
 
-    case = {**mission_case(missions.load("paper"), samples), "plant": "massive"}
+    mission = missions.load("paper")
+    case = {**mission_case(mission, samples), "plant": "massive"}
     chunks = chunk_cases(case)
     _dispersion_case(Scenario().to_dict(), {**chunks[0], "count": 1})  # compile / load once
+    problem = mission.problem()  # a lone flight of the same plant: the nominal relay law, no perturbation
+    sched = mf.relay_schedule(solve_relay(problem, mission.length_m, law=mission.law))
+    opts = PlantOptions(**PLANT, inclination_deg=mission.orbit.inclination_deg)
+    mf.fly(problem, sched, opts)
+    c0 = time.process_time()
+    lone = mf.fly(problem, sched, opts)
+    lone_cpu = time.process_time() - c0
     c0, t0 = time.process_time(), time.perf_counter()
     records = [_dispersion_case(Scenario().to_dict(), ch) for ch in chunks]
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     flights = samples + 1 + 2 * N_PERTURBATION  # the one-at-a-time rows fly in the first chunk's batch
     ok = sum(s == "converged" for r in records for s in r["flight_status"])
-    print(f"dispersion --plant massive: {samples} samples + {flights - samples} one-at-a-time rows, "
-          f"{ok} of {flights} flights converged: cpu {cpu:.1f} s, wall {wall:.1f} s; per flight cpu "
-          f"{cpu / flights:.3f} s, wall {wall / flights:.3f} s")
+    print(f"dispersion --plant massive: {samples} samples ({ok} converged) + {flights - samples} one-at-a-"
+          f"time rows: cpu {cpu:.1f} s, wall {wall:.1f} s; per flight cpu "
+          f"{cpu / flights:.3f} s, wall {wall / flights:.3f} s; a lone flight of that plant cpu "
+          f"{lone_cpu:.3f} s ({lone.steps} steps, {lone.status}): batch per flight / lone = "
+          f"{cpu / flights / lone_cpu:.2f}")
 
 
 def main() -> None:
