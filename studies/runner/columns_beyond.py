@@ -111,7 +111,7 @@ declare_columns(
     C("downrange_deg", "deg", "downrange angle from the cut to the interface"),
     C("downrange_shift_km", "km",
       "interface point on the massive plant minus eq. (1)'s, along track at the interface radius (inertial)"),
-    C("step_s", "s", "RK4 step of the massive plant", digits=3),
+    C("step_s", "s", "leapfrog step of the massive plant", digits=3),
     C("run_time_s", "s", "wall time of the flight (compiled)", digits=2),
     C("cpu_time_s", "s", "processor time of the flight (compiled; wall time under a shared load is longer)",
       digits=2),
