@@ -269,9 +269,8 @@ def density_drag(rho_fn, pos, vel, cda, p):
 
 
 def rhs(n: int, x, k, locked, tension_law, p, rho_fn, line_tension: bool = False):
-    """xdot = (V, A, l0') of the massive plant (see module doc); ``rho_fn`` h -> rho (SX).  With
-    ``line_tension``: (xdot, the largest line tension, N: the segments' and, paying out, the exit's
-    ``T_b + lambda v^2`` just outside the deployer)."""
+    """xdot = (V, A, l0') of the plant (module doc); ``rho_fn`` h -> rho (SX); with ``line_tension``
+    (xdot, the largest line tension, N: the segments', and paying out the exit's T_b + lambda v^2)."""
     b = n + 2
     pos, vel = unpack(n, x)
     _, length, e, _ = segment_geometry(n, x)
@@ -309,9 +308,7 @@ def rhs(n: int, x, k, locked, tension_law, p, rho_fn, line_tension: bool = False
     a_head = ca.sum2(acc * ca.repmat(hd, 3, 1))
     acc = acc + (_paying_head(n, x, k, v, pos, vel, hd, m, g, force, a_base, p) - a_head) @ hd * (1 - locked)
     xdot = ca.vertcat(ca.reshape(vel, 3 * b, 1), ca.reshape(acc, 3 * b, 1), (1 - locked) * v)
-    if not line_tension:
-        return xdot
-    return xdot, ca.mmax(t + exit_seg * (1 - locked) * p[P["lambda"]] * v**2)
+    return (xdot, ca.mmax(t + exit_seg * (1 - locked) * p[P["lambda"]] * v**2)) if line_tension else xdot
 
 
 def _paying_head(n, x, k, v, pos, vel, hd, m, g, force, a_base, p):
@@ -341,8 +338,7 @@ def _paying_head(n, x, k, v, pos, vel, hd, m, g, force, a_base, p):
 
 def centre_of_mass(n: int, x, k, locked, p):
     """(R_cm, V_cm) of all bodies."""
-    pos, vel = unpack(n, x)
-    m = body_masses(n, x, k, locked, p)
+    (pos, vel), m = unpack(n, x), body_masses(n, x, k, locked, p)
     total = ca.sum2(m)
     return ca.sum2(pos * ca.repmat(m, 3, 1)) / total, ca.sum2(vel * ca.repmat(m, 3, 1)) / total
 
@@ -364,8 +360,7 @@ def swing_angle(n: int, x, k, locked, p):
 def invariants(n: int, x, k, p):
     """(energy J: kinetic + central potential + elastic, angular momentum vector kg m^2/s) of all bodies
     on a locked line."""
-    pos, vel = unpack(n, x)
-    m = body_masses(n, x, k, 1.0, p)
+    (pos, vel), m = unpack(n, x), body_masses(n, x, k, 1.0, p)
     kin = 0.5 * ca.sum2(m * ca.sum1(vel**2))
     pot = -p[P["mu"]] * ca.sum2(m / ca.sqrt(ca.sum1(pos**2)))
     _, length, _, _ = segment_geometry(n, x)
