@@ -91,8 +91,8 @@ MUTATIONS = [
       "S = e4 * (3 * si_su**2 - 1) + drag * v_r",
       "radial drag with the wrong sign", "lowthrust"),
     # models/avdeev2009.py
-    m("models/avdeev2009.py", "return np.sqrt(MU_EARTH / r1) * (1 - np.sqrt(r1 / rt))",
-      "return np.sqrt(MU_EARTH / r1) * (1 - r1 / rt)", "eq. (6) without the square root", "paper_data"),
+    m("models/avdeev2009.py", "return np.sqrt(mu / r1) * (1 - np.sqrt(r1 / rt))",
+      "return np.sqrt(mu / r1) * (1 - r1 / rt)", "eq. (6) without the square root", "paper_data"),
     m("models/avdeev2009.py", "(8 * np.pi * n * G0 * r1**2)", "(4 * np.pi * n * G0 * r1**2)",
       "eq. (8) twice too many revolutions", "paper_data"),
     # models/ishkov2009.py
@@ -139,7 +139,8 @@ MUTATIONS = [
     m("ocp/jit.py", '(source + " ".join(FLAGS) + compiler)', '(" ".join(FLAGS) + compiler)',
       "compile cache ignores the source", "jit_cache"),
     # ocp/shooting.py
-    m("ocp/shooting.py", "lo_nodes[0] = hi_nodes[0] = d.initial_state", "hi_nodes[0] = d.initial_state",
+    m("ocp/shooting.py", "lo_nodes[0], hi_nodes[0] = d.initial_lower, d.initial_upper",
+      "hi_nodes[0] = d.initial_upper",
       "initial state pinned only from above", "shooting"),
     # ocp/problem.py
     m("ocp/problem.py", "if not (0 < self.tf_lower <= self.tf_upper",
@@ -188,11 +189,10 @@ MUTATIONS = [
     m("ocp/problems/tether_ocp.py", "converged = result.success and release.converged",
       "converged = result.success", "free optimum ignores the swing", "converged_flags"),
     # studies/runner/engine.py
-    m("studies/runner/engine.py", "json.dumps([study, scenario, case, version]",
+    m("studies/runner/store.py", "json.dumps([study, scenario, case, version]",
       "json.dumps([study, case, version]",
       "case key ignores the scenario", "case_store"),
-    m("studies/runner/engine.py", 'for folder in ("models", "ocp", "studies"):',
-      'for folder in ("models", "studies"):',
+    m("studies/runner/codehash.py", 'LIBRARY = ("models", "ocp")', 'LIBRARY = ("models",)',
       "code version ignores ocp/", "case_store"),
     m("studies/runner/engine.py", "done = {} if (self.store is None or self.fresh) else",
       "done = {} if (self.store is None) else", "fresh=True reuses the store", "case_store"),

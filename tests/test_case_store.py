@@ -8,7 +8,6 @@ to other inputs shows at once.
 
 import dataclasses
 import shutil
-from pathlib import Path
 
 import pytest
 
@@ -100,19 +99,30 @@ def test_two_studies_in_one_store_never_mix(run):
                                                   ("studies/runner/latex.py", 0)])
 def test_changing_the_code_recomputes(run, tmp_path, monkeypatch, changed, recomputed):
     """The key hashes every source of models/ and ocp/ (with ocp/problems/), and of studies/ only
-    what the case function reaches (here nothing: tests/test_case_key.py follows the studies)."""
-    root = Path(codehash.__file__).resolve().parents[2]
+    what the case function reaches (here nothing: tests/test_case_key.py follows the studies).  A
+    process reads the sources once (``codehash.SOURCES``); ``restart`` stands for the next process."""
     copy = tmp_path / "tree"
     for folder in ("models", "ocp", "studies"):
-        shutil.copytree(root / folder, copy / folder, ignore=shutil.ignore_patterns("__pycache__"))
-    monkeypatch.setattr(codehash, "__file__", str(copy / "studies" / "runner" / "codehash.py"))
-    assert engine.code_version() == engine.code_version()
-    run(Scenario(), [CASE])
-    _, n_same = run(Scenario(), [CASE])
-    with open(copy / changed, "a") as fh:
-        fh.write("\n# a change\n")
-    _, n_changed = run(Scenario(), [CASE])
-    assert (n_same, n_changed) == (0, recomputed)
+        shutil.copytree(codehash.ROOT / folder, copy / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(codehash, "ROOT", copy)
+
+    def restart():
+        monkeypatch.setattr(codehash, "SOURCES", codehash._read_sources())
+        codehash.source_hash.cache_clear()
+
+    restart()
+    try:
+        assert engine.code_version() == engine.code_version()
+        run(Scenario(), [CASE])
+        _, n_same = run(Scenario(), [CASE])
+        with open(copy / changed, "a") as fh:
+            fh.write("\n# a change\n")
+        _, n_unread = run(Scenario(), [CASE])  # the edit is not the code this process runs
+        restart()
+        _, n_changed = run(Scenario(), [CASE])
+    finally:
+        codehash.source_hash.cache_clear()  # the tree's hash leaves with the monkeypatch
+    assert (n_same, n_unread, n_changed) == (0, 0, recomputed)
 
 
 def test_fresh_recomputes_and_overwrites(tmp_path):

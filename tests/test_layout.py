@@ -75,3 +75,18 @@ def test_the_runner_imports_no_study_module():
 def test_no_module_over_the_size_limit(path):
     n = len(path.read_text().splitlines())
     assert n <= MAX_LINES, f"{path.relative_to(ROOT)} has {n} lines (at most {MAX_LINES}): split it"
+
+
+def test_every_mutation_still_finds_its_text():
+    """tests/mutations.py changes one exact text of a module; a text that an edit removed makes that
+    mutation a stop of the whole run (it refuses), so each must occur exactly once, and its guards exist."""
+    import sys
+    sys.path.insert(0, str(ROOT / "tests"))
+    try:
+        from mutations import MUTATIONS
+    finally:
+        sys.path.pop(0)
+    stale = [(i, m.path, m.old) for i, m in enumerate(MUTATIONS, 1)
+             if (ROOT / m.path).read_text().count(m.old) != 1
+             or not all((ROOT / t).exists() for t in m.tests)]
+    assert not stale
