@@ -531,13 +531,14 @@ def test_bad_input_and_sizes_exit_2_one_line_in_seconds(args, needle, tmp_path):
     assert not list(tmp_path.iterdir())  # nothing written, not even into the working folder
 
 
-def test_an_in_range_key_whose_case_fails_is_a_failed_case_not_bad_input():
-    """Issue 28: an in-range stiffness of 1e9 N (the elastic relay does not converge) was exit 2, bad input,
-    naming no key.  It is a failed case: exit 1, its JSON and one line naming the keys of the tether."""
+def test_a_stiffness_the_elastic_model_cannot_step_is_refused_naming_the_key_and_its_range():
+    """Issue 28: a stiffness of 1e9 N (inside the key's range) did not converge on the elastic tether,
+    and the reason named no key.  The elastic relay's steps follow the line's axial frequency
+    (models.elastic.steps_for) up to a bound: past it the case is refused before any work, exit 2, one
+    line naming the key, the most this capsule and r0 allow, and the remedy (the rigid tether)."""
     run = _cli("case", "closed-loop", "--tether", "elastic", "--set", "tether_axial_stiffness_N=1e9",
                timeout=300)
-    line = _one_line(run, 1, "failed", "tether_axial_stiffness_N = 1e+09")
-    assert json.loads(run.stdout)["status"] == "failed" and "did not converge" in line
+    _one_line(run, 2, "tether_axial_stiffness_N = 1e+09", "at most 2.04e+06 N", "--tether rigid")
 
 
 def test_scenario_fifo_refused_before_it_is_opened(tmp_path):
