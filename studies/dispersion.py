@@ -9,8 +9,16 @@ tensions, capsule mass, initial state, switch length and cut time are perturbed
 stops, the paper's end condition).  This study samples the perturbations with a seeded
 generator, evaluates the chain over all samples at once, and reports the entry-angle
 statistics, the corridor fraction, the reel reserve the late stops need and the
-one-at-a-time error budget.  Its settings (corridor, samples, seed) are
+one-at-a-time error budget, with percentile-bootstrap 95 % intervals (:data:`BOOTSTRAP` resamples) on
+the mean, the 1-sigma and the corridor fraction.  Its settings (corridor, samples, seed) are
 :class:`ocp.problems.monte_carlo.MonteCarlo`'s, the 1-sigma values :class:`Dispersions`'.
+
+``run dispersion --plant massive``: the same programs and the same seeded sample rows (the first
+:data:`MASSIVE_SAMPLES` of each case's), flown on the massive tether plant
+(:mod:`ocp.problems.massive_dispersion`, every drag and J2 on, 20 beads), at the paper's lengths only.
+A massive flight costs seconds of processor time (a paper-plant sample microseconds), and each case
+also flies its 47 one-at-a-time rows, so the sample count is what fits a study run, not the paper
+plant's; a flight the massive plant could not fly (not a perigee above the interface) fails its case.
 """
 
 from __future__ import annotations
@@ -22,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from models.deorbit import DeorbitProblem
-from models.ishkov2009 import TABLE1
+from models.ishkov2009 import CALIBRATION_ROW, TABLE1
 from models.scenario import Scenario
 from ocp.problems import mission as missions
 from ocp.problems.monte_carlo import (
@@ -37,19 +45,32 @@ from ocp.problems.monte_carlo import (
     sample,
 )
 from ocp.problems.relay import RELAY, RelayOptions, design_length, solve_relay
-from studies.runner.plotting import ALTITUDE_COLORS, FAILED_STYLE, figure, legend_outside
+from studies.dispersion_statistics import (
+    CORRIDOR_DEG,
+    HIST_EDGES_DEG,
+    SEED,
+    SETTINGS,
+    STAT_KEYS,
+    case_statistics,
+    histogram_figure,
+    mission_statistics,
+)
 from studies.runner.registry import StudyContext, StudyOutput, case_command, converged, study, time_histories
 
-SETTINGS = MonteCarlo()
-"""Corridor, samples per case (default resolution) and seed of the study."""
-CORRIDOR_DEG = SETTINGS.corridor_deg
-"""Entry corridor of the issue, deg (steepest, shallowest)."""
 LENGTH_SETS = ("paper", "design")
 """Nominal lengths: Table 1's, and the design lengths for the -1.5 deg target (same samples)."""
-SEED = SETTINGS.seed  # fixed: the study is reproducible bit for bit
-HIST_EDGES_DEG = np.linspace(-2.0, -1.0, 201)  # 0.005 deg bins; the 1-sigma spread is 0.01-0.05 deg
 CHUNK_SAMPLES = 500
 """Samples per engine case: a Table 1 case is split so that the cases balance over workers."""
+MASSIVE_SAMPLES = 40
+"""Samples per case on the massive plant (module doc; ``--quick``: 30 at 400 km, 8 beads)."""
+PERIGEE_UP = "perigee is above the interface"
+"""The massive flight's reason (:mod:`ocp.problems.massive_flight`) for a sample that does not enter."""
+
+
+def check_plant(plant: str, law_name: str) -> None:
+    """The massive plant flies the relay law only (:mod:`ocp.problems.massive_dispersion`)."""
+    if plant == "massive" and law_name != "relay":
+        raise ValueError(f"--plant massive flies the relay law only (the mission's law is {law_name!r})")
 
 
 def chunk_cases(case: dict, chunk: int = CHUNK_SAMPLES) -> list[dict]:
@@ -94,7 +115,11 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
         incl = missions.from_dict(case["mission"]).orbit.inclination_deg if "mission" in case else 63.0
         sig = disp.sigma_vector()
         oat = np.vstack([np.zeros(N_PERTURBATION), np.diag(sig), -np.diag(sig)]) if first == 0 else d[:0]
-        out = mdp.run(problem, sol, np.vstack([d, oat]), PlantOptions(**mdp.PLANT, inclination_deg=incl))
+        beads = {"n_beads": case["n_beads"]} if "n_beads" in case else {}
+        out = mdp.run(problem, sol, np.vstack([d, oat]), PlantOptions(**mdp.PLANT, inclination_deg=incl,
+                                                                       **beads))
+        flights_failed = [r for st, r in zip(out["status"], out["reason"]) if st != "converged"
+                          and PERIGEE_UP not in r]
         g_all = out["entry_angle_deg"]
         out = {k: v[:len(d)] if isinstance(v, (np.ndarray, list)) else v for k, v in out.items()}
     else:
@@ -112,8 +137,11 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
         "solver_status": sol.solve.status, "iterations": sol.solve.iterations,
         "residual_norm": sol.solve.residual_norm, "plant": case.get("plant", "paper"),
     }
-    unflown = 0 if massive else int(np.sum(~np.isfinite(out["lock_length"])))
-    if unflown:  # a sample the chain could not fly is not a sample whose perigee stays up
+    unflown = len(flights_failed) if massive else int(np.sum(~np.isfinite(out["lock_length"])))
+    if massive and unflown:
+        record.update(status="not_converged", reason=f"{unflown} of {len(out['status'])} massive flights "
+                      f"(samples and one-at-a-time rows) failed: {flights_failed[0]}")
+    elif unflown:  # a sample the chain could not fly is not a sample whose perigee stays up
         record.update(status="not_converged", reason=f"{unflown} of {len(gamma)} samples not flown (a "
                       "non-finite state: a start at a non-positive length, or a reel stalled before a "
                       "switch)")
@@ -142,110 +170,42 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
     return record
 
 
-def case_statistics(chunks: list[dict], corridor_deg=CORRIDOR_DEG) -> dict:
-    """Statistics of one Monte Carlo case from its chunk records (all converged, first one first).
-
-    No-entry samples (perigee above the interface) count as outside the corridor and
-    are excluded from the angle and speed statistics; angles outside the histogram's
-    range are counted in its edge bins (``outside_histogram`` says how many).
-    """
-    head = chunks[0]
-    gamma = np.concatenate([np.asarray(c["entry_angle_deg"], dtype=float) for c in chunks])
-    speed = np.concatenate([np.asarray(c["entry_speed_m_s"], dtype=float) for c in chunks])
-    ok = np.isfinite(gamma)
-    inside = ok & (gamma >= corridor_deg[0]) & (gamma <= corridor_deg[1])
-    g = gamma[ok]
-    counts, _ = np.histogram(np.clip(g, HIST_EDGES_DEG[0], HIST_EDGES_DEG[-1]), bins=HIST_EDGES_DEG)
-    effects = head["effects_deg"]
-    mc_wall = sum(c["mc_wall_time_s"] for c in chunks)
-    lock_rate = np.concatenate([np.asarray(c["lock_rate_m_s"], dtype=float) for c in chunks])
-    lock_length = np.concatenate([np.asarray(c["lock_length_m"], dtype=float) for c in chunks])
-    stats = {
-        "samples": int(gamma.size), "reached": int(ok.sum()), "no_entry": int((~ok).sum()),
-        "nominal_entry_angle_deg": head["nominal_entry_angle_deg"],
-        "nominal_entry_speed_km_s": head["nominal_entry_speed_km_s"],
-        "chain_nominal_entry_angle_deg": head["chain_nominal_entry_angle_deg"],
-        "corridor_fraction": float(inside.sum() / gamma.size),
-        "linear_std_deg": float(np.sqrt(sum(v**2 for v in effects.values()))),
-        "effects_deg": effects, "histogram": counts.tolist(),
-        "outside_histogram": int(((g < HIST_EDGES_DEG[0]) | (g > HIST_EDGES_DEG[-1])).sum()),
-        "samples_per_s": gamma.size / mc_wall, "mc_wall_time_s": mc_wall,
-        # no-entry samples carry no lock numbers (NaN): the statistics are over the samples that have them
-        "lock_rate_max_m_s": float(np.nanmax(lock_rate)) if np.isfinite(lock_rate).any() else float("nan"),
-        "reserve_max_m": float(np.nanmax(lock_length) - head["length_m"]) if np.isfinite(lock_length).any()
-        else float("nan"),
-    }
-    nan = float("nan")
-    stats.update({
-        "entry_angle_mean_deg": float(np.mean(g)) if g.size else nan,
-        "entry_angle_std_deg": float(np.std(g)) if g.size else nan,
-        "entry_angle_p01_deg": float(np.percentile(g, 1)) if g.size else nan,
-        "entry_angle_p99_deg": float(np.percentile(g, 99)) if g.size else nan,
-        "entry_speed_mean_km_s": float(np.mean(speed[ok]) / 1e3) if g.size else nan,
-        "entry_speed_std_m_s": float(np.std(speed[ok])) if g.size else nan,
-    })
-    return stats
-
-
-_STAT_KEYS = ("samples", "reached", "no_entry", "nominal_entry_angle_deg", "entry_angle_mean_deg",
-              "entry_angle_std_deg", "entry_angle_p01_deg", "entry_angle_p99_deg", "linear_std_deg",
-              "corridor_fraction", "outside_histogram", "nominal_entry_speed_km_s", "entry_speed_mean_km_s",
-              "entry_speed_std_m_s", "lock_rate_max_m_s", "reserve_max_m", "samples_per_s")
-
-
-def _histogram_figure(cases, stats, n, lengths="paper"):
-    """Histograms of the converged cases; no-entry samples and failed cases marked and counted."""
-    centres = 0.5 * (HIST_EDGES_DEG[1:] + HIST_EDGES_DEG[:-1])
-    fig, ax = figure(width=7)
-    for case, st in zip(cases, stats):
-        if "histogram" not in st:
-            continue
-        color = ALTITUDE_COLORS(case["altitude_km"])
-        ax.step(centres, st["histogram"], where="mid", color=color, label=f"{case['altitude_km']:.0f} km"
-                + (f", {st['no_entry']} no entry" if st["no_entry"] else ""))
-        if st["no_entry"]:  # no angle: drawn beyond the shallow edge, height = count
-            ax.plot([HIST_EDGES_DEG[-1]], [st["no_entry"]], marker=">", color=color, clip_on=False)
-    if any(st.get("no_entry") for st in stats):
-        ax.plot([], [], ">", color="k", label="no-entry samples (count,\nbeyond the shallow edge)")
-    failed = [(case, st) for case, st in zip(cases, stats) if "histogram" not in st]
-    if failed:
-        ax.plot([c["nominal_entry_angle_deg"] for c, _ in failed], [0] * len(failed), clip_on=False,
-                label="case failed: " + ", ".join(f"{c['altitude_km']:.0f} km" for c, _ in failed),
-                **FAILED_STYLE)
-    for edge in CORRIDOR_DEG:
-        ax.axvline(edge, color="k", ls="--", lw=1)
-    outside = sum(st.get("outside_histogram", 0) for st in stats)
-    note = (f"; {outside} samples beyond {HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg "
-            "in the edge bins") \
-        if outside else ""
-    ax.set(xlabel="entry angle at the interface, deg",
-           ylabel=f"samples per {np.diff(HIST_EDGES_DEG)[0]:.3f} deg",
-           title=f"Entry-angle dispersion at the {lengths} lengths, {n} samples per case "
-                 f"(corridor dashed){note}")
-    ax.grid(alpha=0.3)
-    legend_outside(ax)
-    return fig
+def study_cases(plant: str, quick: bool) -> list[dict]:
+    """The study's Monte Carlo cases: every Table 1 case at each of :data:`LENGTH_SETS` on the paper's
+    plant; on the massive plant the paper's lengths only, :data:`MASSIVE_SAMPLES` samples (the first
+    rows of the same seeded sample matrices: ``sample`` draws row by row), or 30 at 400 km with 8 beads
+    for ``--quick``."""
+    disp = Dispersions()
+    massive = plant == "massive"
+    n = (30 if quick else MASSIVE_SAMPLES) if massive else (200 if quick else SETTINGS.samples)
+    rows = [*enumerate(TABLE1.itertuples())]
+    if massive and quick:
+        rows = [rows[CALIBRATION_ROW]]
+    extra = {"plant": "massive", **({"n_beads": 8} if quick else {})} if massive else {}
+    return [{"altitude_km": float(r.altitude_km), "length_m": float(r.length_m), "samples": n, "seed": SEED,
+             "case_index": i, "sigmas": list(astuple(disp)), "lengths": lengths, **extra}
+            for lengths in (("paper",) if massive else LENGTH_SETS) for i, r in rows]
 
 
 @study("dispersion", "Entry-angle dispersion: nominal relay program open loop on a perturbed system",
-       "Ishkov & Sheynikov 2009, Table 1 cases (a question the paper leaves open)")
+       "Ishkov & Sheynikov 2009, Table 1 cases (a question the paper leaves open)",
+       plants=("paper", "massive"))
 def dispersion(ctx: StudyContext) -> StudyOutput:
     if ctx.mission is not None and not ctx.mission.paper_grid:
         return _mission_dispersion(ctx)
     disp = Dispersions()
-    n = 200 if ctx.quick else SETTINGS.samples
-    cases = [{"altitude_km": float(r.altitude_km), "length_m": float(r.length_m), "samples": n,
-              "seed": SEED, "case_index": i, "sigmas": list(astuple(disp)), "lengths": lengths}
-             for lengths in LENGTH_SETS for i, r in enumerate(TABLE1.itertuples())]
+    cases = study_cases(ctx.plant, ctx.quick)
+    n, length_sets = cases[0]["samples"], tuple(dict.fromkeys(c["lengths"] for c in cases))
     chunked = [chunk_cases(c) for c in cases]
     records = ctx.map(_dispersion_case, [ch for group in chunked for ch in group], desc="dispersion")
     rows, sens, stats, manifest_cases, at = [], [], [], [], 0
-    for case, group, row in zip(cases, chunked, [*TABLE1.itertuples()] * len(LENGTH_SETS)):
+    for case, group in zip(cases, chunked):
+        row = TABLE1.iloc[case["case_index"]]
         chunks, at = records[at:at + len(group)], at + len(group)
         manifest_cases += [{**{k: v for k, v in r.items() if k not in ("entry_angle_deg", "entry_speed_m_s")},
                             "altitude_km": case["altitude_km"], "first": ch["first"]}
                            for ch, r in zip(group, chunks)]
-        base = {"lengths": case["lengths"], "altitude_km": case["altitude_km"],
+        base = {"plant": ctx.plant, "lengths": case["lengths"], "altitude_km": case["altitude_km"],
                 "length_m": chunks[0].get("length_m", case["length_m"])}
         bad = [r for r in chunks if not converged(r)]
         if bad:
@@ -255,17 +215,17 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
             continue
         st = case_statistics(chunks)
         stats.append(st)
-        rows.append({**base, **{k: st[k] for k in _STAT_KEYS}, "status": "converged", "reason": "converged"})
+        rows.append({**base, **{k: st[k] for k in STAT_KEYS}, "status": "converged", "reason": "converged"})
         sens.append({**base, **{f"{k}_effect_deg": v for k, v in st["effects_deg"].items()}})
     stats_table = pd.DataFrame(rows)
     sensitivity = pd.DataFrame(sens)
-    figures = {f"dispersion_histogram{'' if ls == 'paper' else '_' + ls}": _histogram_figure(
+    figures = {f"dispersion_histogram{'' if ls == 'paper' else '_' + ls}": histogram_figure(
         [{**c, **s} for c, s in zip(cases, stats) if c["lengths"] == ls],
-        [s for c, s in zip(cases, stats) if c["lengths"] == ls], n, ls) for ls in LENGTH_SETS}
+        [s for c, s in zip(cases, stats) if c["lengths"] == ls], n, ls) for ls in length_sets}
     failed = int((~converged(stats_table)).sum())
     no_entry = int(stats_table.get("no_entry", pd.Series(dtype=float)).fillna(0).sum())
     outside = int(stats_table.get("outside_histogram", pd.Series(dtype=float)).fillna(0).sum())
-    lines = [f"{n} samples per Table 1 case, seed {SEED}; 1-sigma: " +
+    lines = [f"{n} samples per Table 1 case, seed {SEED}, plant {ctx.plant}; 1-sigma: " +
              ", ".join(f"{f.name} {getattr(disp, f.name)}" for f in fields(disp)) + ".",
              f"Cases not converged (nominal relay BVP): {failed} (red crosses in the histogram at their "
              f"Table 1 entry angle). Samples without entry (perigee above the interface): {no_entry} "
@@ -313,22 +273,16 @@ def mission_case(mission, samples: int | None = None, seed: int | None = None) -
             "sigmas": list(astuple(mission.errors)), "corridor_deg": list(mc.corridor_deg)}
 
 
-def mission_statistics(chunks: list[dict], case: dict) -> dict:
-    """A mission's Monte Carlo statistics (the study's columns), or the failed chunk's status."""
-    bad = [r for r in chunks if not converged(r)]
-    if bad:
-        return {"status": bad[0].get("status", "failed"), "reason": bad[0].get("reason", "failed")}
-    st = case_statistics(chunks, case["corridor_deg"])
-    return {**{k: st[k] for k in _STAT_KEYS}, "length_m": chunks[0]["length_m"], "status": "converged",
-            "reason": "converged", "effects_deg": st["effects_deg"], "histogram": st["histogram"]}
-
-
 def _mission_dispersion(ctx: StudyContext) -> StudyOutput:
     m = ctx.mission
-    case = mission_case(m, 200 if ctx.quick else None)
+    check_plant(ctx.plant, m.law.name)
+    if ctx.plant == "massive":  # the study's massive sample count (module doc), not the mission's
+        case = {**mission_case(m, 30 if ctx.quick else MASSIVE_SAMPLES), "plant": "massive"}
+    else:
+        case = mission_case(m, 200 if ctx.quick else None)
     chunks = ctx.map(_dispersion_case, chunk_cases(case), desc=f"dispersion ({m.name})")
     st = mission_statistics(chunks, case)
-    row = {"mission": m.name, "law": m.law.name, **{k: v for k, v in st.items()
+    row = {"mission": m.name, "law": m.law.name, "plant": ctx.plant, **{k: v for k, v in st.items()
                                                      if k not in ("effects_deg", "histogram")}}
     table = pd.DataFrame([row])
     if st["status"] != "converged":
@@ -336,12 +290,13 @@ def _mission_dispersion(ctx: StudyContext) -> StudyOutput:
                            verdict=f"{m.name}: not converged ({st['reason']})", summary=st["reason"])
     sens = pd.DataFrame([{"mission": m.name, **{f"{k}_effect_deg": v for k, v in st["effects_deg"].items()}}])
     lo, hi = case["corridor_deg"]
-    summary = (f"Mission {m.name} ({m.law.name} law, L = {st['length_m']:.0f} m): {st['samples']} samples, "
+    summary = (f"Mission {m.name} ({m.law.name} law, L = {st['length_m']:.0f} m, plant {ctx.plant}): "
+               f"{st['samples']} samples, "
                f"seed {case['seed']}; entry angle {st['entry_angle_mean_deg']:.3f} +- "
                f"{st['entry_angle_std_deg']:.4f} deg (1-sigma), nominal {st['nominal_entry_angle_deg']:.3f} "
                f"deg; corridor ({lo} to {hi} deg) fraction {st['corridor_fraction']:.3f}; reel reserve up to "
                f"{st['reserve_max_m']:.0f} m.")
-    fig = _histogram_figure([{"altitude_km": m.problem().orbit_altitudes_km()["semi_major_axis_altitude_km"],
+    fig = histogram_figure([{"altitude_km": m.problem().orbit_altitudes_km()["semi_major_axis_altitude_km"],
                               "nominal_entry_angle_deg": st["nominal_entry_angle_deg"]}],
                             [{**st, "no_entry": st["no_entry"]}], st["samples"], m.name)
     return StudyOutput(tables={"dispersion_stats": table, "dispersion_sensitivity": sens},
@@ -366,9 +321,7 @@ def _dispersion_arguments(parser) -> None:
 def case_dispersion(args, scenario: Scenario) -> dict:
     if args.samples is not None and not 1 <= args.samples <= 10**6:
         raise ValueError(f"--samples must be in [1, 1e6], got {args.samples}")
-    if args.plant == "massive" and args.mission.law.name != "relay":
-        raise ValueError(f"--plant massive flies the relay law only (the mission's law is "
-                         f"{args.mission.law.name!r})")
+    check_plant(args.plant, args.mission.law.name)
     case = {**mission_case(args.mission, args.samples, args.seed), "plant": args.plant}
     MonteCarlo(tuple(case["corridor_deg"]), case["samples"], case["seed"])  # the seed's range, named
     chunks = [_dispersion_case(scenario.to_dict(), ch) for ch in chunk_cases(case)]

@@ -9,7 +9,12 @@ stiffness times 10 at 400 km, at the defaults (20 beads, E S 2e5 N, the rate loc
 (:func:`flight_history`): every converged flight of these tables, one row per compiled block of 250
 steps (0.04-1 s each: 13 to 1007 rows a flight on the full grid).  Table
 ``fidelity_retuned``: the relay law re-tuned on the massive plant (every effect on,
-:func:`ocp.problems.massive_tune.retune_relay`) against the paper-tuned law's miss.
+:func:`ocp.problems.massive_tune.retune_relay`) against the paper-tuned law's miss, with its two
+residuals (the swing rate at the stop, the entry-angle miss) and, where it fails, why.  Table
+``fidelity_retune_stop_curve``, at each altitude where the re-tune fails (and at 400 km for
+``--quick``): the curve where the line stops at the swing's extreme (T2 solved for each of
+:data:`SCAN_R_N`'s r_n, :func:`ocp.problems.massive_tune.stop_curve`) and the entry-angle miss along
+it: a miss of one sign over the whole curve says that no (T2, r_n) meets both conditions.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from models.ishkov2009 import CALIBRATION_ROW, TABLE1
 from models.massive import PlantOptions
 from models.scenario import Scenario
 from ocp.problems import massive_flight as mf
-from ocp.problems.massive_tune import retune_relay
+from ocp.problems.massive_tune import ON_CURVE, retune_relay, stop_curve
 from ocp.problems.relay import solve_relay
 from studies.runner.plotting import ALTITUDE_COLORS, figure, legend_outside, mark_failed_at_floor
 from studies.runner.registry import StudyContext, StudyOutput, converged, records_table, study
@@ -42,6 +47,11 @@ STIFF_N = 2e7
 """E S of the massless-limit row (the rigid limit to 3e-5 deg: tests/test_massive.py)."""
 
 LINE = {"tether_linear_density_kg_m": PAPER_DENSITY_KG_M}
+
+SCAN_R_N = (0.94, 1.16, 6)
+"""The stop curve's switch lengths where the re-tune fails: r_n from 0.94 to 1.16 times the paper's (6)."""
+SCAN_T2 = (1.2, 3.0)
+"""Its T2 bracket, times the paper's T2 (the re-tuned T2 is 1.3-2.1 times it at 250-500 km)."""
 
 ROWS = {
     "two_body_rigid": ({"tether_linear_density_kg_m": 0.0, "axial_stiffness_N": STIFF_N}, {}),
@@ -84,6 +94,10 @@ def _interface_angle_massive(problem, flight, inclination) -> float:
     r = flight.cut_position
     return float(np.mod(np.arctan2(r @ yh, r @ xh), 2 * np.pi) + flight.entry.downrange_angle)
 
+
+CURVE_COLUMNS = ("r_n_m", "T2_N", "swing_rate_at_lock_rad_s", "entry_angle_miss_deg", "lock_length_m",
+                 "lock_rate_m_s", "entry_angle_deg", "stop_curve")
+"""Columns of table fidelity_retune_stop_curve (:func:`ocp.problems.massive_tune.stop_curve`)."""
 
 HISTORY_UNITS = {"t_s": "s", "deployed_length_m": "m", "chord_m": "m", "theta_rad": "rad", "beads": "",
                  "locked": ""}
@@ -133,10 +147,15 @@ def _fidelity_case(scenario_dict: dict, case: dict) -> dict:
     lock = plant.pop("lock", "rate")
     options = PlantOptions(**plant)
     flown = DeorbitProblem.circular(s.replace(**changes), case["altitude_km"]) if changes else problem
+    if case.get("scan"):
+        rows = stop_curve(flown, sol, sol.entry.flight_path_angle_deg, options, r_n_m=sol.r_n_m
+                          * np.linspace(*SCAN_R_N), t2_bracket_N=tuple(sol.T2_N * np.r_[SCAN_T2]))
+        return {**case, **paper, "status": "converged", "reason": "converged", "curve": rows,
+                "paper_T2_N": sol.T2_N, "paper_r_n_m": sol.r_n_m, "paper_length_m": sol.length_m}
     if case.get("retune"):
         tuned = retune_relay(flown, sol, sol.entry.flight_path_angle_deg, options)
         rec = tuned.summary()
-        return {**case, **paper, **rec, "status": tuned.status, "reason": tuned.status,
+        return {**case, **paper, **rec, "status": tuned.status, "reason": tuned.reason,
                 "paper_T2_N": sol.T2_N, "paper_r_n_m": sol.r_n_m, "paper_length_m": sol.length_m,
                 "d_entry_angle_vs_eq1_deg": rec["retuned_entry_angle_deg"] - paper["entry_angle_eq1_deg"]}
     schedule = mf.relay_schedule(sol, lock=lock)
@@ -191,8 +210,9 @@ def fidelity(ctx: StudyContext) -> StudyOutput:
                                                       "step_s", "run_time_s", "status", "reason"]]
     tuned = records_table(rows[len(cases) + len(conv):], [
         "paper_length_m", "paper_T2_N", "paper_r_n_m", "entry_angle_eq1_deg", "retuned_T2_N", "retuned_r_n_m",
-        "retuned_lock_length_m", "retuned_entry_angle_deg", "retune_residual", "retune_iterations",
-        "retune_flights", "retune_time_s", "status", "reason"])
+        "retuned_lock_length_m", "retuned_lock_rate_m_s", "retuned_entry_angle_deg",
+        "retuned_swing_rate_at_lock_rad_s", "retuned_entry_angle_miss_deg", "retune_residual",
+        "retune_iterations", "retune_flights", "retune_time_s", "status", "reason"])
     paper_all = table[table.row == "all"].set_index("altitude_km")
     tuned["paper_law_entry_angle_deg"] = tuned.altitude_km.map(paper_all.entry_angle_deg)
     tuned["paper_law_miss_deg"] = tuned.paper_law_entry_angle_deg - tuned.entry_angle_eq1_deg
@@ -200,8 +220,18 @@ def fidelity(ctx: StudyContext) -> StudyOutput:
                                         "entry_angle_eq1_deg", "paper_law_entry_angle_deg",
                                         "paper_law_miss_deg",
                                         "retuned_T2_N", "retuned_r_n_m", "retuned_lock_length_m",
-                                        "retuned_entry_angle_deg", "retune_residual", "retune_iterations",
-                                        "retune_flights", "retune_time_s", "status", "reason"]]
+                                        "retuned_lock_rate_m_s", "retuned_entry_angle_deg",
+                                        "retuned_swing_rate_at_lock_rad_s", "retuned_entry_angle_miss_deg",
+                                        "retune_residual", "retune_iterations", "retune_flights",
+                                        "retune_time_s", "status", "reason"]]
+    scan = [{k: c[k] for k in ("row", "altitude_km", "length_m", "n_beads")} | {"scan": True}
+            for c, r in zip(tune, records[len(cases) + len(conv):]) if ctx.quick or not converged(r)]
+    scanned = ctx.map(_fidelity_case, scan, desc="fidelity stop curve") if scan else []
+    curve = pd.DataFrame([{"altitude_km": c["altitude_km"], **point, "status": r.get("status", "failed"),
+                           "reason": r.get("reason", "failed")}
+                          for c, r in zip(scan, scanned) for point in r.get("curve", [{}])],
+                         columns=["altitude_km", *CURVE_COLUMNS, "status", "reason"])
+    tables["fidelity_retune_stop_curve"] = curve
     ok = table[converged(table)]
     lines = [f"{len(ok)} of {len(table)} flights converged ({n_beads} beads; E S = {ea:g} N except "
              f"two_body_rigid at {STIFF_N:g} N; atmosphere: {ok.atmosphere.iloc[0] if len(ok) else 'n/a'})."]
@@ -222,13 +252,25 @@ def fidelity(ctx: StudyContext) -> StudyOutput:
                      f"{r.retuned_T2_N:.4f} N, r_n {r.paper_r_n_m:.0f} -> {r.retuned_r_n_m:.0f} m, stop at "
                      f"{r.retuned_lock_length_m:.0f} m (L = {r.paper_length_m:.0f} m); the paper-tuned law "
                      f"misses by {r.paper_law_miss_deg:+.4f} deg.")
+    lines += [_curve_line(alt, g) for alt, g in curve.groupby("altitude_km")]
     worst = ok[ok.row == "all"].d_entry_angle_vs_eq1_deg.abs().max() if len(ok) else np.nan
     verdict = (f"all idealisations dropped: the paper-tuned relay law misses its entry angle by up to "
                f"{worst:.3f} deg" if np.isfinite(worst) else "no 'all' flight converged")
     return StudyOutput(tables=tables, figures={"fidelity_entry_angle": _figure(table)}, verdict=verdict,
                        key_numbers=[("entry angle, all effects minus paper", f"{worst:.3f} deg",
                                      "0 (eq. (1))")],
-                       cases=records, summary="\n".join(lines))
+                       cases=records + scanned, summary="\n".join(lines))
+
+
+def _curve_line(altitude_km: float, g: pd.DataFrame) -> str:
+    """The summary's line on one altitude's stop curve (table fidelity_retune_stop_curve)."""
+    on = g[g.stop_curve == ON_CURVE]
+    text = (f"entry angle minus the target {on.entry_angle_miss_deg.min():+.4f} to "
+            f"{on.entry_angle_miss_deg.max():+.4f} deg at r_n {on.r_n_m.min():.0f}-{on.r_n_m.max():.0f} m "
+            f"(n = {len(on)})") if len(on) else "no point stops at the swing extreme"
+    others = sorted(set(g.stop_curve.dropna()) - {ON_CURVE})
+    return (f"stop curve at {altitude_km:.0f} km (theta' = 0 at the stop, T2 solved for each of {len(g)} "
+            f"r_n): {text}; the other points: {'; '.join(others) or 'none'}.")
 
 
 def _figure(table: pd.DataFrame):

@@ -98,6 +98,10 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--tether", choices=("rigid", "elastic"), default="rigid",
                        help="tether model of the true system, for the studies that take one "
                             "(closed_loop; default rigid)")
+        p.add_argument("--plant", choices=("paper", "massive"), default="paper",
+                       help="the system that flies the deployments, for the studies that take one "
+                            "(dispersion, elastic_effect): the paper's massless tether (default) or the "
+                            "massive plant (models.massive)")
         scenario_arguments(p)
     case = sub.add_parser("case", help="solve one case and print it as JSON")
     case_sub = case.add_subparsers(dest="case_name", required=True)
@@ -146,6 +150,14 @@ def _run_studies(names: list[str], args) -> int:
         if refused:
             takes = [n for n, st in STUDIES.items() if args.tether in st.tethers]
             raise ValueError(f"--tether {args.tether}: {', '.join(refused)} take(s) the rigid tether only; "
+                             f"the studies that take it: {', '.join(takes)}")
+    if args.plant != "paper":
+        if args.command == "all":
+            studies = [st for st in studies if args.plant in st.plants]
+        refused = [st.name for st in studies if args.plant not in st.plants]
+        if refused:
+            takes = [n for n, st in STUDIES.items() if args.plant in st.plants]
+            raise ValueError(f"--plant {args.plant}: {', '.join(refused)} fly(ies) the paper's plant only; "
                              f"the studies that take it: {', '.join(takes)}")
     from studies.runner.output import remove_stale  # files, tables and figures: imported by run and all only
 
@@ -228,13 +240,13 @@ def _study_output(st, mission, engine, args):
     start = time.perf_counter()
     scenario = mission.scenario
     ctx = StudyContext(scenario, args.quick, engine, st.name, fine=args.fine, tether=args.tether,
-                       mission=mission)
+                       plant=args.plant, mission=mission)
     output = st.run(ctx)
     engine.end_study()
     manifest = {
         "study": st.name, "title": st.title, "reproduces": st.reproduces,
         "scenario": scenario.to_dict(), "mission": mission.to_dict(), "warnings": mission.warnings(),
-        "quick": args.quick, "fine": args.fine, "tether": args.tether,
+        "quick": args.quick, "fine": args.fine, "tether": args.tether, "plant": args.plant,
         "jobs": None if args.scheduler else args.jobs, "scheduler": args.scheduler,
         "versions": versions(), "git_revision": git_revision(), "code_version": code_version(),
         "wall_time_s": time.perf_counter() - start,

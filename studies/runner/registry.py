@@ -102,7 +102,8 @@ class StudyContext:
 
     ``quick`` asks for a small smoke-test grid, ``fine`` for a finer one than the
     default (studies without a finer grid use their default); ``tether`` the true system's
-    tether model (one of the study's :attr:`Study.tethers`).
+    tether model (one of the study's :attr:`Study.tethers`); ``plant`` the system that flies the
+    deployments (one of :attr:`Study.plants`: 'paper', eq. (1), or 'massive', :mod:`models.massive`).
     """
 
     scenario: Scenario
@@ -111,6 +112,7 @@ class StudyContext:
     study_name: str
     fine: bool = False
     tether: str = "rigid"
+    plant: str = "paper"
     mission: Any = None  # ocp.problems.mission.Mission (the paper's by default)
 
     def map(self, fn: Callable[[dict, dict], dict], cases: Iterable[dict], *, desc: str = "") -> list[dict]:
@@ -125,9 +127,9 @@ class StudyContext:
 @dataclass(frozen=True)
 class Study:
     """A registered study: name, one-line title, what of the papers it reproduces, the tether models
-    ``run --tether`` may give it, the scenario keys it uses (:mod:`models.scenario` key groups) and,
-    for a study that has a meaning only on the paper's grid, why (``paper_only``: another mission is
-    refused)."""
+    ``run --tether`` and the plants ``run --plant`` may give it, the scenario keys it uses
+    (:mod:`models.scenario` key groups) and, for a study that has a meaning only on the paper's grid,
+    why (``paper_only``: another mission is refused)."""
 
     name: str
     title: str
@@ -136,6 +138,7 @@ class Study:
     tethers: tuple = ("rigid",)
     keys: frozenset = DEORBIT_KEYS
     paper_only: str = ""
+    plants: tuple = ("paper",)
 
 
 @dataclass(frozen=True)
@@ -202,15 +205,16 @@ KEYS = {"circular_sweep": DEORBIT_KEYS - {"Tmax_N"}, "fits": DEORBIT_KEYS - {"Tm
 """The scenario keys a study or case command uses, where they are not the rigid deorbit's (DEORBIT_KEYS)."""
 
 
-def study(name: str, title: str, reproduces: str, tethers: tuple = ("rigid",)):
+def study(name: str, title: str, reproduces: str, tethers: tuple = ("rigid",), plants: tuple = ("paper",)):
     """Decorator registering ``run(ctx) -> StudyOutput`` as study ``name`` (``ctx.tether`` one of
-    ``tethers``; its keys and paper-only reason from :data:`KEYS` and :data:`PAPER_ONLY`)."""
+    ``tethers``, ``ctx.plant`` one of ``plants``; its keys and paper-only reason from :data:`KEYS` and
+    :data:`PAPER_ONLY`)."""
 
     def register(run):
         if name in STUDIES:
             raise RuntimeError(f"study {name!r} registered twice")
         STUDIES[name] = Study(name, title, reproduces, run, tuple(tethers), KEYS.get(name, DEORBIT_KEYS),
-                              PAPER_ONLY.get(name, ""))
+                              PAPER_ONLY.get(name, ""), tuple(plants))
         return run
 
     return register
