@@ -31,6 +31,7 @@ import pandas as pd
 
 from models.deorbit import DeorbitProblem
 from models.ishkov2009 import CALIBRATION_ROW, TABLE1
+from models.massive import PlantOptions
 from models.scenario import Scenario
 from ocp.problems import mission as missions
 from ocp.problems.monte_carlo import (
@@ -109,7 +110,6 @@ def _dispersion_case(scenario: dict, case: dict) -> dict:
     start = time.perf_counter()
     massive = case.get("plant", "paper") == "massive"
     if massive:  # the relay program on the massive tether plant (its own release rule)
-        from models.massive import PlantOptions
         from ocp.problems import massive_dispersion as mdp
 
         incl = missions.from_dict(case["mission"]).orbit.inclination_deg if "mission" in case else 63.0
@@ -233,7 +233,7 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
              f"{HIST_EDGES_DEG[0]:.1f}..{HIST_EDGES_DEG[-1]:.1f} deg: {outside} (counted in the edge bins)."]
     verdict, key_numbers = f"{failed} of {len(stats_table)} cases failed; no statistics", []
     if len(sensitivity):
-        cols = [f"{k}_effect_deg" for k in SOURCES]
+        cols = [f"{k}_effect_deg" for k in SOURCES if f"{k}_effect_deg" in sensitivity]  # massive: fewer
         dominant = sensitivity[cols].mean().idxmax()
         ok = stats_table[converged(stats_table)]
         lines += [f"Corridor ({CORRIDOR_DEG[0]} to {CORRIDOR_DEG[1]} deg) fraction per case, "
@@ -253,6 +253,8 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
                             "not studied"))
         lines += [f"Dominant error source (mean 1-sigma effect over the cases): {dominant} "
                   f"({sensitivity[dominant].mean():.3f} deg).",
+                  _massive_realisation(records, cases[0].get("n_beads", PlantOptions().n_beads))
+                  if ctx.plant == "massive" else
                   "Realisation: switch when the drifting length counter reads r_n, T2 held until the reel "
                   "comes to rest and locked there (a brake cannot reel in; T1 stage too), cut the nominal "
                   "swing time after the lock + error; tension noise piecewise constant on "
@@ -262,6 +264,21 @@ def dispersion(ctx: StudyContext) -> StudyOutput:
     return StudyOutput(tables={"dispersion_stats": stats_table, "dispersion_sensitivity": sensitivity},
                        verdict=verdict, key_numbers=key_numbers,
                        figures=figures, cases=manifest_cases, summary="\n".join(lines))
+
+
+def _massive_realisation(records: list[dict], n_beads: int) -> str:
+    """The summary's line on how the massive plant flew the samples (ocp.problems.massive_dispersion)."""
+    from ocp.problems.massive_dispersion import NOT_FLOWN
+    from ocp.problems.massive_tune import STOP_RATE_M_S
+
+    rate = np.concatenate([np.asarray(r.get("lock_rate_m_s", []), dtype=float) for r in records])
+    reel = int(np.sum(rate > STOP_RATE_M_S))
+    return (f"Realisation on the massive plant (ocp.problems.massive_dispersion; {n_beads} beads, every drag "
+            "and J2): switch when the drifting counter reads r_n, the lock where the payout rate reaches "
+            "zero or where the reel runs out (L + 10 %), the cut where the chord passes the vertical; not "
+            f"flown: {', '.join(NOT_FLOWN)} (no effect on this plant). Samples whose line ran to the reel's "
+            f"end (locked still paying out faster than {STOP_RATE_M_S} m/s: no stop, a snatch): {reel} of "
+            f"{rate.size}.")
 
 
 # --- one user's mission ------------------------------------------------------------------------
