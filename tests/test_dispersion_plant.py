@@ -66,3 +66,10 @@ def test_bootstrap_intervals_cover_the_sample_statistics_and_the_truth():
     half = 0.5 * (ci["entry_angle_mean_ci_high_deg"] - ci["entry_angle_mean_ci_low_deg"])
     assert half == pytest.approx(1.96 * 0.04 / np.sqrt(ok.size), rel=0.2)
     assert all(np.isnan(v) for v in bootstrap_intervals(g[:37], (-1.8, -1.3)).values())  # 29 enter
+
+
+def test_run_dispersion_on_the_massive_plant_refuses_a_mission_whose_law_is_not_relay(tmp_path, capsys):
+    assert main(["run", "dispersion", "--plant", "massive", "--mission", "yes2", "--quiet",
+                 "--jobs", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "relay law only" in err[0] and "two_stage" in err[0], err
