@@ -230,7 +230,7 @@ def test_histogram_keeps_outliers_and_marks_failures():
     assert sum(st["histogram"]) == 19 and st["histogram"][0] >= 1
     assert st["outside_histogram"] == 1 and st["no_entry"] == 1 and st["reached"] == 19
     cases = [{"altitude_km": 400.0, **st}, {"altitude_km": 300.0, "nominal_entry_angle_deg": -1.518}]
-    fig = dispersion._histogram_figure(cases, [st, {"nominal_entry_angle_deg": -1.518}], 20)
+    fig = dispersion.histogram_figure(cases, [st, {"nominal_entry_angle_deg": -1.518}], 20)
     ax = fig.axes[0]
     labels = [line.get_label() for line in ax.get_lines()]
     assert "400 km, 1 no entry" in labels and "case failed: 300 km" in labels, labels
