@@ -32,7 +32,7 @@ from models.ishkov2009 import CALIBRATION_ROW, TABLE1
 from models.massive import PlantOptions
 from models.scenario import Scenario
 from ocp.problems import massive_flight as mf
-from ocp.problems.massive_tune import ON_CURVE, retune_relay, stop_curve
+from ocp.problems.massive_tune import ON_CURVE, curve_start, retune_relay, stop_curve
 from ocp.problems.relay import solve_relay
 from studies.runner.plotting import ALTITUDE_COLORS, figure, legend_outside, mark_failed_at_floor
 from studies.runner.registry import StudyContext, StudyOutput, converged, records_table, study
@@ -153,7 +153,8 @@ def _fidelity_case(scenario_dict: dict, case: dict) -> dict:
         return {**case, **paper, "status": "converged", "reason": "converged", "curve": rows,
                 "paper_T2_N": sol.T2_N, "paper_r_n_m": sol.r_n_m, "paper_length_m": sol.length_m}
     if case.get("retune"):
-        tuned = retune_relay(flown, sol, sol.entry.flight_path_angle_deg, options)
+        tuned = retune_relay(flown, sol, sol.entry.flight_path_angle_deg, options,
+                             start=tuple(case["start"]) if "start" in case else None)
         rec = tuned.summary()
         return {**case, **paper, **rec, "status": tuned.status, "reason": tuned.reason,
                 "paper_T2_N": sol.T2_N, "paper_r_n_m": sol.r_n_m, "paper_length_m": sol.length_m,
@@ -208,11 +209,32 @@ def fidelity(ctx: StudyContext) -> StudyOutput:
         tables[f"fidelity_convergence_{name}"] = part[[key, "entry_angle_deg", "d_entry_angle_deg",
                                                       "lock_length_m", "lock_rate_m_s", "peak_tension_N",
                                                       "step_s", "run_time_s", "status", "reason"]]
-    tuned = records_table(rows[len(cases) + len(conv):], [
+    tune_records = records[len(cases) + len(conv):]
+    scan = [{k: c[k] for k in ("row", "altitude_km", "length_m", "n_beads")} | {"scan": True}
+            for c, r in zip(tune, tune_records) if ctx.quick or not converged(r)]
+    scanned = ctx.map(_fidelity_case, scan, desc="fidelity stop curve") if scan else []
+    curve = pd.DataFrame([{"altitude_km": c["altitude_km"], **point, "status": r.get("status", "failed"),
+                           "reason": r.get("reason", "failed")}
+                          for c, r in zip(scan, scanned) for point in r.get("curve", [{}])],
+                         columns=["altitude_km", *CURVE_COLUMNS, "status", "reason"])
+    tables["fidelity_retune_stop_curve"] = curve
+    # where Newton from the paper's law stalled but the stop curve changes sign: once more from its crossing
+    starts = {c["altitude_km"]: curve_start(r.get("curve", [])) for c, r in zip(scan, scanned)}
+    again = [{**c, "start": list(starts[c["altitude_km"]])} for c, r in zip(tune, tune_records)
+             if not converged(r) and starts.get(c["altitude_km"])]
+    redone = dict(zip([c["altitude_km"] for c in again],
+                      ctx.map(_fidelity_case, again, desc="fidelity re-tune from the stop curve") if again
+                      else []))
+    tuned_rows = [{**c, **(_restarted(r, redone[c["altitude_km"]]) if c["altitude_km"] in redone else r)}
+                  for c, r in zip(tune, tune_records)]
+    tuned = records_table(tuned_rows, [
         "paper_length_m", "paper_T2_N", "paper_r_n_m", "entry_angle_eq1_deg", "retuned_T2_N", "retuned_r_n_m",
         "retuned_lock_length_m", "retuned_lock_rate_m_s", "retuned_entry_angle_deg",
         "retuned_swing_rate_at_lock_rad_s", "retuned_entry_angle_miss_deg", "retune_residual",
         "retune_iterations", "retune_flights", "retune_time_s", "status", "reason"])
+    verdicts = {alt: _curve_verdict(g) for alt, g in curve.groupby("altitude_km")}
+    tuned["reason"] = [f"{r}; {verdicts[a]}" if a in verdicts and st != "converged" else r
+                       for a, r, st in zip(tuned.altitude_km, tuned.reason, tuned.status)]
     paper_all = table[table.row == "all"].set_index("altitude_km")
     tuned["paper_law_entry_angle_deg"] = tuned.altitude_km.map(paper_all.entry_angle_deg)
     tuned["paper_law_miss_deg"] = tuned.paper_law_entry_angle_deg - tuned.entry_angle_eq1_deg
@@ -224,14 +246,6 @@ def fidelity(ctx: StudyContext) -> StudyOutput:
                                         "retuned_swing_rate_at_lock_rad_s", "retuned_entry_angle_miss_deg",
                                         "retune_residual", "retune_iterations", "retune_flights",
                                         "retune_time_s", "status", "reason"]]
-    scan = [{k: c[k] for k in ("row", "altitude_km", "length_m", "n_beads")} | {"scan": True}
-            for c, r in zip(tune, records[len(cases) + len(conv):]) if ctx.quick or not converged(r)]
-    scanned = ctx.map(_fidelity_case, scan, desc="fidelity stop curve") if scan else []
-    curve = pd.DataFrame([{"altitude_km": c["altitude_km"], **point, "status": r.get("status", "failed"),
-                           "reason": r.get("reason", "failed")}
-                          for c, r in zip(scan, scanned) for point in r.get("curve", [{}])],
-                         columns=["altitude_km", *CURVE_COLUMNS, "status", "reason"])
-    tables["fidelity_retune_stop_curve"] = curve
     ok = table[converged(table)]
     lines = [f"{len(ok)} of {len(table)} flights converged ({n_beads} beads; E S = {ea:g} N except "
              f"two_body_rigid at {STIFF_N:g} N; atmosphere: {ok.atmosphere.iloc[0] if len(ok) else 'n/a'})."]
@@ -252,25 +266,44 @@ def fidelity(ctx: StudyContext) -> StudyOutput:
                      f"{r.retuned_T2_N:.4f} N, r_n {r.paper_r_n_m:.0f} -> {r.retuned_r_n_m:.0f} m, stop at "
                      f"{r.retuned_lock_length_m:.0f} m (L = {r.paper_length_m:.0f} m); the paper-tuned law "
                      f"misses by {r.paper_law_miss_deg:+.4f} deg.")
-    lines += [_curve_line(alt, g) for alt, g in curve.groupby("altitude_km")]
+    lines += [f"stop curve at {alt:.0f} km (theta' = 0 at the stop, T2 solved for each of {len(g)} r_n): "
+              f"{verdicts[alt]}." for alt, g in curve.groupby("altitude_km")]
     worst = ok[ok.row == "all"].d_entry_angle_vs_eq1_deg.abs().max() if len(ok) else np.nan
     verdict = (f"all idealisations dropped: the paper-tuned relay law misses its entry angle by up to "
                f"{worst:.3f} deg" if np.isfinite(worst) else "no 'all' flight converged")
     return StudyOutput(tables=tables, figures={"fidelity_entry_angle": _figure(table)}, verdict=verdict,
                        key_numbers=[("entry angle, all effects minus paper", f"{worst:.3f} deg",
                                      "0 (eq. (1))")],
-                       cases=records + scanned, summary="\n".join(lines))
+                       cases=records + scanned + list(redone.values()), summary="\n".join(lines))
 
 
-def _curve_line(altitude_km: float, g: pd.DataFrame) -> str:
-    """The summary's line on one altitude's stop curve (table fidelity_retune_stop_curve)."""
-    on = g[g.stop_curve == ON_CURVE]
-    text = (f"entry angle minus the target {on.entry_angle_miss_deg.min():+.4f} to "
-            f"{on.entry_angle_miss_deg.max():+.4f} deg at r_n {on.r_n_m.min():.0f}-{on.r_n_m.max():.0f} m "
-            f"(n = {len(on)})") if len(on) else "no point stops at the swing extreme"
-    others = sorted(set(g.stop_curve.dropna()) - {ON_CURVE})
-    return (f"stop curve at {altitude_km:.0f} km (theta' = 0 at the stop, T2 solved for each of {len(g)} "
-            f"r_n): {text}; the other points: {'; '.join(others) or 'none'}.")
+def _restarted(first: dict, again: dict) -> dict:
+    """The re-tune record restarted from the stop curve's crossing: its result, with the first attempt's
+    iterations, flights and time added and its outcome in the reason."""
+    counts = {k: first.get(k, 0) + again.get(k, 0) for k in ("retune_iterations", "retune_flights",
+                                                             "retune_time_s")}
+    start = again["start"]
+    return {**again, **counts, "reason": f"{again['reason']}; restarted at the stop curve's crossing (T2 "
+            f"{start[0]:.4f} N, r_n {start[1]:.0f} m); from the paper's law: {first['reason']}"}
+
+
+def _curve_verdict(g: pd.DataFrame) -> str:
+    """What one altitude's stop curve (table fidelity_retune_stop_curve) says: whether the entry-angle
+    miss along theta' = 0 changes sign (a solution between two r_n) or keeps one (none in the scan)."""
+    on = g[g.stop_curve == ON_CURVE].sort_values("r_n_m")
+    others = "; ".join(sorted(set(g.stop_curve.dropna()) - {ON_CURVE}))
+    rest = f" (the other r_n: {others})" if others else ""
+    if not len(on):
+        return f"no r_n of the scan has a point where the line stops at the swing's extreme{rest}"
+    miss = on.entry_angle_miss_deg.to_numpy()
+    flips = np.flatnonzero(np.diff(np.sign(miss)) != 0)
+    span = f"{miss.min():+.4f} to {miss.max():+.4f} deg at r_n {on.r_n_m.min():.0f}-{on.r_n_m.max():.0f} m"
+    if len(flips):
+        lo, hi = on.r_n_m.iloc[flips[0]], on.r_n_m.iloc[flips[0] + 1]
+        return (f"along the stop curve the entry angle minus the target is {span} (n = {len(on)}) and "
+                f"changes sign between r_n {lo:.0f} and {hi:.0f} m: a solution there{rest}")
+    return (f"along the stop curve the entry angle minus the target is {span} (n = {len(on)}), never "
+            f"zero: no (T2, r_n) of the scan stops the line at the swing's extreme at the target{rest}")
 
 
 def _figure(table: pd.DataFrame):

@@ -61,3 +61,27 @@ def test_the_retune_at_250_km_starts_where_the_line_stops_and_meets_both_conditi
     assert point["stop_curve"] == mt.ON_CURVE, point
     assert point["T2_N"] == pytest.approx(tuned.T2_N, rel=5e-3)  # R_1's jitter: 5e-7 rad/s
     assert abs(point["entry_angle_miss_deg"]) < 1e-3
+
+
+def test_curve_start_interpolates_the_first_sign_change_of_the_miss():
+    """Where Newton stalls, the re-tune restarts at the stop curve's crossing: linear in r_n between the
+    two points whose entry-angle misses have opposite signs; none where the miss keeps one sign."""
+    def point(r_n, t2, miss, curve=mt.ON_CURVE):
+        return {"r_n_m": r_n, "T2_N": t2, "entry_angle_miss_deg": miss, "stop_curve": curve}
+
+    rows = [point(30000.0, 2.8, -0.1), point(29000.0, 2.4, 0.3), point(28000.0, 2.2, 0.05),
+            point(29500.0, np.nan, np.nan, "the stop jumps")]
+    t2, r_n = mt.curve_start(rows)
+    assert r_n == pytest.approx(29750.0) and t2 == pytest.approx(2.7)
+    assert mt.curve_start([point(1.0, 2.0, 0.2), point(2.0, 2.1, 0.1)]) is None
+
+
+def test_a_restarted_retune_keeps_the_first_attempts_cost_and_outcome():
+    from studies.fidelity import _restarted
+
+    first = {"retune_iterations": 4, "retune_flights": 27, "retune_time_s": 200.0, "reason": "stalled"}
+    again = {"retune_iterations": 1, "retune_flights": 4, "retune_time_s": 9.0, "reason": "converged",
+             "status": "converged", "start": [2.457, 29055.0]}
+    out = _restarted(first, again)
+    assert (out["retune_iterations"], out["retune_flights"], out["retune_time_s"]) == (5, 31, 209.0)
+    assert out["status"] == "converged" and "stalled" in out["reason"] and "29055" in out["reason"]

@@ -20,9 +20,13 @@ end: it did not stop (V_r != 0), so it has no residual (at 250 km the paper-tune
 all-effects plant).  A start that does not stop is moved to the smallest T2 of
 :data:`START_T2_FACTORS` times the paper's that stops (a harder brake stops the line sooner).
 
-Method: Newton with a forward-difference Jacobian, the base point and its two perturbed neighbours
-flown as one mapped batch (:func:`ocp.problems.massive_flight.fly_batch`), a step halved while it does
-not reduce |R| (a trial that does not stop counts as no reduction).
+Method: Newton with a forward-difference Jacobian, the two perturbed neighbours flown as one mapped
+batch (:func:`ocp.problems.massive_flight.fly_batch`), a step halved while it does not reduce |R| (a
+trial that does not stop counts as no reduction); where no halving does, the differences are taken
+again closer (:data:`SMALL_STEP`).  The differences (:data:`STEP`) move R_1 by 0.5-0.8 at 500 km, ten
+times its jitter; R_1 jumps by about -30 (3e-4 rad/s) where the payout rate's dip first touches zero
+and the stop moves earlier in the swing (at 500 km, T2 = 4.5 N, r_n = 35.5 km: R_1 = -28.5 against
++2 at T2 = 4.2 N), so a difference across the jump is no slope.
 
 Converged: |R| < 0.1, i.e. the swing rate at the lock within 1e-6 rad/s and the entry angle within
 1e-3 deg (the issue's bound on the plant's own discretisation error: bead doubling and E S x 10 move
@@ -52,7 +56,12 @@ MAX_STEP = (0.2, 1500.0)
 """Largest Newton step: T2 (relative), r_n (m)."""
 
 HALVINGS = 6
-"""Step halvings tried before the Newton iteration is declared stalled."""
+"""Step halvings tried before the Newton iteration is declared stalled (after :data:`SMALL_STEP`)."""
+
+SMALL_STEP = 0.25
+"""Where no halving of the step reduces |R|, the differences are taken again at this fraction of
+:data:`STEP` (the larger ones may straddle the jump where the stop moves earlier in the swing) and
+kept so."""
 
 STOP_RATE_M_S = 0.5
 """A final lock with the line paying out faster than this (m/s) is the reel running out, not a stop:
@@ -118,7 +127,8 @@ def _why_not(flight: mf.MassiveFlight) -> str:
 
 
 def _start(problem, sched: mf.Schedule, options: PlantOptions, target_deg: float, threads: int):
-    """(q, its flight, flights flown, note): the paper's (T2, r_n), or the smallest raised T2 that stops."""
+    """(q, its flight, flights flown, note): the schedule's (T2, r_n), or the smallest raised T2 that
+    stops."""
     first = mf.fly_batch(problem, sched, sched.q[None, :], options, threads=1)[0]
     if stopped(first):
         return sched.q.copy(), first, 1, ""
@@ -133,10 +143,10 @@ def _start(problem, sched: mf.Schedule, options: PlantOptions, target_deg: float
                                          f"{START_T2_FACTORS[-1]:g}: {_why_not(out[-1])}")
 
 
-def _jacobian(problem, sched, q, r0, options, target_deg, threads, flights):
-    """Forward differences (:data:`STEP`) in one batch; a column whose neighbour does not stop (the
-    reel's end beyond it) is taken backwards instead.  (Jacobian, flights flown so far)."""
-    steps = np.array([q[1] * STEP[0], STEP[1]])
+def _jacobian(problem, sched, q, r0, options, target_deg, threads, flights, scale=1.0):
+    """Forward differences (:data:`STEP` times ``scale``) in one batch; a column whose neighbour does not
+    stop (the reel's end beyond it) is taken backwards instead.  (Jacobian, flights flown so far)."""
+    steps = scale * np.array([q[1] * STEP[0], STEP[1]])
     trial = np.repeat(q[None, :], 2, axis=0)
     trial[[0, 1], [1, 2]] += steps
     res = [residuals(f, target_deg) for f in mf.fly_batch(problem, sched, trial, options, threads=threads)]
@@ -152,22 +162,26 @@ def _jacobian(problem, sched, q, r0, options, target_deg, threads, flights):
 
 
 def retune_relay(problem, solution, target_deg: float, options: PlantOptions = PlantOptions(), *,
-                 tol: float = 0.1, max_iter: int = 15, threads: int = 2) -> Retuned:
-    """Solve (T2, r_n) of the relay law on the massive plant (module doc); starts at the paper's.
-    ``tol`` on the scaled residual norm: 1e-6 rad/s of swing rate, 1e-3 deg of entry angle."""
+                 tol: float = 0.1, max_iter: int = 15, threads: int = 2,
+                 start: tuple | None = None) -> Retuned:
+    """Solve (T2, r_n) of the relay law on the massive plant (module doc); starts at the paper's, or at
+    ``start`` = (T2_N, r_n_m) (:func:`curve_start`).  ``tol`` on the scaled residual norm: 1e-6 rad/s
+    of swing rate, 1e-3 deg of entry angle."""
     t0 = time.perf_counter()
     sched = mf.relay_schedule(solution)
+    if start is not None:
+        sched = replace(sched, q=np.array([sched.q[0], *start], dtype=float))
     q, flight, flights, note = _start(problem, sched, options, target_deg, threads)
     if q is None:
         return Retuned("not_converged", note, np.nan, np.nan, flight, np.nan, (np.nan, np.nan), 0, flights,
                        time.perf_counter() - t0)
     r0 = residuals(flight, target_deg)
-    it, reason, reel_hits = 0, "", 0
+    it, reason, reel_hits, scale = 0, "", 0, 1.0
     while float(np.linalg.norm(r0)) >= tol:
         if it == max_iter:
             reason = f"{max_iter} iterations"
             break
-        jac, flights = _jacobian(problem, sched, q, r0, options, target_deg, threads, flights)
+        jac, flights = _jacobian(problem, sched, q, r0, options, target_deg, threads, flights, scale)
         if not np.all(np.isfinite(jac)):
             reason = "neither finite-difference neighbour of a column stops"
             break
@@ -185,8 +199,11 @@ def retune_relay(problem, solution, target_deg: float, options: PlantOptions = P
                 break
             dq /= 2
         else:
+            if scale == 1.0:  # the differences may straddle the stop's jump: once more, closer
+                scale = SMALL_STEP
+                continue
             reason = (f"stalled: no step along the Newton direction reduces |R| ({HALVINGS} halvings, "
-                      f"{reel_hits} trials so far did not stop)")
+                      f"differences of STEP and {SMALL_STEP:g} STEP; {reel_hits} trials did not stop)")
             break
         it += 1
     norm = float(np.linalg.norm(r0))
@@ -215,30 +232,37 @@ def stop_curve(problem, solution, target_deg: float, options: PlantOptions = Pla
     def fly(t2):
         qs = np.column_stack([np.full(rn.size, sched.q[0]), t2, rn])
         out = mf.fly_batch(problem, sched, qs, options, threads=threads)
-        return out, np.array([residuals(f, target_deg)[0] for f in out])
+        reel = np.array([f.status == "converged" and not stopped(f) for f in out])
+        return out, np.array([residuals(f, target_deg)[0] for f in out]), reel
 
     a, b = np.full(rn.size, t2_bracket_N[0], float), np.full(rn.size, t2_bracket_N[1], float)
-    (flights, fa), (top, fb) = fly(a), fly(b)
+    (flights, fa, _), (top, fb, _) = fly(a), fly(b)
+    why = [_why_not(x) if not stopped(x) else _why_not(y) for x, y in zip(flights, top)]  # the last failure
     c = a.copy()
     for _ in range(iterations):
-        bracketed = np.isfinite(fa) & (np.sign(fa) != np.sign(fb))
+        bracketed = np.isfinite(fa) & np.isfinite(fb) & (np.sign(fa) != np.sign(fb))
         with np.errstate(invalid="ignore", divide="ignore"):
             c = np.where(bracketed, b - fb * (b - a) / (fb - fa), 0.5 * (a + b))
-        flights, fc = fly(c)
-        low = ~np.isfinite(fc) | (np.sign(fc) != np.sign(fb))  # c replaces the low end
+        flights, fc, reel = fly(c)
+        why = [_why_not(f) if not stopped(f) else w for f, w in zip(flights, why)]
+        # c replaces the low end where its line ran to the reel's end (too weak a brake) or R_1 has the
+        # top's sign opposite; the top where it failed otherwise (too hard a brake: no entry)
+        low = reel | (np.isfinite(fc) & np.isfinite(fb) & (np.sign(fc) != np.sign(fb))) | \
+            (np.isfinite(fc) & ~np.isfinite(fb) & np.isfinite(fa) & (np.sign(fc) == np.sign(fa)))
         keep = np.where(bracketed, 0.5, 1.0)  # Illinois: the end kept has its R_1 halved
         a, fa, b, fb = (np.where(low, c, a), np.where(low, fc, keep * fa),
                         np.where(low, b, c), np.where(low, keep * fb, fc))
-    bracketed = np.isfinite(fa) & (np.sign(fa) != np.sign(fb))
+    bracketed = np.isfinite(fa) & np.isfinite(fb) & (np.sign(fa) != np.sign(fb))
     rows = []
     for j, f in enumerate(flights):
         r = residuals(f, target_deg)
-        if not stopped(top[j]):
-            curve = f"the bracket's top T2 = {t2_bracket_N[1]:.3f} N does not stop: {_why_not(top[j])}"
+        if not np.isfinite(fb[j]):
+            curve = f"no T2 from {b[j]:.3f} N up has a residual: {why[j]}"
         elif not np.isfinite(fa[j]):
-            curve = f"no T2 below {b[j]:.3f} N stops: {_why_not(f)}"
+            curve = f"no T2 up to {a[j]:.3f} N has a residual: {why[j]}"
         elif not bracketed[j]:
-            curve = f"R_1 has one sign ({np.sign(fb[j]):+.0f}) for T2 {a[j]:.3f} to {t2_bracket_N[1]:.3f} N"
+            lo, hi = t2_bracket_N
+            curve = f"R_1 has one sign ({np.sign(fb[j]):+.0f}) over the bracket T2 {lo:.3f}-{hi:.3f} N"
         elif not stopped(f):
             curve = f"the root search's flight did not stop: {_why_not(f)}"
         elif abs(r[0]) < JUMP_R1:
@@ -253,6 +277,18 @@ def stop_curve(problem, solution, target_deg: float, options: PlantOptions = Pla
                      "lock_rate_m_s": f.lock_rate_m_s if ok else np.nan,
                      "entry_angle_deg": f.entry.flight_path_angle_deg if ok else np.nan, "stop_curve": curve})
     return rows
+
+
+def curve_start(rows: list[dict]) -> tuple | None:
+    """(T2_N, r_n_m) where the entry-angle miss along :func:`stop_curve`'s points changes sign first in
+    r_n, linearly interpolated between the two points (a start for :func:`retune_relay` where Newton
+    from the paper's law stalled); None where it keeps one sign."""
+    on = sorted((r for r in rows if r["stop_curve"] == ON_CURVE), key=lambda r: r["r_n_m"])
+    for p, q in zip(on, on[1:]):
+        if np.sign(p["entry_angle_miss_deg"]) != np.sign(q["entry_angle_miss_deg"]):
+            w = p["entry_angle_miss_deg"] / (p["entry_angle_miss_deg"] - q["entry_angle_miss_deg"])
+            return (p["T2_N"] + w * (q["T2_N"] - p["T2_N"]), p["r_n_m"] + w * (q["r_n_m"] - p["r_n_m"]))
+    return None
 
 
 def retuned_schedule(solution, tuned: Retuned) -> mf.Schedule:
