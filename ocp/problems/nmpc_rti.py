@@ -61,8 +61,12 @@ FIRST_ITERATIONS = 6
 """Gauss-Newton iterations of the first plan (from the nominal program); every later re-plan takes one."""
 MIN_HORIZON_S = 45.0
 """No re-plan closer than this to the plan's lock (the Ipopt NMPC's min_horizon_s), s."""
-STEP_WEIGHT = 1e-4
-"""Weight of the step penalty relative to the objective's unit (a 1e-4 rad entry miss squared)."""
+STEP_WEIGHT = 1.0
+"""Weight of the step penalty relative to the objective's unit (a 1e-4 rad entry miss squared): a step of 0.01
+Tmax on one interval costs as much as a 1e-6 rad miss.  At 1e-4 (the earlier value) the QP's Hessian spanned
+1e-4 .. 6e6 (10 samples at 400 km): qrqp then returned steps outside their own bounds while reporting success
+(at t = 61 s of sample 0: cost -119 where the optimum, by daqp, HiGHS, OSQP and qpOASES alike, is -8.59), and
+those plans drove the entry miss to 1 deg; at 1.0 qrqp agrees with daqp on every re-plan of the 10 samples."""
 FEASIBILITY_TOL = 1.0
 """A QP answer whose slack exceeds this (row units, :data:`ROW_SCALE`: 0.01 m/s, 1 m) is a failed solve:
 the old plan is kept."""
