@@ -67,14 +67,18 @@ Tmax on one interval costs as much as a 1e-6 rad miss.  At 1e-4 (the earlier val
 1e-4 .. 6e6 (10 samples at 400 km): qrqp then returned steps outside their own bounds while reporting success
 (at t = 61 s of sample 0: cost -119 where the optimum, by daqp, HiGHS, OSQP and qpOASES alike, is -8.59), and
 those plans drove the entry miss to 1 deg; at 1.0 qrqp agrees with daqp on every re-plan of the 10 samples."""
-FEASIBILITY_TOL = 1.0
-"""A QP answer whose slack exceeds this (row units, :data:`ROW_SCALE`: 0.01 m/s, 1 m) is a failed solve:
-the old plan is kept."""
 ROW_SCALE = ca.DM([0.01, 1.0, *[0.01] * (INTERVALS - 1)])
 """Units of the constraint rows (V_r at the lock m/s, the lock length m, V_r at the inner nodes m/s)."""
-ACCEPT_SOFT = True
-"""Take a step whose slack exceeds :data:`FEASIBILITY_TOL` (counted as failed) rather than keep the old plan
-(the real-time iteration's usual rule); a step whose prediction broke down (NaN) is never taken."""
+QP_ITERATIONS = 30
+"""Interior-point iterations of each QP (:func:`_qp_step`): on the 461 re-plans of 6 samples at 3x the
+errors (400 km) the answers are within 3e-4 (largest), 2e-5 (99 %) of daqp's in the unit box."""
+MU_FLOOR = 1e-13
+"""The interior point's complementarity target never goes below this (the objective's units over H's
+scale)."""
+KKT_REGULARISATION = 1e-10
+"""Added to the augmented system's ``W / Lam`` block (a regularised, strictly quasi-definite system): at an
+active row ``w / lam`` reaches 1e-17, and CasADi's linear solvers refuse a matrix that singular (the
+evaluation fails)."""
 TRUST_REGION = 0.2
 """Largest step of one Gauss-Newton iteration in the QP's units (0.2 Tmax on a tension, 0.2 / w on the lock
 time: 180 s at 400 km)."""
@@ -142,25 +146,73 @@ def _linearisation(model: TetherModel) -> ca.Function:
                        [res, ca.jacobian(res, v), cons, ca.jacobian(cons, v), lower, upper])
 
 
+LOWER_ROWS = (0, *range(2, INTERVALS + 1))
+"""Constraint rows with a lower side (V_r at the lock >= 0, V_r >= 0 at the inner nodes)."""
+UPPER_ROWS = (0, 1)
+"""Constraint rows with an upper side (V_r at the lock <= lock_rate_max, r at the lock <= L + the reserve)."""
+
+
 @lru_cache(maxsize=None)
-def _qp() -> ca.Function:
-    """CasADi's ``qrqp`` on the QP in (du / Tmax, w dtau, slacks): two rows per linearised constraint (its
-    lower and upper side, each with the row's slack)."""
-    nv, m = INTERVALS + 1, INTERVALS + 1
-    pattern = {"h": ca.Sparsity.dense(nv + m, nv + m), "a": ca.Sparsity.dense(2 * m, nv + m)}
-    return ca.conic("rti_qp", "qrqp", pattern,
-                    {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False})
+def _ipm_iteration(nx: int, ni: int) -> ca.Function:
+    """One Mehrotra predictor-corrector iteration of a primal-dual interior point for ``min 1/2 x'Qx + q'x``
+    s.t. ``G x >= h`` (``w = G x - h >= 0`` its slacks, ``lam >= 0`` their multipliers; infeasible start):
+    (x, w, lam, Q, q, G, h) -> (x, w, lam).  Each direction solves the symmetric quasi-definite augmented
+    system ``[[Q, G'], [G, -W/Lam]]`` (not the normal equations ``Q + G' (Lam/W) G``, whose precision was lost
+    as the barrier closed: answers 0.2 off in the unit box on 461 re-plans at 3x the errors); the step keeps
+    99 % of the way to the boundary; the complementarity target never goes below :data:`MU_FLOOR`.  A
+    non-finite system takes no step."""
+    x, w, lam = ca.MX.sym("x", nx), ca.MX.sym("w", ni), ca.MX.sym("lam", ni)
+    Q, q, G, h = ca.MX.sym("Q", nx, nx), ca.MX.sym("q", nx), ca.MX.sym("G", ni, nx), ca.MX.sym("h", ni)
+    rd, rp = Q @ x + q - G.T @ lam, G @ x - w - h
+    mu = ca.dot(w, lam) / ni
+    K = ca.blockcat([[Q, G.T], [G, -ca.diag(w / lam + KKT_REGULARISATION)]])
+    sane = ca.mmin(ca.fabs(ca.vertcat(ca.vec(K), rd, rp)) < ca.inf)
+    K = ca.if_else(sane, K, ca.DM.eye(nx + ni))
+
+    def direction(rc):  # lam dw + w dl = rc
+        sol = ca.solve(K, ca.if_else(sane, ca.vertcat(-rd, rc / lam - rp), 0), "ldl")
+        dx, dl = sol[:nx], -sol[nx:]
+        return dx, G @ dx + rp, dl
+
+    def longest(v, dv):  # the largest step in (0, 1] keeping v + a dv >= 0
+        return ca.fmin(1.0, ca.mmin(ca.if_else(dv < 0, -v / dv, ca.inf)))
+
+    dx, dw, dl = direction(-w * lam)  # predictor
+    a = ca.fmin(longest(w, dw), longest(lam, dl))
+    sigma = ca.fmin((ca.dot(w + a * dw, lam + a * dl) / ni / ca.fmax(mu, MU_FLOOR)) ** 3, 1.0)
+    dx, dw, dl = direction(-w * lam + ca.fmax(sigma * mu, MU_FLOOR) - dw * dl)  # corrector
+    a = ca.if_else(sane, 0.99 * ca.fmin(longest(w, dw), longest(lam, dl)), 0)
+    return ca.Function(f"rti_ipm_iteration_{nx}_{ni}", [x, w, lam, Q, q, G, h],
+                       [x + a * dx, w + a * dw, lam + a * dl])
 
 
 def _qp_step(hess, grad, rows, lower, upper, lbx, ubx):
-    """The QP ``min 1/2 v'Hv + g'v`` s.t. ``lower <= A v + s``, ``A v - s <= upper``, ``s >= 0`` (the rows
-    soft: :data:`SLACK_WEIGHT`), ``lbx <= v <= ubx``.  Returns (v, the largest slack)."""
+    """The QP ``min 1/2 v'Hv + g'v + SLACK_WEIGHT sum(s) + SLACK_QUADRATIC/2 s's`` s.t. ``A v + s >= lower``
+    (rows :data:`LOWER_ROWS`), ``A v - s <= upper`` (rows :data:`UPPER_ROWS`), ``s >= 0``, ``lbx <= v <= ubx``
+    (the linearised rows soft: an exact penalty, feasible for any data), solved by :data:`QP_ITERATIONS`
+    iterations of :func:`_ipm_iteration` from ``v`` at the box's middle (a fixed count: no branch, no
+    solver status, nothing that can abort a compiled sample).  Solved normalised: each row and its slack
+    divided by the row's norm (the slack's weights multiplied back: the same problem), the objective divided
+    by H's largest diagonal entry.  Returns (v clipped to its bounds, 0 where the arithmetic broke down)."""
     nv, m = hess.shape[0], rows.shape[0]
-    eye, inf = ca.DM.eye(m), ca.inf * ca.DM.ones(m)
-    sol = _qp()(h=ca.diagcat(hess, SLACK_QUADRATIC * eye), g=ca.vertcat(grad, SLACK_WEIGHT * ca.DM.ones(m)),
-                a=ca.vertcat(ca.horzcat(rows, eye), ca.horzcat(rows, -eye)), lba=ca.vertcat(lower, -inf),
-                uba=ca.vertcat(inf, upper), lbx=ca.vertcat(lbx, ca.DM.zeros(m)), ubx=ca.vertcat(ubx, inf))
-    return sol["x"][:nv], ca.mmax(sol["x"][nv:])
+    lo, up = list(LOWER_ROWS), list(UPPER_ROWS)
+    norm = ca.fmax(ca.sqrt(ca.sum2(rows**2)), 1e-12)
+    rows, lower, upper = rows / norm, lower / norm, upper / norm  # (row i divided by norm[i])
+    c = ca.fmax(1.0, ca.mmax(ca.diag(hess)))
+    eye = ca.DM.eye(m)
+    G = ca.vertcat(ca.horzcat(rows[lo, :], eye[lo, :]), ca.horzcat(-rows[up, :], eye[up, :]),
+                   ca.horzcat(ca.DM.zeros(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM.zeros(nv, m)),
+                   ca.horzcat(-ca.DM.eye(nv), ca.DM.zeros(nv, m)))  # G (v, s) >= h
+    h = ca.vertcat(lower[lo], -upper[up], ca.DM.zeros(m), lbx, -ubx)
+    Q = ca.diagcat(hess, ca.diag(SLACK_QUADRATIC * norm**2)) / c
+    q = ca.vertcat(grad, SLACK_WEIGHT * norm) / c
+    x = ca.vertcat((lbx + ubx) / 2, ca.DM.zeros(m))
+    w, lam = ca.fmax(G @ x - h, 1.0), ca.MX.ones(G.shape[0])
+    iteration = _ipm_iteration(nv + m, G.shape[0])
+    for _ in range(QP_ITERATIONS):
+        x, w, lam = iteration(x, w, lam, Q, q, G, h)
+    finite = ca.mmin(ca.fabs(x) < ca.inf)
+    return ca.if_else(finite, ca.fmin(ca.fmax(x[:nv], lbx), ubx), 0), finite
 
 
 def _shift(plan, t):
@@ -180,7 +232,7 @@ def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
     q = split(qn)
     lin = _linearisation(model)
     unit = ca.vertcat(q["tmax"] * ca.DM.ones(n), 1 / q["w"])  # the QP's variables: du / Tmax, w dtau
-    current, failed, broke_down = _shift(plan, t), 0, 0
+    current, failed = _shift(plan, t), 0
     for _ in range(iterations):
         u, tau = current[:n], current[n + 1]
         res, jres, cons, jcons, lower, upper = lin(z, u, tau, t, qn)
@@ -193,13 +245,13 @@ def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
         lbx = ca.fmax(ca.vertcat(q["T1"] - u, t + MIN_HORIZON_S - tau) / unit, -TRUST_REGION)
         ubx = ca.fmin(ca.vertcat(q["tmax"] - u, q["tau_max"] - tau) / unit, TRUST_REGION)
         lbx = ca.fmin(lbx, ubx)  # (only a plan already broken by a failed iteration has them crossed)
-        dv, broken = _qp_step(jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons,
-                              lower - cons, upper - cons, lbx, ubx)
-        broke_down = ca.fmax(broke_down, 1 - finite)
-        failed = ca.fmax(failed, ca.fmax(broken > FEASIBILITY_TOL, 1 - finite))
-        step = dv * unit
+        dv, ok = _qp_step(jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons,
+                          lower - cons, upper - cons, lbx, ubx)
+        ok = ok * finite
+        failed = ca.fmax(failed, 1 - ok)
+        step = ca.if_else(ok, dv * unit, 0)
         current = ca.vertcat(u + step[:n], t, tau + step[n])
-    new = ca.if_else(broke_down, plan, current) if ACCEPT_SOFT else ca.if_else(failed, plan, current)
+    new = current
     return ca.Function(f"rti_replan_{model.name}_{iterations}", [z, plan, t, qn], [new, failed],
                        ["z", "plan", "t", "qn"], ["plan_f", "failed"])
 
