@@ -10,22 +10,24 @@ u_N, t_s, tau)`` [N, s, s].  A re-plan at time ``t`` from the estimate ``z`` (th
 2. **linearise**: single shooting of the rigid model (:mod:`models.tether`, tension scaled by
    ``1 + b``) from ``z`` over the ``N`` intervals, :data:`SUBSTEPS` RK4 steps each; the lock state
    ``x_N`` and the payout rates at the nodes, and their CasADi Jacobians in ``(u, tau)``;
-3. **QP** (Gauss-Newton; dense, solved by CasADi's ``qrqp`` active-set solver, :func:`_qp_step`):
-   minimise the squares of the NMPC's residuals (the same objective as
-   :func:`ocp.problems.controllers.nmpc_problem`: the linearised entry miss ``g . (x_N - x_lock)``,
-   ``TIME_WEIGHT``, ``SPIN_WEIGHT`` and ``LENGTH_WEIGHT`` terms), plus a step penalty
-   :data:`STEP_WEIGHT` on ``(du / Tmax)^2`` and ``(w dtau)^2`` (the Levenberg-Marquardt term that
+3. **QP** (Gauss-Newton, dense, :func:`_qp_step`): minimise the squares of the NMPC's residuals (the same
+   objective as :func:`ocp.problems.controllers.nmpc_problem`: the linearised entry miss
+   ``g . (x_N - x_lock)``, ``TIME_WEIGHT``, ``SPIN_WEIGHT`` and ``LENGTH_WEIGHT`` terms), plus a step
+   penalty :data:`STEP_WEIGHT` on ``(du / Tmax)^2`` and ``(w dtau)^2`` (the Levenberg-Marquardt term that
    makes the step unique: four residuals, ``N + 1`` unknowns), subject to the linearised
    ``0 <= V_r(tau) <= lock_rate_max``, ``r(tau) <= L + LENGTH_RESERVE_M``, ``V_r >= 0`` at the inner
-   nodes, ``T1 <= u <= Tmax`` and ``t + MIN_HORIZON_S <= tau <= tau_max``;
-4. **accept** the full step unless the QP's answer breaks a linearised constraint by more than
-   :data:`FEASIBILITY_TOL` (an infeasible QP): then the old plan is kept and the solve counts as failed.
+   nodes (all soft: slacks with an exact-penalty weight, so the QP is feasible for any data), the trust
+   region :data:`TRUST_REGION`, ``T1 <= u <= Tmax`` and ``t + MIN_HORIZON_S <= tau <= tau_max``; solved by
+   a fixed number of interior-point iterations written in CasADi (:func:`_ipm_iteration`), so a compiled
+   sample has no solver that can fail;
+4. **accept** the step unless its arithmetic broke down (a non-finite prediction or QP answer): then that
+   iteration takes no step and the solve counts as failed.
 
-**Status: not fit for the studies.**  On 10 samples at 400 km (1-sigma errors, the study's grid, the VM)
-the entry angle misses the nominal by up to 1.0 deg and two samples lock short of any entry, where the
-Ipopt NMPC misses by thousandths; ``closed_loop`` therefore runs the Ipopt NMPC.  Compiled to C, a
-``qrqp`` failure (any re-plan) aborts the whole generated function (CasADi's generated conic call returns
-an error), so the compiled path is not usable either until the QP cannot fail.
+Why the earlier version missed by 1 deg (10 samples at 400 km, 1-sigma errors): its step penalty was 1e-4,
+so the QP's Hessian spanned 1e-4 .. 6e6, and CasADi's ``qrqp`` returned steps outside their own bounds
+(tensions below T1 and above Tmax) while reporting success; the plans then diverged.  With the step
+penalty 1.0 ``qrqp`` agreed with daqp but still stopped at its iteration limit on 35 of 461 re-plans at 3x
+the errors, and a failed ``conic`` call aborts a whole generated C function, so the QP is now solved here.
 
 This is not the shrinking-horizon NMPC of :class:`ocp.problems.controllers.NMPC` (Ipopt to
 convergence on a multiple-shooting transcription): each re-plan takes one step of that problem's
@@ -66,12 +68,13 @@ STEP_WEIGHT = 1.0
 Tmax on one interval costs as much as a 1e-6 rad miss.  At 1e-4 (the earlier value) the QP's Hessian spanned
 1e-4 .. 6e6 (10 samples at 400 km): qrqp then returned steps outside their own bounds while reporting success
 (at t = 61 s of sample 0: cost -119 where the optimum, by daqp, HiGHS, OSQP and qpOASES alike, is -8.59), and
-those plans drove the entry miss to 1 deg; at 1.0 qrqp agrees with daqp on every re-plan of the 10 samples."""
+those plans drove the entry miss to 1 deg; at 1.0 the 10 samples fly the same with qrqp as with daqp (largest
+miss 0.0016 deg)."""
 ROW_SCALE = ca.DM([0.01, 1.0, *[0.01] * (INTERVALS - 1)])
 """Units of the constraint rows (V_r at the lock m/s, the lock length m, V_r at the inner nodes m/s)."""
 QP_ITERATIONS = 30
-"""Interior-point iterations of each QP (:func:`_qp_step`): on the 461 re-plans of 6 samples at 3x the
-errors (400 km) the answers are within 3e-4 (largest), 2e-5 (99 %) of daqp's in the unit box."""
+"""Interior-point iterations of each QP (:func:`_qp_step`): on 93 re-plans (every fifth of 6 samples' at 3x
+the errors, 400 km) the answers are within 4.5e-5 of daqp's (the step's units: Tmax, 1 / w), median 2.5e-7."""
 MU_FLOOR = 1e-13
 """The interior point's complementarity target never goes below this (the objective's units over H's
 scale)."""
@@ -120,30 +123,47 @@ def nominal_plan(T1, T2, t1, t2, n: int = INTERVALS):
 
 
 @lru_cache(maxsize=None)
+def _interval(model: TetherModel) -> ca.Function:
+    """(x, u, p, h) -> (x after one plan interval of h s, its Jacobians in x, u and h): :data:`SUBSTEPS` RK4
+    steps of the model (SX, differentiated by CasADi)."""
+    x, u, p, h = ca.SX.sym("x", 5), ca.SX.sym("u"), ca.SX.sym("p", 4), ca.SX.sym("h")
+    xf = rk4(model.deployment, SUBSTEPS)(x, u, p, h)[0]
+    return ca.Function(f"rti_interval_{model.name}", [x, u, p, h],
+                       [xf, ca.jacobian(xf, x), ca.jacobian(xf, u), ca.jacobian(xf, h)])
+
+
+@lru_cache(maxsize=None)
 def _linearisation(model: TetherModel) -> ca.Function:
     """(z, u, tau, t, qn) -> (residuals, their Jacobian, constraint rows, their Jacobian, lower, upper)
-    of the QP about the plan ``u`` (N) locking at tau, from the estimate z at time t (module doc)."""
+    of the QP about the plan ``u`` (N) locking at tau, from the estimate z at time t (module doc).  The
+    sensitivities in ``v = (u, tau)`` are carried through the intervals by the chain rule on
+    :func:`_interval`'s Jacobians (``dx_j+1/dv = A dx_j/dv + B e_j + C / N`` on tau: the small C code of
+    one interval, called N times)."""
     n = INTERVALS
-    z, u, tau, t, qn = (ca.SX.sym("z", 6), ca.SX.sym("u", n), ca.SX.sym("tau"), ca.SX.sym("t"),
-                        ca.SX.sym("qn", NQ))
+    z, u, tau, t, qn = (ca.MX.sym("z", 6), ca.MX.sym("u", n), ca.MX.sym("tau"), ca.MX.sym("t"),
+                        ca.MX.sym("qn", NQ))
     q = split(qn)
     p = ca.vertcat(q["p"][:3], q["p"][3] * (1 + z[5]))
-    step = rk4(model.deployment, SUBSTEPS)
+    interval = _interval(model)
     h = (tau - t) / n
-    x, rates = z[:5], []
+    x, dx, rates, drates = z[:5], ca.MX.zeros(5, n + 1), [], []
     for j in range(n):
-        x = step(x, u[j], p, h)[0]
+        x, A, B, C = interval(x, u[j], p, h)
+        dx = A @ dx + ca.horzcat(ca.MX.zeros(5, j), B, ca.MX.zeros(5, n - j - 1), C / n)
         rates.append(x[V_R])
+        drates.append(dx[V_R, :])
     w = q["w"]
-    res = ca.vertcat(ca.dot(q["g"], x - q["x_lock"]), ca.sqrt(TIME_WEIGHT) * w * (tau - q["t_lock"]),
-                     ca.sqrt(SPIN_WEIGHT) * x[V_THETA] / w,
-                     ca.sqrt(LENGTH_WEIGHT) * (x[R] - q["length"]) / LENGTH_SCALE) / MISS_SCALE_RAD
+    weights = ca.vertcat(1, ca.sqrt(TIME_WEIGHT) * w, ca.sqrt(SPIN_WEIGHT) / w,
+                         ca.sqrt(LENGTH_WEIGHT) / LENGTH_SCALE) / MISS_SCALE_RAD
+    res = weights * ca.vertcat(ca.dot(q["g"], x - q["x_lock"]), tau - q["t_lock"], x[V_THETA],
+                               x[R] - q["length"])
+    jres = weights * ca.vertcat(q["g"].T @ dx, ca.horzcat(ca.MX.zeros(1, n), 1), dx[V_THETA, :], dx[R, :])
     cons = ca.vertcat(x[V_R], x[R] - q["length"] - LENGTH_RESERVE_M, *rates[:-1])
+    jcons = ca.vertcat(dx[V_R, :], dx[R, :], *drates[:-1])
     lower = ca.vertcat(0, -ca.inf, *[0] * (n - 1))
     upper = ca.vertcat(q["lock_rate_max"], 0, *[ca.inf] * (n - 1))
-    v = ca.vertcat(u, tau)
     return ca.Function(f"rti_linearisation_{model.name}", [z, u, tau, t, qn],
-                       [res, ca.jacobian(res, v), cons, ca.jacobian(cons, v), lower, upper])
+                       [res, jres, cons, jcons, lower, upper])
 
 
 LOWER_ROWS = (0, *range(2, INTERVALS + 1))
@@ -226,7 +246,8 @@ def _shift(plan, t):
 @lru_cache(maxsize=None)
 def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
     """(z, plan, t, qn) -> (plan, failed): ``iterations`` Gauss-Newton QP steps from the shifted plan (module
-    doc); ``failed`` 1 where an answer broke its linearised constraints (the old plan is then returned)."""
+    doc); ``failed`` 1 where an iteration's prediction or QP answer was not finite (that iteration took no
+    step)."""
     n = INTERVALS
     z, plan, t, qn = ca.MX.sym("z", 6), ca.MX.sym("plan", n + 2), ca.MX.sym("t"), ca.MX.sym("qn", NQ)
     q = split(qn)
