@@ -58,10 +58,14 @@ Table 1's longest is 2140 s): one grid, so each symbolic chain is built once per
 HISTORY_SAMPLES = 3
 LAND_SAMPLES = 200
 """A mission's first samples per cell flown on to the ground (the descent costs about 15 ms a sample)."""
+STUDIED = ("open_loop", "tracking", "tracking_entry", "nmpc_rti")
+"""The default run's controllers: the NMPC is the compiled real-time iteration (:mod:`ocp.problems.nmpc_rti`);
+``--fine`` adds the Ipopt NMPC (``nmpc``, marched in Python) at 400 km (nominal group) on
+``SETTINGS.nmpc_samples`` as its reference."""
 GROUPS = {  # group: (lengths, error multiple, lock rule, controllers)
-    "nominal": ("table", 1.0, "rest", CONTROLLERS),
+    "nominal": ("table", 1.0, "rest", STUDIED),
     "design": ("design", 1.0, "rest", ("open_loop", "tracking")),
-    "stress": ("table", 3.0, "rest", ("open_loop", "tracking", "tracking_entry", "nmpc")),
+    "stress": ("table", 3.0, "rest", STUDIED),
     "clock": ("table", 1.0, "clock", ("open_loop", "tracking_entry")),
 }
 
@@ -98,14 +102,16 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
     s = s * case["sensor_scale"]
     runs = cc.run(nom, case["controller"], Actuator(), d, s, PERIOD_S, case.get("lock_rate_max_m_s", 0.0),
                   case.get("lock_rule", "rest"))
-    solves = [q for r in runs for q in r.get("solves", [])]
-    failed = sum(not q["success"] for q in solves)
+    solves = [q for r in runs for q in r.get("solves", [])] if case["controller"] == "nmpc" else []
+    count = len(solves) if solves else int(sum(r.get("solves", 0) for r in runs))  # compiled: per-run counts
+    failed = (sum(not q["success"] for q in solves) if solves
+              else int(sum(r.get("failed_solves", 0) for r in runs)))
     lock_length = [float(r["r"][-1]) for r in runs]
     snatch = snatch_tension([r["lock_rate"] for r in runs], lock_length, nom.problem.scenario)
     unflown = int(np.sum(~np.isfinite(lock_length)))  # not flown: a non-finite state, not a missed entry
     record = {
         "status": "not_converged" if failed or unflown else "converged",
-        "reason": f"{failed} of {len(solves)} NMPC solves failed (the last plan was flown)" if failed
+        "reason": f"{failed} of {count} NMPC solves failed (the last plan was flown)" if failed
         else f"{unflown} of {len(runs)} samples not flown (a non-finite state)" if unflown else "converged",
         "nominal_entry_angle_deg": nom.solution.entry.flight_path_angle_deg,
         "length_m": nom.solution.length_m, "tmax_N": nom.tmax_N,
@@ -116,7 +122,7 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
                                                     "lock_tension")},
         "lock_length_m": lock_length, "snatch_tension": snatch.tolist(),
         "lock_peak_tension": (np.array([r["lock_tension"] for r in runs]) + snatch).tolist(),
-        "solve_time_s": [q["wall_time_s"] for q in solves], "solves": len(solves), "failed_solves": failed,
+        "solve_time_s": [q["wall_time_s"] for q in solves], "solves": count, "failed_solves": failed,
     }
     if case["controller"] != "open_loop":  # the open loop runs no estimator
         active = [np.asarray(r["active"]) > 0 for r in runs]
@@ -170,12 +176,9 @@ def _cases(quick: bool, fine: bool, tether: str) -> list[dict]:
             alt = float(row.altitude_km)
             if quick and alt != 400.0:
                 continue
-            for name in names:
-                count = n
-                if name == "nmpc":  # numeric, step by step: few samples, the 400 km nominal case by default
-                    if not (fine or (group == "nominal" and alt == 400.0)):
-                        continue
-                    count = 2 if quick else st.nmpc_fine_samples if fine else st.nmpc_samples
+            reference = ("nmpc",) if fine and group == "nominal" and alt == 400.0 else ()
+            for name in names + reference:
+                count = st.nmpc_samples if name == "nmpc" else n  # the Ipopt NMPC: a Python march
                 chunk = 10 if name == "nmpc" else CHUNK
                 cases += [{"group": group, "altitude_km": alt, "controller": name, "lock_rule": rule,
                            "length": float(row.length_m) if length == "table" else "design",
@@ -188,15 +191,14 @@ def _cases(quick: bool, fine: bool, tether: str) -> list[dict]:
 def _mission_cases(mission, quick: bool, tether: str) -> list[dict]:
     """Engine cases of a mission's own closed loop: its orbit, law, length (or design), errors, seed and
     samples, at its 1-sigma errors (nominal) and three times them (stress), every controller that flies its
-    law (the NMPC: the relay law only, on SETTINGS.nmpc_samples)."""
+    law (the NMPC: the relay law only)."""
     mc, alt = mission.monte_carlo, mission.problem().orbit_altitudes_km()["semi_major_axis_altitude_km"]
     n = SETTINGS.quick_samples if quick else mc.samples
     land = min(n, LAND_SAMPLES)
     cases = []
     for group, scale in (("nominal", 1.0), ("stress", 3.0)):
-        for name in (c for c in CONTROLLERS if c != "nmpc" or mission.law.name == "relay"):
-            count = min(n, 2 if quick else SETTINGS.nmpc_samples) if name == "nmpc" else n
-            chunk = 10 if name == "nmpc" else CHUNK
+        for name in (c for c in STUDIED if c != "nmpc_rti" or mission.law.name == "relay"):
+            count, chunk = n, CHUNK
             cases += [{"group": group, "altitude_km": alt, "controller": name, "lock_rule": "rest",
                        "length": "design" if mission.length_m is None else mission.length_m,
                        "orbit": list(astuple(mission.orbit)), "law": mission.law.to_dict(), "samples": n,
@@ -293,7 +295,8 @@ def closed_loop(ctx: StudyContext) -> StudyOutput:
 def _case_arguments(parser) -> None:
     parser.add_argument("--altitude-km", type=float, help="circular orbit altitude, km (default 400)")
     parser.add_argument("--length-m", type=float, help="tether length L, m (default: the design length)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="nmpc", help="controller (default nmpc)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="nmpc_rti",
+                        help="controller (default nmpc_rti, the compiled NMPC; nmpc: the Ipopt NMPC)")
     parser.add_argument("--seed", type=int, help="sample seed (default: the mission's)")
     parser.add_argument("--sample", type=int, default=0, help="sample row (default 0)")
     parser.add_argument("--samples", type=int, help="rows 0 .. N-1: their statistics (n, sigma, interval)")
@@ -330,7 +333,7 @@ def case_closed_loop(args, scenario: Scenario) -> dict:
                          f"{args.stress}, {args.sample}, {args.samples}")
     if not 0 <= args.lock_rate_max <= 100:
         raise ValueError(f"--lock-rate-max must be in [0, 100] m/s, got {args.lock_rate_max}")
-    if args.lock_rate_max and args.controller != "nmpc":
+    if args.lock_rate_max and args.controller not in ("nmpc", "nmpc_rti"):
         raise ValueError(f"--lock-rate-max is an NMPC setting; controller {args.controller!r} plans no lock")
     disp = (mission.errors if own else Dispersions()).scaled(args.stress)
     seed = args.seed if args.seed is not None else mission.monte_carlo.seed if own else SEED

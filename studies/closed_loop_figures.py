@@ -16,7 +16,8 @@ HIST_EDGES_DEG = np.linspace(-1.85, -1.05, 161)
 HIST_TICKS_DEG = (-1.8, -1.5, -1.2)
 """Entry-angle ticks of the histograms (three fit a panel a fifth of the page wide)."""
 LABELS = {"open_loop": "open loop (the law's program)", "tracking": "tracking (LQR, terminal design)",
-          "tracking_entry": "tracking (LQR, entry-only design)", "nmpc": "shrinking-horizon NMPC"}
+          "tracking_entry": "tracking (LQR, entry-only design)", "nmpc_rti": "NMPC (real-time iteration)",
+          "nmpc": "NMPC (Ipopt, reference)"}
 COLORS = {name: f"C{i}" for i, name in enumerate(CONTROLLERS)}
 
 

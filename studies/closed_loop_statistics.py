@@ -16,10 +16,10 @@ from ocp.problems.monte_carlo import MonteCarlo, std_interval
 @dataclass(frozen=True)
 class Settings:
     """The study's settings.  ``monte_carlo``: corridor, samples per case at default resolution, seed
-    (the dispersion study's); ``fine_samples``, ``quick_samples``; ``nmpc_samples`` (default: the 400 km
-    nominal case only, a Python march of about 3 s a sample) and ``nmpc_fine_samples`` (every nominal
-    case); ``period_s`` the control period; ``breaking_strength_Pa`` 3.0 GPa (Dyneema SK75 fibre, about
-    3.5 GPa, less a braid's derating: a documented choice) and ``fibre_modulus_Pa`` 100 GPa (the
+    (the dispersion study's); ``fine_samples``, ``quick_samples``; ``nmpc_samples``: the Ipopt NMPC's
+    samples (``--fine`` only: the 400 km nominal case, the compiled NMPC's reference; a Python march of
+    2-4 s a sample); ``period_s`` the control period; ``breaking_strength_Pa`` 3.0 GPa (Dyneema SK75 fibre,
+    about 3.5 GPa, less a braid's derating: a documented choice) and ``fibre_modulus_Pa`` 100 GPa (the
     scenario's E S is this modulus on the fibre's cross-section), so the breaking load is
     ``strength * E S / modulus``; ``bootstrap`` resamples of each sigma's 95 % interval;
     ``min_samples``: no statistic is stated on fewer."""
@@ -28,7 +28,6 @@ class Settings:
     fine_samples: int = 2000
     quick_samples: int = 30
     nmpc_samples: int = 30
-    nmpc_fine_samples: int = 200
     period_s: float = 10.0
     breaking_strength_Pa: float = 3.0e9
     fibre_modulus_Pa: float = 1.0e11
@@ -133,7 +132,7 @@ def targets(ok: pd.DataFrame, where: str = "every Table 1 case") -> str:
     feedback targets on the 1-sigma errors at rest (nominal and design groups; the stress rows are in the
     summary)."""
     enough = ok[ok.samples >= SETTINGS.min_samples]
-    feedback = enough[enough.controller.isin(("tracking", "tracking_entry", "nmpc"))
+    feedback = enough[enough.controller.isin(("tracking", "tracking_entry", "nmpc_rti", "nmpc"))
                       & enough.group.isin(("nominal", "design"))]
 
     def verdict(flag):
@@ -142,10 +141,10 @@ def targets(ok: pd.DataFrame, where: str = "every Table 1 case") -> str:
     def ratio_ok(group):
         part = ok[(ok.group == group) & (ok.samples >= 200)].set_index(["controller", "altitude_km"])
         part = part[part.index.get_level_values(1).isin(
-            ok[(ok.group == group) & (ok.controller == "nmpc") & (ok.samples >= 200)].altitude_km)]
-        if "nmpc" not in part.index.get_level_values(0):
+            ok[(ok.group == group) & (ok.controller == "nmpc_rti") & (ok.samples >= 200)].altitude_km)]
+        if "nmpc_rti" not in part.index.get_level_values(0):
             return None
-        r = (part.loc["nmpc"].entry_angle_std_deg / part.loc["open_loop"].entry_angle_std_deg).dropna()
+        r = (part.loc["nmpc_rti"].entry_angle_std_deg / part.loc["open_loop"].entry_angle_std_deg).dropna()
         return None if r.empty else bool((r <= 1 / 3).all())
 
     return "Targets: " + "; ".join([

@@ -75,6 +75,16 @@ def test_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400, name):
     assert out["lock_rate"][0] == 0.0 and out["violations"][0] == 0
 
 
+def test_the_compiled_rti_nmpc_with_zero_error_reproduces_the_nominal_entry_angle(nom, relay_400):
+    """The issue's 1e-4 deg for the studies' NMPC (compiled, through the lagged brake), at rest, no failed
+    re-plan."""
+    d, s = _zero(nom)
+    out = cc.evaluate(nom, "nmpc_rti", Actuator(), d, s)
+    assert abs(out["entry_angle_deg"][0] - relay_400.entry.flight_path_angle_deg) < 1e-4
+    assert out["lock_rate"][0] == 0.0 and out["violations"][0] == 0
+    assert out["solves"][0] > 20 and out["failed_solves"][0] == 0
+
+
 def test_the_open_loop_needs_its_switch_lead_through_the_brake(nom, relay_400):
     """Without the lead the lagged brake's missing impulse moves the entry angle by more than the issue's
     1e-4 deg (the lead is what the zero-error test above checks)."""
@@ -301,19 +311,17 @@ def test_the_compiled_march_equals_the_unrolled_chain(nom, name, rule):
         np.testing.assert_allclose(new[key], ref[key], rtol=0, atol=1e-9, err_msg=key)
 
 
-@pytest.mark.xfail(raises=RuntimeError, strict=True,
-                   reason="a qrqp failure in the generated C aborts the whole compiled sample (nmpc_rti doc)")
 def test_the_compiled_rti_nmpc_equals_its_python_march(nom):
     """The issue's 1e-6: the RTI NMPC compiled (plan carried through mapaccum, re-plans short-circuited)
-    against the same algorithm marched in Python through closed_loop.simulate.  Passed at 0.0 with the
-    earlier closed-form QP (commit 'WIP: RTI NMPC compiled'); with qrqp the compiled sample aborts."""
+    against the same algorithm marched in Python through closed_loop.simulate (the same CasADi functions
+    called step by step); no re-plan failed."""
     d = sample(1, SEED, 3, Dispersions())
     s = cln.sensor_noise(1, SEED, 3, Sensors(), nom)
     new = cc.evaluate(nom, "nmpc_rti", Actuator(), d, s)
     ctrl = cl.controller("nmpc_rti", nom)
     ref = cl.march(nom, ctrl, Actuator(), d[0], s[0])
     assert len(ctrl.solves) == new["solves"][0] > 20
-    assert sum(not q["success"] for q in ctrl.solves) == new["failed_solves"][0]
+    assert all(q["success"] for q in ctrl.solves) and new["failed_solves"][0] == 0
     for key in ("lock_time", "lock_rate", "T", "r"):
         np.testing.assert_allclose(new[key].ravel(), np.ravel(ref[key]), rtol=1e-6, atol=1e-6, err_msg=key)
     assert np.nan_to_num(new["entry_angle_deg"][0]) == pytest.approx(np.nan_to_num(ref["entry_angle_deg"]),

@@ -98,7 +98,7 @@ def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca
             solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(plan_z, plan, t, qn)
             new = ca.if_else(due, ca.vertcat(*solved), ca.vertcat(plan, 0), True)
             plan, solves, failed = new[:NPLAN], solves + due, failed + new[NPLAN]
-            demand = rti.plan_tension(plan, t)
+            demand = rti.command(plan, t, qn)
         if feedback:
             demand = actuator.lead(demand, c["tension"], h)
         u = actuator.set_point(demand, c["set_prev"], h, T1, tmax)

@@ -51,10 +51,10 @@ from ocp.problems.release import STEPS, cut_entry
 from ocp.problems.tether_ocp import TetherOCPOptions, tether_data
 from ocp.shooting import ShootingResult, multiple_shooting
 
-CONTROLLERS = ("open_loop", "tracking", "tracking_entry", "nmpc")
-"""Controller names: ``tracking_entry`` is the tracking law with the earlier terminal design; ``nmpc`` the
-NMPC below (Ipopt to convergence at every re-plan, marched in Python).  ``nmpc_rti`` (not in this list: not
-yet fit for the studies, see :mod:`ocp.problems.nmpc_rti`) is the real-time-iteration NMPC, compiled."""
+CONTROLLERS = ("open_loop", "tracking", "tracking_entry", "nmpc_rti", "nmpc")
+"""Controller names: ``tracking_entry`` is the tracking law with the earlier terminal design; ``nmpc_rti``
+the real-time-iteration NMPC (:mod:`ocp.problems.nmpc_rti`, compiled: the studies' NMPC); ``nmpc`` the NMPC
+below (Ipopt to convergence at every re-plan, marched in Python: the reference)."""
 
 
 def biased(p, b):

@@ -92,10 +92,11 @@ SLACK_QUADRATIC = 1.0
 MISS_SCALE_RAD = 1e-4
 """The objective's unit: residuals are divided by this (the QP sees O(1) numbers)."""
 DATA = ("g", 5), ("x_lock", 5), ("t_lock", 1), ("w", 1), ("length", 1), ("T1", 1), ("tmax", 1), \
-    ("p", 4), ("lock_rate_max", 1), ("tau_max", 1)
+    ("p", 4), ("lock_rate_max", 1), ("tau_max", 1), ("brake", 1)
 """The re-plan's data vector ``qn``: entry gradient at the nominal lock (rad per state unit), the nominal
 lock state, its time s, the mean motion rad/s, L m, T1 and Tmax N, the model's nominal parameters, the
-largest payout rate at the lock m/s, the latest lock time s."""
+largest payout rate at the lock m/s, the latest lock time s, the least tension beyond the planned lock N
+(the nominal's T2, :func:`command`)."""
 NQ = sum(n for _, n in DATA)
 
 
@@ -107,12 +108,24 @@ def split(qn) -> dict:
     return out
 
 
-def plan_tension(plan, t):
-    """The plan's tension at time t (s): the interval holding t, the last one beyond the lock."""
+def plan_tension(plan, t, brake=0.0):
+    """The plan's tension at time t (s): the interval holding t; beyond the planned lock the last one, at
+    least ``brake`` N (the command that brings a reel still paying out to rest: :func:`command`)."""
     n = plan.shape[0] - 2
     t_s, tau = plan[n], plan[n + 1]
     i = ca.fmin(ca.fmax(ca.floor(n * (t - t_s) / (tau - t_s)), 0), n - 1)
-    return sum(plan[j] * (i == j) for j in range(n))
+    inside = sum(plan[j] * (i == j) for j in range(n))
+    return ca.if_else(t < tau, inside, ca.fmax(inside, brake))
+
+
+def command(plan, t, qn):
+    """The NMPC's tension at time t: :func:`plan_tension`, braking beyond the planned lock at no less than the
+    nominal's T2 (``qn``'s ``brake``).  A plan ends with the reel predicted at rest, often on a tension below
+    the one that holds the locked line (sample 19 at 400 km, 1 sigma: 0.52 N where about 0.7 N holds it);
+    the reel, a few cm/s short of rest at the plan's end, then paid out again under the plan's last tension
+    and was still at 10 m/s when the stretch ran out (a 10 m/s snatch, 0.07 deg miss).  The T2 stage's
+    tension stops it within seconds and stays below Tmax under the errors (the open loop brakes under it)."""
+    return plan_tension(plan, t, split(qn)["brake"])
 
 
 def nominal_plan(T1, T2, t1, t2, n: int = INTERVALS):
@@ -284,7 +297,7 @@ def data(nom, lock_rate_max_m_s: float = 0.0) -> np.ndarray:
     tau_max = sol.phase1_time_s + REST_STRETCH * sol.phase2_time_s - nom.h[1]
     return np.concatenate([gradient, nom.x_lock[:5], [sol.deployment_time_s, problem.mean_motion,
                                                       sol.length_m, problem.scenario.T1_N, nom.tmax_N],
-                           np.asarray(problem.params[:4]).ravel(), [lock_rate_max_m_s, tau_max]])
+                           np.asarray(problem.params[:4]).ravel(), [lock_rate_max_m_s, tau_max, sol.T2_N]])
 
 
 PERIOD_S = 10.0
@@ -329,4 +342,4 @@ class RTI:
                                                                                         self.qn)
             self.plan = plan
             self.solves.append({"t_s": float(t), "success": not float(failed)})
-        return plan_tension(self.plan, t)
+        return command(self.plan, t, self.qn)
