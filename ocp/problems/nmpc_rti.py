@@ -186,7 +186,20 @@ UPPER_ROWS = (0, 1)
 
 
 @lru_cache(maxsize=None)
-def _ipm_iteration(nx: int, ni: int) -> ca.Function:
+def _patterns(nv: int, m: int) -> tuple:
+    """The sparsity of the QP's Q (H dense, the slacks' block diagonal) and G (the soft rows dense in v with
+    their slack, then the slacks' and the box's unit rows): the augmented system's LDL factorisation keeps
+    them (a dense 79 x 79 system cost 5x more)."""
+    lo, up = list(LOWER_ROWS), list(UPPER_ROWS)
+    eye, empty = ca.DM.eye(m), lambda r, c: ca.DM(r, c)  # noqa: E731  (structurally empty)
+    G = ca.vertcat(ca.horzcat(ca.DM.ones(len(lo), nv), eye[lo, :]),
+                   ca.horzcat(ca.DM.ones(len(up), nv), eye[up, :]), ca.horzcat(empty(m, nv), eye),
+                   ca.horzcat(ca.DM.eye(nv), empty(nv, m)), ca.horzcat(ca.DM.eye(nv), empty(nv, m)))
+    return ca.diagcat(ca.DM.ones(nv, nv), eye).sparsity(), G.sparsity()
+
+
+@lru_cache(maxsize=None)
+def _ipm_iteration(nv: int, m: int) -> ca.Function:
     """One Mehrotra predictor-corrector iteration of a primal-dual interior point for ``min 1/2 x'Qx + q'x``
     s.t. ``G x >= h`` (``w = G x - h >= 0`` its slacks, ``lam >= 0`` their multipliers; infeasible start):
     (x, w, lam, Q, q, G, h) -> (x, w, lam).  Each direction solves the symmetric quasi-definite augmented
@@ -194,8 +207,10 @@ def _ipm_iteration(nx: int, ni: int) -> ca.Function:
     as the barrier closed: answers 0.2 off in the unit box on 461 re-plans at 3x the errors); the step keeps
     99 % of the way to the boundary; the complementarity target never goes below :data:`MU_FLOOR`.  A
     non-finite system takes no step."""
+    sq, sg = _patterns(nv, m)
+    nx, ni = sg.size2(), sg.size1()
     x, w, lam = ca.MX.sym("x", nx), ca.MX.sym("w", ni), ca.MX.sym("lam", ni)
-    Q, q, G, h = ca.MX.sym("Q", nx, nx), ca.MX.sym("q", nx), ca.MX.sym("G", ni, nx), ca.MX.sym("h", ni)
+    Q, q, G, h = ca.MX.sym("Q", sq), ca.MX.sym("q", nx), ca.MX.sym("G", sg), ca.MX.sym("h", ni)
     rd, rp = Q @ x + q - G.T @ lam, G @ x - w - h
     mu = ca.dot(w, lam) / ni
     K = ca.blockcat([[Q, G.T], [G, -ca.diag(w / lam + KKT_REGULARISATION)]])
@@ -215,7 +230,7 @@ def _ipm_iteration(nx: int, ni: int) -> ca.Function:
     sigma = ca.fmin((ca.dot(w + a * dw, lam + a * dl) / ni / ca.fmax(mu, MU_FLOOR)) ** 3, 1.0)
     dx, dw, dl = direction(-w * lam + ca.fmax(sigma * mu, MU_FLOOR) - dw * dl)  # corrector
     a = ca.if_else(sane, 0.99 * ca.fmin(longest(w, dw), longest(lam, dl)), 0)
-    return ca.Function(f"rti_ipm_iteration_{nx}_{ni}", [x, w, lam, Q, q, G, h],
+    return ca.Function(f"rti_ipm_iteration_{nv}_{m}", [x, w, lam, Q, q, G, h],
                        [x + a * dx, w + a * dw, lam + a * dl])
 
 
@@ -234,14 +249,14 @@ def _qp_step(hess, grad, rows, lower, upper, lbx, ubx):
     c = ca.fmax(1.0, ca.mmax(ca.diag(hess)))
     eye = ca.DM.eye(m)
     G = ca.vertcat(ca.horzcat(rows[lo, :], eye[lo, :]), ca.horzcat(-rows[up, :], eye[up, :]),
-                   ca.horzcat(ca.DM.zeros(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM.zeros(nv, m)),
-                   ca.horzcat(-ca.DM.eye(nv), ca.DM.zeros(nv, m)))  # G (v, s) >= h
+                   ca.horzcat(ca.DM(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM(nv, m)),
+                   ca.horzcat(-ca.DM.eye(nv), ca.DM(nv, m)))  # G (v, s) >= h
     h = ca.vertcat(lower[lo], -upper[up], ca.DM.zeros(m), lbx, -ubx)
     Q = ca.diagcat(hess, ca.diag(SLACK_QUADRATIC * norm**2)) / c
     q = ca.vertcat(grad, SLACK_WEIGHT * norm) / c
     x = ca.vertcat((lbx + ubx) / 2, ca.DM.zeros(m))
     w, lam = ca.fmax(G @ x - h, 1.0), ca.MX.ones(G.shape[0])
-    iteration = _ipm_iteration(nv + m, G.shape[0])
+    iteration = _ipm_iteration(nv, m)
     for _ in range(QP_ITERATIONS):
         x, w, lam = iteration(x, w, lam, Q, q, G, h)
     finite = ca.mmin(ca.fabs(x) < ca.inf)
