@@ -3,7 +3,9 @@ against the unrolled chain it replaces (ocp/problems/closed_loop_chain.py: simul
 virtual machine), on one study cell: 400 km, L = 31200 m, 200 samples at the 1-sigma errors, the study's
 grid (216 control steps per phase).  CPU time (time.process_time) of the build (the compiled one: from a
 warm disk cache, ocp.jit) and of the evaluation, per controller, and the largest difference of their
-entry angles.
+entry angles.  The NMPC: the compiled real-time iteration (nmpc_rti) on the 200 samples against its own
+Python march (closed_loop_chain.march: the same functions called step by step) and the Ipopt NMPC (nmpc),
+both on the first 3 samples, CPU per sample.
 
 Run: python benchmarks/bench_closed_loop.py
 """
@@ -51,6 +53,21 @@ def main() -> None:
               f"{t3 - t2:.2f} s + evaluate {t4 - t3:.2f} s; ratio {(t2 - t0) / (t4 - t2):.1f}; "
               f"entry angles differ by {diff:.1e} deg")
 
+    cc.function(nom, "nmpc_rti", Actuator())
+    t0 = time.process_time()
+    new = cc.evaluate(nom, "nmpc_rti", Actuator(), d, s)
+    compiled = (time.process_time() - t0) / d.shape[0]
+    marched = {}
+    for name in ("nmpc_rti", "nmpc"):
+        t0 = time.process_time()
+        rows = [cl.march(nom, cl.controller(name, nom), Actuator(), d[i], s[i]) for i in range(3)]
+        marched[name] = ((time.process_time() - t0) / 3, np.array([r["entry_angle_deg"] for r in rows]))
+    diff = np.max(np.abs(marched["nmpc_rti"][1] - new["entry_angle_deg"][:3]))
+    failed, solves = int(new["failed_solves"].sum()), int(new["solves"].sum())
+    own, ipopt = marched["nmpc_rti"][0], marched["nmpc"][0]
+    print(f"nmpc_rti compiled {compiled:.4f} s a sample ({failed} failed re-plans of {solves}); its Python "
+          f"march {own:.3f} s a sample (entry angles differ by {diff:.1e} deg); the Ipopt NMPC {ipopt:.3f} s "
+          f"a sample; ratios {own / compiled:.1f}, {ipopt / compiled:.1f}")
 
 if __name__ == "__main__":
     main()
