@@ -82,6 +82,11 @@ KKT_REGULARISATION = 1e-10
 """Added to the augmented system's ``W / Lam`` block (a regularised, strictly quasi-definite system): at an
 active row ``w / lam`` reaches 1e-17, and CasADi's linear solvers refuse a matrix that singular (the
 evaluation fails)."""
+TENSION_CEILING = 0.9
+"""The plan's tensions are at most this times Tmax / (1 + b) (b the estimated bias): the true tension, the set
+point times 1 + bias + noise, then stays below Tmax but for the noise (5 % per segment at 1 sigma).  With
+the plan up to Tmax the lock's peak tension (the braking tension when the reel stops) was above Tmax in
+18.5 % of 200 samples at 500 km (1 sigma)."""
 TRUST_REGION = 0.2
 """Largest step of one Gauss-Newton iteration in the QP's units (0.2 Tmax on a tension, 0.2 / w on the lock
 time: 180 s at 400 km)."""
@@ -292,7 +297,8 @@ def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
         jres, jcons = jres @ ca.diag(unit), scale @ jcons @ ca.diag(unit)
         cons, lower, upper = (scale @ v for v in (cons, lower, upper))
         lbx = ca.fmax(ca.vertcat(q["T1"] - u, t + MIN_HORIZON_S - tau) / unit, -TRUST_REGION)
-        ubx = ca.fmin(ca.vertcat(q["tmax"] - u, q["tau_max"] - tau) / unit, TRUST_REGION)
+        ceiling = TENSION_CEILING * q["tmax"] / (1 + z[5])  # the estimated true tension's, N
+        ubx = ca.fmin(ca.vertcat(ceiling - u, q["tau_max"] - tau) / unit, TRUST_REGION)
         lbx = ca.fmin(lbx, ubx)  # (only a plan already broken by a failed iteration has them crossed)
         dv, ok = _qp_step(jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons,
                           lower - cons, upper - cons, lbx, ubx)
