@@ -89,7 +89,7 @@ def statistics(chunks: list[dict], corridor_deg: tuple = CORRIDOR_DEG) -> dict:
             "theta_within_3sigma_fraction": float(cat["theta_within_3sigma"].sum() / steps) if steps else nan,
             "V_theta_within_3sigma_fraction":
                 float(cat["V_theta_within_3sigma"].sum() / steps) if steps else nan,
-            "solves": int(cat["solve_time_s"].size),
+            "solves": int(sum(c.get("solves", 0) for c in chunks)),
             "failed_solves": int(sum(c.get("failed_solves", 0) for c in chunks)),
             "solve_time_s_median": float(np.median(cat["solve_time_s"])) if cat["solve_time_s"].size else nan,
             "solve_time_s_max": float(np.max(cat["solve_time_s"])) if cat["solve_time_s"].size else nan}
