@@ -101,7 +101,7 @@ def _closed_loop_case(scenario: dict, case: dict) -> dict:
     s = cln.sensor_noise(n, case["seed"], case["case_index"], Sensors(), nom)[rows]
     s = s * case["sensor_scale"]
     runs = cc.run(nom, case["controller"], Actuator(), d, s, PERIOD_S, case.get("lock_rate_max_m_s", 0.0),
-                  case.get("lock_rule", "rest"))
+                  case.get("lock_rule", "rest"), case["sensor_scale"])  # the filter assumes the errors drawn
     solves = [q for r in runs for q in r.get("solves", [])] if case["controller"] == "nmpc" else []
     count = len(solves) if solves else int(sum(r.get("solves", 0) for r in runs))  # compiled: per-run counts
     failed = (sum(not q["success"] for q in solves) if solves

@@ -140,6 +140,22 @@ def test_the_filter_is_consistent_without_swing_errors(nom):
     assert np.degrees(np.abs(out["theta_error"][active])).max() < 1.0  # the sensor: 0.5 deg a sample
 
 
+def test_the_filter_assuming_the_errors_drawn_is_consistent_at_3x(nom):
+    """3x the errors, 30 samples, tracking law: the filter assuming the 1-sigma errors has its theta and
+    V_theta errors within 3 sigma in only about 70 % of the steps; assuming the errors drawn (error_scale 3:
+    its noises, priors and tension noise scaled alike) in at least 99 %.  Scaling every covariance alike
+    leaves the Kalman gains, so the estimates and the entry angles are the same (to rounding)."""
+    d = sample(30, SEED, 3, Dispersions().scaled(3))
+    s = 3 * cln.sensor_noise(30, SEED, 3, Sensors(), nom)
+    out = {k: cc.evaluate(nom, "tracking", Actuator(), d, s, error_scale=k) for k in (1.0, 3.0)}
+    for k, low, high in ((1.0, 0.5, 0.9), (3.0, 0.99, 1.0)):
+        active = out[k]["active"] > 0
+        for name in ("theta", "V_theta"):
+            inside = np.abs(out[k][f"{name}_error"]) <= 3 * out[k][f"{name}_sigma"]
+            assert low <= inside[active].mean() <= high, (k, name)
+    np.testing.assert_allclose(out[3.0]["entry_angle_deg"], out[1.0]["entry_angle_deg"], rtol=0, atol=1e-9)
+
+
 def test_a_tension_bias_step_is_recovered_by_feedback(nom, relay_400):
     """+10 % on the T2 stage: a step of the brake's tension at the switch.  Open loop it moves the entry
     angle by 0.03 deg (at rest); the filter must recover the step and the tracking law bring the angle

@@ -339,9 +339,11 @@ def evaluate(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.
 
 
 def march(nom: Nominal, controller, actuator: Actuator, d: np.ndarray, s: np.ndarray,
-          lock_rule: str = "rest") -> dict:
-    """One run with numeric values, step by step (any controller; the NMPC needs it)."""
-    out = simulate(nom, controller, ca.DM(d), ca.DM(s), actuator, lock_rule)
+          lock_rule: str = "rest", error_scale: float = 1.0) -> dict:
+    """One run with numeric values, step by step (any controller; the NMPC needs it); the filter assumes
+    ``error_scale`` times the 1-sigma errors."""
+    out = simulate(nom, controller, ca.DM(d), ca.DM(s), actuator, lock_rule, Sensors().scaled(error_scale),
+                   ekf.EstimatorSettings().scaled(error_scale))
     res = results({k: out[k] for k in OUTPUTS})
     return {k: (v.ravel() if k in HISTORIES or k in ("x_cut", "p_cut") else v[0]) for k, v in res.items()}
 

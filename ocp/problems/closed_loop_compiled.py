@@ -55,7 +55,8 @@ def _carry_layout(nx: int, kind: str) -> dict:
     return out
 
 
-def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca.Function:
+def _step(nom, kind: str, i: int, actuator: Actuator, settings: ekf.EstimatorSettings,
+          first: bool = False) -> ca.Function:
     """One control step of stage ``i`` (module doc): (carry, h, mult, reading noise (2), x_ref (4), gain (4),
     re-plan flag, the stage's nominal tension, constants) -> (carry, history (8)).  ``mult`` the true
     tension's 1 + bias + noise of the step; the constants: the plant's and the model's parameters, T1, Tmax,
@@ -74,7 +75,6 @@ def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca
     c = {k: carry[s] for k, s in lay.items()}
     x, z, P = c["x"], c["z"], ca.reshape(c["P"], ekf.NE, ekf.NE)
     stopped, t = c["stopped"], c["t"]
-    settings = ekf.EstimatorSettings()
     if feedback:
         reading = ca.vertcat(x[THETA] + noise[0], x[V_R] + bias_v + noise[1])
         z_new, P_new, _ = ekf.update()(z, P, reading, variances)
@@ -130,10 +130,13 @@ def _step(nom, kind: str, i: int, actuator: Actuator, first: bool = False) -> ca
                        [ca.vertcat(*(out[k] for k in lay)), history])
 
 
-def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest") -> ca.Function:
+def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
+                    error_scale: float = 1.0) -> ca.Function:
     """F(d, s, q) -> :data:`ocp.problems.closed_loop_chain.OUTPUTS` of one sample for controller
     ``name``; ``q``: :func:`parameters` (nominal numbers, so one function serves every case of the same
-    structure)."""
+    structure).  The filter assumes the errors ``error_scale`` times the 1-sigma ones (its sensor noises,
+    priors and tension noise: :meth:`Sensors.scaled`, :meth:`EstimatorSettings.scaled`), as the samples
+    are drawn."""
     check_lock_rule(lock_rule)
     kind = KINDS[name]
     if kind == "rti" and lock_rule != "rest":
@@ -149,7 +152,7 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
     base = dict(zip(BASE, sym.c))
     T1, program, tmax, seg, m = base["T1"], parts["program"], parts["tmax"], K // NOISE_SEGMENTS, nom.readings
     p, p_hat = plant_parameters(sym, d)
-    settings, sensors = ekf.EstimatorSettings(), Sensors()
+    settings, sensors = ekf.EstimatorSettings().scaled(error_scale), Sensors().scaled(error_scale)
     x = initial_state(d, base["r0"], base["Vr0"], base["nu0"])
     if model.nx == 7:
         x = ca.vertcat(x, x[R] * (1 + T1 / p[4]), x[V_R])
@@ -188,9 +191,9 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
                 ca.repmat(const, 1, steps)]
         first = 1 if kind == "rti" and i == 0 else 0
         if first:
-            carry, hist0 = _step(nom, kind, i, actuator, True)(carry, *(a[:, 0] for a in args))
+            carry, hist0 = _step(nom, kind, i, actuator, settings, True)(carry, *(a[:, 0] for a in args))
             histories.append(hist0)
-        carries, hist = _step(nom, kind, i, actuator).mapaccum(steps - first)(carry, *(a[:, first:]
+        carries, hist = _step(nom, kind, i, actuator, settings).mapaccum(steps - first)(carry, *(a[:, first:]
                                                                                       for a in args))
         carry = carries[:, -1]
         histories.append(hist)
@@ -224,7 +227,9 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest")
                          c["t"], j, lock_rule, kind != "open_loop", sensors))
     names = list(cl.OUTPUTS) + (["solves", "failed_solves"] if kind == "rti" else [])
     out["solves"], out["failed_solves"] = c["solves"], c["failed"]
-    return ca.Function(f"closed_loop_{name}_{model.name}_{K}_{lock_rule}", [d, s, q], [out[k] for k in names],
+    scale = "" if error_scale == 1 else f"_x{error_scale:g}".replace(".", "p")
+    return ca.Function(f"closed_loop_{name}_{model.name}_{K}_{lock_rule}{scale}", [d, s, q],
+                       [out[k] for k in names],
                        ["d", "s", "q"], names)
 
 
@@ -240,20 +245,22 @@ def parameters(nom, name: str, actuator: Actuator, lock_rate_max_m_s: float = 0.
 _FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule) -> compiled sample function
 
 
-def function(nom, name: str, actuator: Actuator, lock_rule: str = "rest") -> ca.Function:
+def function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
+             error_scale: float = 1.0) -> ca.Function:
     """The compiled :func:`sample_function` (built and compiled once per process and key; the library is
     cached on disk, :mod:`ocp.jit`)."""
-    key = (nom.problem.model.name, nom.structure, KINDS[name], actuator, lock_rule)
+    key = (nom.problem.model.name, nom.structure, KINDS[name], actuator, lock_rule, error_scale)
     if key not in _FUNCTIONS:
-        _FUNCTIONS[key] = compiled(sample_function(nom, name, actuator, lock_rule)).function
+        _FUNCTIONS[key] = compiled(sample_function(nom, name, actuator, lock_rule, error_scale)).function
     return _FUNCTIONS[key]
 
 
 def evaluate(nom, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray, lock_rule: str = "rest",
-             lock_rate_max_m_s: float = 0.0) -> dict:
-    """All rows of ``d`` and ``s`` through the compiled sample function, mapped; per-row arrays (histories:
-    steps x n), as :func:`ocp.problems.closed_loop_chain.evaluate`."""
-    f = function(nom, name, actuator, lock_rule)
+             lock_rate_max_m_s: float = 0.0, error_scale: float = 1.0) -> dict:
+    """All rows of ``d`` and ``s`` through the compiled sample function (its filter assuming
+    ``error_scale`` times the 1-sigma errors), mapped; per-row arrays (histories: steps x n), as
+    :func:`ocp.problems.closed_loop_chain.evaluate`."""
+    f = function(nom, name, actuator, lock_rule, error_scale)
     q = parameters(nom, name, actuator, lock_rate_max_m_s)
     values = f.map(d.shape[0])(d.T, s.T, np.tile(q[:, None], (1, d.shape[0])))
     names = [f.name_out(i) for i in range(f.n_out())]
@@ -263,17 +270,18 @@ def evaluate(nom, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray, l
 
 
 def run(nom, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray, period_s: float = 10.0,
-        lock_rate_max_m_s: float = 0.0, lock_rule: str = "rest") -> list[dict]:
+        lock_rate_max_m_s: float = 0.0, lock_rule: str = "rest", error_scale: float = 1.0) -> list[dict]:
     """Closed-loop runs of rows of ``d`` and ``s``, one dict per row: compiled (:func:`evaluate`) for every
     controller but ``nmpc``, the Ipopt NMPC, marched in Python (:func:`ocp.problems.closed_loop_chain.march`,
     with its ``solves``; re-plans every ``period_s``, locks at up to ``lock_rate_max_m_s``)."""
     if name != "nmpc":
-        out = evaluate(nom, name, actuator, d, s, lock_rule, lock_rate_max_m_s)
+        out = evaluate(nom, name, actuator, d, s, lock_rule, lock_rate_max_m_s, error_scale)
         return [{k: (v[:, i] if v.ndim == 2 else v[i]) for k, v in out.items()} for i in range(d.shape[0])]
     rows = []
     for i in range(d.shape[0]):
         ctrl = cl.controller(name, nom, period_s, lock_rate_max_m_s, actuator)
-        rows.append({**cl.march(nom, ctrl, actuator, d[i], s[i], lock_rule), "solves": ctrl.solves})
+        run = cl.march(nom, ctrl, actuator, d[i], s[i], lock_rule, error_scale)
+        rows.append({**run, "solves": ctrl.solves})
     return rows
 
 

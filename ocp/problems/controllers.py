@@ -146,6 +146,11 @@ class Sensors:
         if self.rate_hz <= 0:
             raise ValueError(f"Sensors.rate_hz must be > 0, got {self.rate_hz}")
 
+    def scaled(self, factor: float) -> "Sensors":
+        """The noises and the bias times ``factor`` (the stress cases' sensor errors: 3), the rate kept."""
+        return Sensors(factor * self.rate_noise_m_s, factor * self.rate_bias_m_s, self.rate_hz,
+                       factor * self.angle_noise_rad)
+
 
 @dataclass
 class OpenLoop:

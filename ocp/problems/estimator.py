@@ -78,6 +78,12 @@ class EstimatorSettings:
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"EstimatorSettings.{f.name} must be finite and >= 0, got {value}")
 
+    def scaled(self, factor: float) -> "EstimatorSettings":
+        """The assumptions for errors ``factor`` times the 1-sigma ones (the stress cases: 3): every sigma
+        times ``factor`` (with the sensors' scaled alike every covariance is, so the Kalman gains, and the
+        estimates, are those of the 1-sigma filter; its covariance is the one that matches the errors)."""
+        return EstimatorSettings(*(factor * getattr(self, f.name) for f in fields(self)))
+
     def prior(self, sensors) -> np.ndarray:
         """The initial covariance, the rate bias's variance that of ``sensors`` (``rate_bias_m_s``)."""
         return np.diag([self.theta_prior_rad**2, self.V_theta_prior_rad_s**2, self.r_prior_m**2,
