@@ -31,6 +31,10 @@ the switch (one sensor, one run).  On a hold and at the lock the brake holds the
 known (:func:`at_rest`: P's V_r row and column zero, which the locked model's prediction keeps), so
 the rate then reads ``c`` plus noise.  ``nu`` is not estimated (the base's orbit is known): it is
 predicted with the state, and ``P`` (6 x 6) covers the other six, in the order of :data:`ESTIMATED`.
+Under errors k times the 1-sigma ones the filter assumes them (:meth:`EstimatorSettings.scaled`,
+``Sensors.scaled``): every covariance scales alike, so the gains and the estimates are the 1-sigma
+filter's and only ``P`` follows the errors (at 3x, 60 samples at 400 km, tracking law: theta and V_theta
+within 3 sigma in 99.9 % of the steps, against 71 % and 67 % when it assumed 1 sigma).
 Every function is SX, built once, usable symbolically or on numbers.
 """
 
