@@ -30,8 +30,8 @@ simulation leads the brake's lag, :meth:`Actuator.lead`).  Three controllers:
   entry angle's error about the nominal lock and, weakly, r - L (:func:`nmpc_problem`),
   i.e. the nominal's entry angle, not the largest theta_K.
 
-Documented choices (not from the papers): :class:`Actuator` (rate limit of the set
-point 0.2 N/s, first-order brake lag 1 s), the same for every controller, and :class:`Sensors`.
+Documented choices (not from the papers): :class:`Actuator` (set point rate limit 0.2 N/s, brake lag 1 s),
+the same for every controller, and :class:`Sensors`.
 """
 
 from __future__ import annotations
@@ -52,9 +52,8 @@ from ocp.problems.tether_ocp import TetherOCPOptions, tether_data
 from ocp.shooting import ShootingResult, multiple_shooting
 
 CONTROLLERS = ("open_loop", "tracking", "tracking_entry", "nmpc_rti", "nmpc")
-"""Controller names: ``tracking_entry`` is the tracking law with the earlier terminal design; ``nmpc_rti``
-the real-time-iteration NMPC (:mod:`ocp.problems.nmpc_rti`, compiled: the studies' NMPC); ``nmpc`` the NMPC
-below (Ipopt to convergence at every re-plan, marched in Python: the reference)."""
+"""``tracking_entry``: the tracking law's earlier terminal design; ``nmpc_rti``: the studies' NMPC (compiled,
+:mod:`ocp.problems.nmpc_rti`); ``nmpc``: the one below (Ipopt, marched in Python: the reference)."""
 
 
 def biased(p, b):
@@ -126,7 +125,6 @@ class Actuator:
 @dataclass(frozen=True)
 class Sensors:
     """Length and rate sensors sampled at ``rate_hz``; the controller takes the latest sample.
-
     The length counter's errors (offset, scale factor, random walk) are the dispersion's
     (:class:`ocp.problems.monte_carlo.Counter`).  The rate sensor has a per-sample noise
     ``rate_noise_m_s`` and a per-run bias of 1-sigma ``rate_bias_m_s``.  The tether exit-angle
@@ -146,10 +144,8 @@ class Sensors:
         if self.rate_hz <= 0:
             raise ValueError(f"Sensors.rate_hz must be > 0, got {self.rate_hz}")
 
-    def scaled(self, factor: float) -> "Sensors":
-        """The noises and the bias times ``factor`` (the stress cases' sensor errors: 3), the rate kept."""
-        return Sensors(factor * self.rate_noise_m_s, factor * self.rate_bias_m_s, self.rate_hz,
-                       factor * self.angle_noise_rad)
+    def scaled(self, factor: float) -> "Sensors":  # the noises and the bias times factor (stress: 3)
+        return Sensors(*(v * (1 if k == "rate_hz" else factor) for k, v in dataclasses.asdict(self).items()))
 
 
 @dataclass
@@ -320,8 +316,7 @@ def nmpc_data(problem, length_m: float, tmax_N: float, gradient, x_lock, x_hat, 
 
 
 HOLD_MARGIN = 0.05
-"""A plan holds the T1 stage while its tension stays below T1 + HOLD_MARGIN (Tmax - T1) (the plans
-creep a few percent above T1 towards the switch)."""
+"""A plan holds T1 while its tension is below T1 + HOLD_MARGIN (Tmax - T1) (plans creep above T1)."""
 
 
 @dataclass
