@@ -10,22 +10,24 @@ u_N, t_s, tau)`` [N, s, s].  A re-plan at time ``t`` from the estimate ``z`` (th
 2. **linearise**: single shooting of the rigid model (:mod:`models.tether`, tension scaled by
    ``1 + b``) from ``z`` over the ``N`` intervals, :data:`SUBSTEPS` RK4 steps each; the lock state
    ``x_N`` and the payout rates at the nodes, and their CasADi Jacobians in ``(u, tau)``;
-3. **QP** (Gauss-Newton; dense, solved by CasADi's ``qrqp`` active-set solver, :func:`_qp_step`):
-   minimise the squares of the NMPC's residuals (the same objective as
-   :func:`ocp.problems.controllers.nmpc_problem`: the linearised entry miss ``g . (x_N - x_lock)``,
-   ``TIME_WEIGHT``, ``SPIN_WEIGHT`` and ``LENGTH_WEIGHT`` terms), plus a step penalty
-   :data:`STEP_WEIGHT` on ``(du / Tmax)^2`` and ``(w dtau)^2`` (the Levenberg-Marquardt term that
+3. **QP** (Gauss-Newton, dense, :func:`_qp_step`): minimise the squares of the NMPC's residuals (the same
+   objective as :func:`ocp.problems.controllers.nmpc_problem`: the linearised entry miss
+   ``g . (x_N - x_lock)``, ``TIME_WEIGHT``, ``SPIN_WEIGHT`` and ``LENGTH_WEIGHT`` terms), plus a step
+   penalty :data:`STEP_WEIGHT` on ``(du / Tmax)^2`` and ``(w dtau)^2`` (the Levenberg-Marquardt term that
    makes the step unique: four residuals, ``N + 1`` unknowns), subject to the linearised
    ``0 <= V_r(tau) <= lock_rate_max``, ``r(tau) <= L + LENGTH_RESERVE_M``, ``V_r >= 0`` at the inner
-   nodes, ``T1 <= u <= Tmax`` and ``t + MIN_HORIZON_S <= tau <= tau_max``;
-4. **accept** the full step unless the QP's answer breaks a linearised constraint by more than
-   :data:`FEASIBILITY_TOL` (an infeasible QP): then the old plan is kept and the solve counts as failed.
+   nodes (all soft: slacks with an exact-penalty weight, so the QP is feasible for any data), the trust
+   region :data:`TRUST_REGION`, ``T1 <= u <= Tmax`` and ``t + MIN_HORIZON_S <= tau <= tau_max``; solved by
+   a fixed number of interior-point iterations written in CasADi (:func:`_ipm_iteration`), so a compiled
+   sample has no solver that can fail;
+4. **accept** the step unless its arithmetic broke down (a non-finite prediction or QP answer): then that
+   iteration takes no step and the solve counts as failed.
 
-**Status: not fit for the studies.**  On 10 samples at 400 km (1-sigma errors, the study's grid, the VM)
-the entry angle misses the nominal by up to 1.0 deg and two samples lock short of any entry, where the
-Ipopt NMPC misses by thousandths; ``closed_loop`` therefore runs the Ipopt NMPC.  Compiled to C, a
-``qrqp`` failure (any re-plan) aborts the whole generated function (CasADi's generated conic call returns
-an error), so the compiled path is not usable either until the QP cannot fail.
+Why the earlier version missed by 1 deg (10 samples at 400 km, 1-sigma errors): its step penalty was 1e-4,
+so the QP's Hessian spanned 1e-4 .. 6e6, and CasADi's ``qrqp`` returned steps outside their own bounds
+(tensions below T1 and above Tmax) while reporting success; the plans then diverged.  With the step
+penalty 1.0 ``qrqp`` agreed with daqp but still stopped at its iteration limit on 35 of 461 re-plans at 3x
+the errors, and a failed ``conic`` call aborts a whole generated C function, so the QP is now solved here.
 
 This is not the shrinking-horizon NMPC of :class:`ocp.problems.controllers.NMPC` (Ipopt to
 convergence on a multiple-shooting transcription): each re-plan takes one step of that problem's
@@ -61,16 +63,30 @@ FIRST_ITERATIONS = 6
 """Gauss-Newton iterations of the first plan (from the nominal program); every later re-plan takes one."""
 MIN_HORIZON_S = 45.0
 """No re-plan closer than this to the plan's lock (the Ipopt NMPC's min_horizon_s), s."""
-STEP_WEIGHT = 1e-4
-"""Weight of the step penalty relative to the objective's unit (a 1e-4 rad entry miss squared)."""
-FEASIBILITY_TOL = 1.0
-"""A QP answer whose slack exceeds this (row units, :data:`ROW_SCALE`: 0.01 m/s, 1 m) is a failed solve:
-the old plan is kept."""
+STEP_WEIGHT = 1.0
+"""Weight of the step penalty relative to the objective's unit (a 1e-4 rad entry miss squared): a step of 0.01
+Tmax on one interval costs as much as a 1e-6 rad miss.  At 1e-4 (the earlier value) the QP's Hessian spanned
+1e-4 .. 6e6 (10 samples at 400 km): qrqp then returned steps outside their own bounds while reporting success
+(at t = 61 s of sample 0: cost -119 where the optimum, by daqp, HiGHS, OSQP and qpOASES alike, is -8.59), and
+those plans drove the entry miss to 1 deg; at 1.0 the 10 samples fly the same with qrqp as with daqp (largest
+miss 0.0016 deg)."""
 ROW_SCALE = ca.DM([0.01, 1.0, *[0.01] * (INTERVALS - 1)])
 """Units of the constraint rows (V_r at the lock m/s, the lock length m, V_r at the inner nodes m/s)."""
-ACCEPT_SOFT = True
-"""Take a step whose slack exceeds :data:`FEASIBILITY_TOL` (counted as failed) rather than keep the old plan
-(the real-time iteration's usual rule); a step whose prediction broke down (NaN) is never taken."""
+QP_ITERATIONS = 30
+"""Interior-point iterations of each QP (:func:`_qp_step`): on 93 re-plans (every fifth of 6 samples' at 3x
+the errors, 400 km) the answers are within 4.5e-5 of daqp's (the step's units: Tmax, 1 / w), median 2.5e-7."""
+MU_FLOOR = 1e-13
+"""The interior point's complementarity target never goes below this (the objective's units over H's
+scale)."""
+KKT_REGULARISATION = 1e-10
+"""Added to the augmented system's ``W / Lam`` block (a regularised, strictly quasi-definite system): at an
+active row ``w / lam`` reaches 1e-17, and CasADi's linear solvers refuse a matrix that singular (the
+evaluation fails)."""
+TENSION_CEILING = 0.9
+"""The plan's tensions are at most this times Tmax / (1 + b) (b the estimated bias): the true tension, the set
+point times 1 + bias + noise, then stays below Tmax but for the noise (5 % per segment at 1 sigma).  With
+the plan up to Tmax the lock's peak tension (the braking tension when the reel stops) was above Tmax in
+18.5 % of 200 samples at 500 km (1 sigma)."""
 TRUST_REGION = 0.2
 """Largest step of one Gauss-Newton iteration in the QP's units (0.2 Tmax on a tension, 0.2 / w on the lock
 time: 180 s at 400 km)."""
@@ -81,10 +97,11 @@ SLACK_QUADRATIC = 1.0
 MISS_SCALE_RAD = 1e-4
 """The objective's unit: residuals are divided by this (the QP sees O(1) numbers)."""
 DATA = ("g", 5), ("x_lock", 5), ("t_lock", 1), ("w", 1), ("length", 1), ("T1", 1), ("tmax", 1), \
-    ("p", 4), ("lock_rate_max", 1), ("tau_max", 1)
+    ("p", 4), ("lock_rate_max", 1), ("tau_max", 1), ("brake", 1)
 """The re-plan's data vector ``qn``: entry gradient at the nominal lock (rad per state unit), the nominal
 lock state, its time s, the mean motion rad/s, L m, T1 and Tmax N, the model's nominal parameters, the
-largest payout rate at the lock m/s, the latest lock time s."""
+largest payout rate at the lock m/s, the latest lock time s, the least tension beyond the planned lock N
+(the nominal's T2, :func:`command`)."""
 NQ = sum(n for _, n in DATA)
 
 
@@ -96,12 +113,24 @@ def split(qn) -> dict:
     return out
 
 
-def plan_tension(plan, t):
-    """The plan's tension at time t (s): the interval holding t, the last one beyond the lock."""
+def plan_tension(plan, t, brake=0.0):
+    """The plan's tension at time t (s): the interval holding t; beyond the planned lock the last one, at
+    least ``brake`` N (the command that brings a reel still paying out to rest: :func:`command`)."""
     n = plan.shape[0] - 2
     t_s, tau = plan[n], plan[n + 1]
     i = ca.fmin(ca.fmax(ca.floor(n * (t - t_s) / (tau - t_s)), 0), n - 1)
-    return sum(plan[j] * (i == j) for j in range(n))
+    inside = sum(plan[j] * (i == j) for j in range(n))
+    return ca.if_else(t < tau, inside, ca.fmax(inside, brake))
+
+
+def command(plan, t, qn):
+    """The NMPC's tension at time t: :func:`plan_tension`, braking beyond the planned lock at no less than the
+    nominal's T2 (``qn``'s ``brake``).  A plan ends with the reel predicted at rest, often on a tension below
+    the one that holds the locked line (sample 19 at 400 km, 1 sigma: 0.52 N where about 0.7 N holds it);
+    the reel, a few cm/s short of rest at the plan's end, then paid out again under the plan's last tension
+    and was still at 10 m/s when the stretch ran out (a 10 m/s snatch, 0.07 deg miss).  The T2 stage's
+    tension stops it within seconds and stays below Tmax under the errors (the open loop brakes under it)."""
+    return plan_tension(plan, t, split(qn)["brake"])
 
 
 def nominal_plan(T1, T2, t1, t2, n: int = INTERVALS):
@@ -112,51 +141,131 @@ def nominal_plan(T1, T2, t1, t2, n: int = INTERVALS):
 
 
 @lru_cache(maxsize=None)
-def _linearisation(model: TetherModel) -> ca.Function:
-    """(z, u, tau, t, qn) -> (residuals, their Jacobian, constraint rows, their Jacobian, lower, upper)
-    of the QP about the plan ``u`` (N) locking at tau, from the estimate z at time t (module doc)."""
-    n = INTERVALS
-    z, u, tau, t, qn = (ca.SX.sym("z", 6), ca.SX.sym("u", n), ca.SX.sym("tau"), ca.SX.sym("t"),
-                        ca.SX.sym("qn", NQ))
-    q = split(qn)
-    p = ca.vertcat(q["p"][:3], q["p"][3] * (1 + z[5]))
-    step = rk4(model.deployment, SUBSTEPS)
-    h = (tau - t) / n
-    x, rates = z[:5], []
-    for j in range(n):
-        x = step(x, u[j], p, h)[0]
-        rates.append(x[V_R])
-    w = q["w"]
-    res = ca.vertcat(ca.dot(q["g"], x - q["x_lock"]), ca.sqrt(TIME_WEIGHT) * w * (tau - q["t_lock"]),
-                     ca.sqrt(SPIN_WEIGHT) * x[V_THETA] / w,
-                     ca.sqrt(LENGTH_WEIGHT) * (x[R] - q["length"]) / LENGTH_SCALE) / MISS_SCALE_RAD
-    cons = ca.vertcat(x[V_R], x[R] - q["length"] - LENGTH_RESERVE_M, *rates[:-1])
-    lower = ca.vertcat(0, -ca.inf, *[0] * (n - 1))
-    upper = ca.vertcat(q["lock_rate_max"], 0, *[ca.inf] * (n - 1))
-    v = ca.vertcat(u, tau)
-    return ca.Function(f"rti_linearisation_{model.name}", [z, u, tau, t, qn],
-                       [res, ca.jacobian(res, v), cons, ca.jacobian(cons, v), lower, upper])
+def _interval(model: TetherModel) -> ca.Function:
+    """(x, u, p, h) -> (x after one plan interval of h s, its Jacobians in x, u and h): :data:`SUBSTEPS` RK4
+    steps of the model (SX, differentiated by CasADi)."""
+    x, u, p, h = ca.SX.sym("x", 5), ca.SX.sym("u"), ca.SX.sym("p", 4), ca.SX.sym("h")
+    xf = rk4(model.deployment, SUBSTEPS)(x, u, p, h)[0]
+    return ca.Function(f"rti_interval_{model.name}", [x, u, p, h],
+                       [xf, ca.jacobian(xf, x), ca.jacobian(xf, u), ca.jacobian(xf, h)])
 
 
 @lru_cache(maxsize=None)
-def _qp() -> ca.Function:
-    """CasADi's ``qrqp`` on the QP in (du / Tmax, w dtau, slacks): two rows per linearised constraint (its
-    lower and upper side, each with the row's slack)."""
-    nv, m = INTERVALS + 1, INTERVALS + 1
-    pattern = {"h": ca.Sparsity.dense(nv + m, nv + m), "a": ca.Sparsity.dense(2 * m, nv + m)}
-    return ca.conic("rti_qp", "qrqp", pattern,
-                    {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False})
+def _linearisation(model: TetherModel) -> ca.Function:
+    """(z, u, tau, t, qn) -> (residuals, their Jacobian, constraint rows, their Jacobian, lower, upper)
+    of the QP about the plan ``u`` (N) locking at tau, from the estimate z at time t (module doc).  The
+    sensitivities in ``v = (u, tau)`` are carried through the intervals by the chain rule on
+    :func:`_interval`'s Jacobians (``dx_j+1/dv = A dx_j/dv + B e_j + C / N`` on tau: the small C code of
+    one interval, called N times)."""
+    n = INTERVALS
+    z, u, tau, t, qn = (ca.MX.sym("z", 6), ca.MX.sym("u", n), ca.MX.sym("tau"), ca.MX.sym("t"),
+                        ca.MX.sym("qn", NQ))
+    q = split(qn)
+    p = ca.vertcat(q["p"][:3], q["p"][3] * (1 + z[5]))
+    interval = _interval(model)
+    h = (tau - t) / n
+    x, dx, rates, drates = z[:5], ca.MX.zeros(5, n + 1), [], []
+    for j in range(n):
+        x, A, B, C = interval(x, u[j], p, h)
+        dx = A @ dx + ca.horzcat(ca.MX.zeros(5, j), B, ca.MX.zeros(5, n - j - 1), C / n)
+        rates.append(x[V_R])
+        drates.append(dx[V_R, :])
+    w = q["w"]
+    weights = ca.vertcat(1, ca.sqrt(TIME_WEIGHT) * w, ca.sqrt(SPIN_WEIGHT) / w,
+                         ca.sqrt(LENGTH_WEIGHT) / LENGTH_SCALE) / MISS_SCALE_RAD
+    res = weights * ca.vertcat(ca.dot(q["g"], x - q["x_lock"]), tau - q["t_lock"], x[V_THETA],
+                               x[R] - q["length"])
+    jres = weights * ca.vertcat(q["g"].T @ dx, ca.horzcat(ca.MX.zeros(1, n), 1), dx[V_THETA, :], dx[R, :])
+    cons = ca.vertcat(x[V_R], x[R] - q["length"] - LENGTH_RESERVE_M, *rates[:-1])
+    jcons = ca.vertcat(dx[V_R, :], dx[R, :], *drates[:-1])
+    lower = ca.vertcat(0, -ca.inf, *[0] * (n - 1))
+    upper = ca.vertcat(q["lock_rate_max"], 0, *[ca.inf] * (n - 1))
+    return ca.Function(f"rti_linearisation_{model.name}", [z, u, tau, t, qn],
+                       [res, jres, cons, jcons, lower, upper])
+
+
+LOWER_ROWS = (0, *range(2, INTERVALS + 1))
+"""Constraint rows with a lower side (V_r at the lock >= 0, V_r >= 0 at the inner nodes)."""
+UPPER_ROWS = (0, 1)
+"""Constraint rows with an upper side (V_r at the lock <= lock_rate_max, r at the lock <= L + the reserve)."""
+
+
+@lru_cache(maxsize=None)
+def _patterns(nv: int, m: int) -> tuple:
+    """The sparsity of the QP's Q (H dense, the slacks' block diagonal) and G (the soft rows dense in v with
+    their slack, then the slacks' and the box's unit rows): the augmented system's LDL factorisation keeps
+    them (a dense 79 x 79 system cost 5x more)."""
+    lo, up = list(LOWER_ROWS), list(UPPER_ROWS)
+    eye, empty = ca.DM.eye(m), lambda r, c: ca.DM(r, c)  # noqa: E731  (structurally empty)
+    G = ca.vertcat(ca.horzcat(ca.DM.ones(len(lo), nv), eye[lo, :]),
+                   ca.horzcat(ca.DM.ones(len(up), nv), eye[up, :]), ca.horzcat(empty(m, nv), eye),
+                   ca.horzcat(ca.DM.eye(nv), empty(nv, m)), ca.horzcat(ca.DM.eye(nv), empty(nv, m)))
+    return ca.diagcat(ca.DM.ones(nv, nv), eye).sparsity(), G.sparsity()
+
+
+@lru_cache(maxsize=None)
+def _ipm_iteration(nv: int, m: int) -> ca.Function:
+    """One Mehrotra predictor-corrector iteration of a primal-dual interior point for ``min 1/2 x'Qx + q'x``
+    s.t. ``G x >= h`` (``w = G x - h >= 0`` its slacks, ``lam >= 0`` their multipliers; infeasible start):
+    (x, w, lam, Q, q, G, h) -> (x, w, lam).  Each direction solves the symmetric quasi-definite augmented
+    system ``[[Q, G'], [G, -W/Lam]]`` (not the normal equations ``Q + G' (Lam/W) G``, whose precision was lost
+    as the barrier closed: answers 0.2 off in the unit box on 461 re-plans at 3x the errors); the step keeps
+    99 % of the way to the boundary; the complementarity target never goes below :data:`MU_FLOOR`.  A
+    non-finite system takes no step."""
+    sq, sg = _patterns(nv, m)
+    nx, ni = sg.size2(), sg.size1()
+    x, w, lam = ca.MX.sym("x", nx), ca.MX.sym("w", ni), ca.MX.sym("lam", ni)
+    Q, q, G, h = ca.MX.sym("Q", sq), ca.MX.sym("q", nx), ca.MX.sym("G", sg), ca.MX.sym("h", ni)
+    rd, rp = Q @ x + q - G.T @ lam, G @ x - w - h
+    mu = ca.dot(w, lam) / ni
+    K = ca.blockcat([[Q, G.T], [G, -ca.diag(w / lam + KKT_REGULARISATION)]])
+    sane = ca.mmin(ca.fabs(ca.vertcat(ca.vec(K), rd, rp)) < ca.inf)
+    K = ca.if_else(sane, K, ca.DM.eye(nx + ni))
+
+    def direction(rc):  # lam dw + w dl = rc
+        sol = ca.solve(K, ca.if_else(sane, ca.vertcat(-rd, rc / lam - rp), 0), "ldl")
+        dx, dl = sol[:nx], -sol[nx:]
+        return dx, G @ dx + rp, dl
+
+    def longest(v, dv):  # the largest step in (0, 1] keeping v + a dv >= 0
+        return ca.fmin(1.0, ca.mmin(ca.if_else(dv < 0, -v / dv, ca.inf)))
+
+    dx, dw, dl = direction(-w * lam)  # predictor
+    a = ca.fmin(longest(w, dw), longest(lam, dl))
+    sigma = ca.fmin((ca.dot(w + a * dw, lam + a * dl) / ni / ca.fmax(mu, MU_FLOOR)) ** 3, 1.0)
+    dx, dw, dl = direction(-w * lam + ca.fmax(sigma * mu, MU_FLOOR) - dw * dl)  # corrector
+    a = ca.if_else(sane, 0.99 * ca.fmin(longest(w, dw), longest(lam, dl)), 0)
+    return ca.Function(f"rti_ipm_iteration_{nv}_{m}", [x, w, lam, Q, q, G, h],
+                       [x + a * dx, w + a * dw, lam + a * dl])
 
 
 def _qp_step(hess, grad, rows, lower, upper, lbx, ubx):
-    """The QP ``min 1/2 v'Hv + g'v`` s.t. ``lower <= A v + s``, ``A v - s <= upper``, ``s >= 0`` (the rows
-    soft: :data:`SLACK_WEIGHT`), ``lbx <= v <= ubx``.  Returns (v, the largest slack)."""
+    """The QP ``min 1/2 v'Hv + g'v + SLACK_WEIGHT sum(s) + SLACK_QUADRATIC/2 s's`` s.t. ``A v + s >= lower``
+    (rows :data:`LOWER_ROWS`), ``A v - s <= upper`` (rows :data:`UPPER_ROWS`), ``s >= 0``, ``lbx <= v <= ubx``
+    (the linearised rows soft: an exact penalty, feasible for any data), solved by :data:`QP_ITERATIONS`
+    iterations of :func:`_ipm_iteration` from ``v`` at the box's middle (a fixed count: no branch, no
+    solver status, nothing that can abort a compiled sample).  Solved normalised: each row and its slack
+    divided by the row's norm (the slack's weights multiplied back: the same problem), the objective divided
+    by H's largest diagonal entry.  Returns (v clipped to its bounds, 0 where the arithmetic broke down)."""
     nv, m = hess.shape[0], rows.shape[0]
-    eye, inf = ca.DM.eye(m), ca.inf * ca.DM.ones(m)
-    sol = _qp()(h=ca.diagcat(hess, SLACK_QUADRATIC * eye), g=ca.vertcat(grad, SLACK_WEIGHT * ca.DM.ones(m)),
-                a=ca.vertcat(ca.horzcat(rows, eye), ca.horzcat(rows, -eye)), lba=ca.vertcat(lower, -inf),
-                uba=ca.vertcat(inf, upper), lbx=ca.vertcat(lbx, ca.DM.zeros(m)), ubx=ca.vertcat(ubx, inf))
-    return sol["x"][:nv], ca.mmax(sol["x"][nv:])
+    lo, up = list(LOWER_ROWS), list(UPPER_ROWS)
+    norm = ca.fmax(ca.sqrt(ca.sum2(rows**2)), 1e-12)
+    rows, lower, upper = rows / norm, lower / norm, upper / norm  # (row i divided by norm[i])
+    c = ca.fmax(1.0, ca.mmax(ca.diag(hess)))
+    eye = ca.DM.eye(m)
+    G = ca.vertcat(ca.horzcat(rows[lo, :], eye[lo, :]), ca.horzcat(-rows[up, :], eye[up, :]),
+                   ca.horzcat(ca.DM(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM(nv, m)),
+                   ca.horzcat(-ca.DM.eye(nv), ca.DM(nv, m)))  # G (v, s) >= h
+    h = ca.vertcat(lower[lo], -upper[up], ca.DM.zeros(m), lbx, -ubx)
+    Q = ca.diagcat(hess, ca.diag(SLACK_QUADRATIC * norm**2)) / c
+    q = ca.vertcat(grad, SLACK_WEIGHT * norm) / c
+    x = ca.vertcat((lbx + ubx) / 2, ca.DM.zeros(m))
+    w, lam = ca.fmax(G @ x - h, 1.0), ca.MX.ones(G.shape[0])
+    iteration = _ipm_iteration(nv, m)
+    for _ in range(QP_ITERATIONS):
+        x, w, lam = iteration(x, w, lam, Q, q, G, h)
+    finite = ca.mmin(ca.fabs(x) < ca.inf)
+    return ca.if_else(finite, ca.fmin(ca.fmax(x[:nv], lbx), ubx), 0), finite
 
 
 def _shift(plan, t):
@@ -170,13 +279,14 @@ def _shift(plan, t):
 @lru_cache(maxsize=None)
 def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
     """(z, plan, t, qn) -> (plan, failed): ``iterations`` Gauss-Newton QP steps from the shifted plan (module
-    doc); ``failed`` 1 where an answer broke its linearised constraints (the old plan is then returned)."""
+    doc); ``failed`` 1 where an iteration's prediction or QP answer was not finite (that iteration took no
+    step)."""
     n = INTERVALS
     z, plan, t, qn = ca.MX.sym("z", 6), ca.MX.sym("plan", n + 2), ca.MX.sym("t"), ca.MX.sym("qn", NQ)
     q = split(qn)
     lin = _linearisation(model)
     unit = ca.vertcat(q["tmax"] * ca.DM.ones(n), 1 / q["w"])  # the QP's variables: du / Tmax, w dtau
-    current, failed, broke_down = _shift(plan, t), 0, 0
+    current, failed = _shift(plan, t), 0
     for _ in range(iterations):
         u, tau = current[:n], current[n + 1]
         res, jres, cons, jcons, lower, upper = lin(z, u, tau, t, qn)
@@ -187,15 +297,16 @@ def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
         jres, jcons = jres @ ca.diag(unit), scale @ jcons @ ca.diag(unit)
         cons, lower, upper = (scale @ v for v in (cons, lower, upper))
         lbx = ca.fmax(ca.vertcat(q["T1"] - u, t + MIN_HORIZON_S - tau) / unit, -TRUST_REGION)
-        ubx = ca.fmin(ca.vertcat(q["tmax"] - u, q["tau_max"] - tau) / unit, TRUST_REGION)
+        ceiling = TENSION_CEILING * q["tmax"] / (1 + z[5])  # the estimated true tension's, N
+        ubx = ca.fmin(ca.vertcat(ceiling - u, q["tau_max"] - tau) / unit, TRUST_REGION)
         lbx = ca.fmin(lbx, ubx)  # (only a plan already broken by a failed iteration has them crossed)
-        dv, broken = _qp_step(jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons,
-                              lower - cons, upper - cons, lbx, ubx)
-        broke_down = ca.fmax(broke_down, 1 - finite)
-        failed = ca.fmax(failed, ca.fmax(broken > FEASIBILITY_TOL, 1 - finite))
-        step = dv * unit
+        dv, ok = _qp_step(jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons,
+                          lower - cons, upper - cons, lbx, ubx)
+        ok = ok * finite
+        failed = ca.fmax(failed, 1 - ok)
+        step = ca.if_else(ok, dv * unit, 0)
         current = ca.vertcat(u + step[:n], t, tau + step[n])
-    new = ca.if_else(broke_down, plan, current) if ACCEPT_SOFT else ca.if_else(failed, plan, current)
+    new = current
     return ca.Function(f"rti_replan_{model.name}_{iterations}", [z, plan, t, qn], [new, failed],
                        ["z", "plan", "t", "qn"], ["plan_f", "failed"])
 
@@ -207,7 +318,7 @@ def data(nom, lock_rate_max_m_s: float = 0.0) -> np.ndarray:
     tau_max = sol.phase1_time_s + REST_STRETCH * sol.phase2_time_s - nom.h[1]
     return np.concatenate([gradient, nom.x_lock[:5], [sol.deployment_time_s, problem.mean_motion,
                                                       sol.length_m, problem.scenario.T1_N, nom.tmax_N],
-                           np.asarray(problem.params[:4]).ravel(), [lock_rate_max_m_s, tau_max]])
+                           np.asarray(problem.params[:4]).ravel(), [lock_rate_max_m_s, tau_max, sol.T2_N]])
 
 
 PERIOD_S = 10.0
@@ -252,4 +363,4 @@ class RTI:
                                                                                         self.qn)
             self.plan = plan
             self.solves.append({"t_s": float(t), "success": not float(failed)})
-        return plan_tension(self.plan, t)
+        return command(self.plan, t, self.qn)
