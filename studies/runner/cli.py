@@ -143,21 +143,17 @@ def _run_studies(names: list[str], args) -> int:
         refused = [f"{st.name} ({st.paper_only})" for st in studies if st.paper_only]
         if refused:
             raise ValueError(f"--mission {args.mission}: {'; '.join(refused)}")
-    if args.tether != "rigid":
-        if args.command == "all":
-            studies = [st for st in studies if args.tether in st.tethers]
-        refused = [st.name for st in studies if args.tether not in st.tethers]
+    for option, default, attr, only in (("tether", "rigid", "tethers", "take(s) the rigid tether only"),
+                                        ("plant", "paper", "plants", "fly(ies) the paper's plant only")):
+        value = getattr(args, option)
+        if value == default:
+            continue
+        if args.command == "all":  # all runs the studies that take it; run refuses the others
+            studies = [st for st in studies if value in getattr(st, attr)]
+        refused = [st.name for st in studies if value not in getattr(st, attr)]
         if refused:
-            takes = [n for n, st in STUDIES.items() if args.tether in st.tethers]
-            raise ValueError(f"--tether {args.tether}: {', '.join(refused)} take(s) the rigid tether only; "
-                             f"the studies that take it: {', '.join(takes)}")
-    if args.plant != "paper":
-        if args.command == "all":
-            studies = [st for st in studies if args.plant in st.plants]
-        refused = [st.name for st in studies if args.plant not in st.plants]
-        if refused:
-            takes = [n for n, st in STUDIES.items() if args.plant in st.plants]
-            raise ValueError(f"--plant {args.plant}: {', '.join(refused)} fly(ies) the paper's plant only; "
+            takes = [n for n, st in STUDIES.items() if value in getattr(st, attr)]
+            raise ValueError(f"--{option} {value}: {', '.join(refused)} {only}; "
                              f"the studies that take it: {', '.join(takes)}")
     from studies.runner.output import remove_stale  # files, tables and figures: imported by run and all only
 
