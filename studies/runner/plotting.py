@@ -9,13 +9,11 @@ column of :data:`SINGLE_COLUMN_IN`, a double one of :data:`DOUBLE_COLUMN_IN`), o
 
 from __future__ import annotations
 
-import functools
 import re
 from pathlib import Path
 
 import matplotlib
 import matplotlib.colors
-import matplotlib.mathtext
 import matplotlib.style
 import matplotlib.text
 import matplotlib.ticker
@@ -31,31 +29,6 @@ STYLE = Path(__file__).with_name("paper.mplstyle")
 """The style file, shipped as package data."""
 matplotlib.style.use(STYLE)
 
-
-def _share_parsed_math() -> None:
-    """One cache of parsed math text (``$\\theta_K$`` ...) for the process.  matplotlib keeps 50 per
-    parser, and every renderer has its parser, so each figure's PNG and PDF parsed each label again
-    (264 parses for a replot of every study).  The parse depends only on the parser's output type and
-    the cache's own key, so the shared cache returns what a parser of that type would.  Left as it is
-    when matplotlib's private ``_parse_cached`` is not the cached function this expects."""
-    cached = getattr(matplotlib.mathtext.MathTextParser, "_parse_cached", None)
-    parse = getattr(cached, "__wrapped__", None)
-    if parse is None:
-        return
-    parsers = {}
-
-    @functools.lru_cache(maxsize=2048)
-    def shared(output_type, *key):
-        return parse(parsers[output_type], *key)
-
-    def parse_cached(self, *key):
-        parsers.setdefault(self._output_type, self)
-        return shared(self._output_type, *key)
-
-    matplotlib.mathtext.MathTextParser._parse_cached = parse_cached
-
-
-_share_parsed_math()
 SINGLE_COLUMN_IN = 3.5
 """Width of a figure that fills one column of a two-column page, inches."""
 DOUBLE_COLUMN_IN = 7.0
