@@ -237,6 +237,10 @@ def test_a_stiff_elastic_line_gets_the_steps_it_needs_and_too_stiff_a_line_is_re
                                elastic.elastic())
     with pytest.raises(ValueError, match=r"tether_axial_stiffness_N = 1e\+07 N .* at most 2\.0\d?e\+06 N"):
         solve_relay(too_stiff, L400, guess=relay_400, options=ELASTIC_OPTIONS)
+    # design mode from a cold start scales once (its first solve at the guessed length scales too)
+    design = design_length(ep, options=ELASTIC_OPTIONS)
+    assert design.converged, design.reason
+    assert design.entry.flight_path_angle_deg == pytest.approx(-1.5, abs=1e-8)
 
 
 def test_elastic_design_mode_close_to_the_rigid_design(problem_400):

@@ -351,7 +351,6 @@ def design_length(problem, *, target_deg: float | None = None, guess=None, law: 
     if "r" not in law.conditions:
         raise ValueError(f"design mode needs a law that imposes r = L; law {law.name!r} does not")
     law.check(problem, None)
-    options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
     nz = len(law.unknowns)
     c = numbers(problem, None, target_deg, law)
     if guess is None:
@@ -363,6 +362,7 @@ def design_length(problem, *, target_deg: float | None = None, guess=None, law: 
             length_guess_m = 0.5 * (lo + hi)
         base = solve_relay(problem, length_guess_m, law=law, options=options)
         guess = np.append(base.z, length_guess_m / LENGTH_SCALE)
+    options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
     z0 = _guess_z(guess, nz + 1, length_guess_m)
     res = _solver(options, True, problem.model, laws.key(law)).solve(z0, c)
     return _solution(problem, options, True, res, c, law)
