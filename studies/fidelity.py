@@ -113,7 +113,7 @@ def _swing_angle(n: int) -> ca.Function:
 
 def flight_history(flight: mf.MassiveFlight, n: int, p: np.ndarray) -> dict:
     """A massive flight's time history (:data:`HISTORY_UNITS`) as a case record's table: one row per
-    block of :data:`ocp.problems.massive_flight.BLOCK` RK4 steps of ``step_s`` (the flight's table
+    block of :data:`ocp.problems.massive_step.BLOCK` leapfrog steps of ``step_s`` (the flight's table
     column), the last at the cut.  ``t_s`` from the start of deployment;
     ``deployed_length_m`` the unstretched line out of the deployer, ``l0 + k l_seg``; ``chord_m`` the
     base-to-capsule distance; ``theta_rad`` the chord's in-plane angle from the centre of mass's local

@@ -24,8 +24,8 @@ Method: Newton with a forward-difference Jacobian, the two perturbed neighbours 
 batch (:func:`ocp.problems.massive_flight.fly_batch`), a step halved while it does not reduce |R| (a
 trial that does not stop counts as no reduction); where no halving does, the differences are taken
 again closer (:data:`SMALL_STEP`).  R_1 is resolved to a step's change of the swing rate: the stop
-falls on an RK4 step (h = 0.043 s at 400 km, 20 beads), over which theta' changes by about
-3 n^2 |theta| h = 1.6e-7 rad/s (n = 1.13e-3 rad/s, |theta| = 1 rad), i.e. 0.016 in R_1; the differences
+falls on a step of the plant (h = 0.023 s at 400 km, 20 beads), over which theta' changes by about
+3 n^2 |theta| h = 8.8e-8 rad/s (n = 1.13e-3 rad/s, |theta| = 1 rad), i.e. 0.009 in R_1; the differences
 (:data:`STEP`) move R_1 by many times that.  R_1 also jumps, by about -27 (-2.7e-4 rad/s), where the
 payout rate's dip first touches zero and the stop moves earlier in the swing (500 km, r_n = 36553 m in
 table fidelity_retune_stop_curve), so a difference across the jump is no slope.  Where Newton from the
@@ -34,13 +34,13 @@ crossing (:func:`curve_start`).
 
 Converged: |R| < 0.1, i.e. the swing rate at the lock within 1e-6 rad/s (about 0.3 s of stop timing
 against the swing's extreme) and the entry angle within 1e-3 deg (the issue's bound on the plant's
-own discretisation error: bead doubling and E S x 10 move the entry angle by 1.7e-4 and 3.0e-4 deg
+own discretisation error: bead doubling and E S x 10 move the entry angle by 1.9e-4 and 3.1e-4 deg
 at 400 km, tables fidelity_convergence_*).  A failure says why (``reason``); where the conditions
 cannot be met, :func:`stop_curve` shows it: along the curve R_1 = 0 (T2 solved for each r_n) it gives
 R_2, so an R_2 of one sign over the whole curve, up to where the stop jumps or the reel runs out,
 means no (T2, r_n) meets both.  Study ``fidelity`` (20 beads, every effect on): converged at 250-400
 km (at 250 km from T2 x 1.25: the paper-tuned law runs to the reel's end); at 500 km the entry angle
-along the stop curve is 0.19-0.70 deg shallower than the target: no (T2, r_n) meets both with this
+along the stop curve is 0.19-0.71 deg shallower than the target: no (T2, r_n) meets both with this
 law (T1 kept at the paper's).
 """
 
