@@ -24,7 +24,7 @@ from studies.runner.plotting import (
     stagger_at_top,
 )
 from studies.runner.registry import StudyContext, StudyOutput, converged, study
-from studies.sweep import case_records, check_grid, grids, status_line, sweep_frame
+from studies.sweep import ALTITUDES_KM, case_records, check_grid, grids, status_line, sweep_frame
 
 
 def analytic_table(frame: pd.DataFrame, scenario: Scenario) -> pd.DataFrame:
@@ -144,7 +144,8 @@ def _figure(table: pd.DataFrame):
 
 
 @study("analytic_chain", "Entry angle and speed: exact chain vs the paper's analytic formulas (10), (11)",
-       "Ishkov & Sheynikov 2009, section 1.3 eqs. (7)-(9) and section 1.5 eqs. (8)-(11)")
+       "Ishkov & Sheynikov 2009, section 1.3 eqs. (7)-(9) and section 1.5 eqs. (8)-(11)",
+       lowest_orbit_km=min(ALTITUDES_KM))
 def analytic_chain(ctx: StudyContext) -> StudyOutput:
     alts, lens, _, _ = grids(ctx.quick, ctx.fine)
     check_grid(ctx.scenario, alts, lens)

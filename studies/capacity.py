@@ -68,7 +68,8 @@ def capacity_record(scenario: dict, case: dict) -> dict:
 
 @study("tension_capacity", "The free optimum against the brake's capacity Tmax, from the min-max bound",
        "beyond Ishkov & Sheynikov 2009, sec. 1.2: what a stronger brake buys, how small a brake "
-       "still deorbits")
+       "still deorbits",
+       lowest_orbit_km=ALTITUDE_KM)
 def tension_capacity(ctx: StudyContext) -> StudyOutput:
     _, rel = _setting(ctx.scenario.to_dict())
     gm = ctx.map(min_max_record, [{}], desc="min-max multi-start")[0]

@@ -24,6 +24,7 @@ from studies.runner.plotting import (
 )
 from studies.runner.registry import StudyContext, StudyOutput, converged, study
 from studies.sweep import (
+    ALTITUDES_KM,
     FAMILY_COLUMNS,
     FIT12_ALTITUDE_KM,
     case_records,
@@ -142,7 +143,8 @@ SWEEP_COLUMNS = ["altitude_km", "length_m", "status", "entry_reached", "entry_an
 
 
 @study("circular_sweep", "Circular orbits 250-550 km, L = 25-37 km: relay BVP, swing, cut, entry",
-       "Ishkov & Sheynikov 2009, section 1.4, figs. 4-7")
+       "Ishkov & Sheynikov 2009, section 1.4, figs. 4-7",
+       lowest_orbit_km=min(ALTITUDES_KM))
 def circular_sweep(ctx: StudyContext, altitudes_km=None, lengths_m=None) -> StudyOutput:
     """The sweep; ``altitudes_km`` / ``lengths_m`` give a finer grid from Python."""
     alts, lens, fam_lens, families = grids(ctx.quick, ctx.fine)

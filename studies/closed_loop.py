@@ -255,7 +255,8 @@ def _footprint_table(records: dict) -> pd.DataFrame:
 
 @study("closed_loop", "Closed-loop deployment control under dispersions: tracking and NMPC vs open loop",
        "Ishkov & Sheynikov 2009, Table 1 cases (the closed loop the paper names as the next step)",
-       tethers=("rigid", "elastic"))
+       tethers=("rigid", "elastic"),
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def closed_loop(ctx: StudyContext) -> StudyOutput:
     mission = ctx.mission if ctx.mission is not None and not ctx.mission.paper_grid else None
     if mission:  # a user's mission: its own case, law, errors, seed, samples and corridor

@@ -189,7 +189,8 @@ def study_cases(plant: str, quick: bool) -> list[dict]:
 
 @study("dispersion", "Entry-angle dispersion: nominal relay program open loop on a perturbed system",
        "Ishkov & Sheynikov 2009, Table 1 cases (a question the paper leaves open)",
-       plants=("paper", "massive"))
+       plants=("paper", "massive"),
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def dispersion(ctx: StudyContext) -> StudyOutput:
     if ctx.mission is not None and not ctx.mission.paper_grid:
         return _mission_dispersion(ctx)

@@ -101,7 +101,8 @@ def _elastic_case(scenario_dict: dict, case: dict) -> dict:
 
 
 @study("elastic_effect", "Rigid vs elastic tether for the Table 1 cases",
-       "Ishkov & Sheynikov 2009, eq. (1) lines 5-6, Table 1")
+       "Ishkov & Sheynikov 2009, eq. (1) lines 5-6, Table 1",
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def elastic_effect(ctx: StudyContext) -> StudyOutput:
     rows = TABLE1.iloc[[CALIBRATION_ROW]] if ctx.quick else TABLE1
     cases = [{"length_m": float(r.length_m), "altitude_km": float(r.altitude_km)} for r in rows.itertuples()]

@@ -305,7 +305,8 @@ _ANOMALY_COLUMNS = ["length_m", "nu0_deg", "entry_angle_deg", "entry_speed_km_s"
 
 
 @study("elliptic_anomaly", "Entry angle vs true anomaly at the start, 400 x 382 km orbit (fig. 9)",
-       "Ishkov & Sheynikov 2009, section 2, fig. 9")
+       "Ishkov & Sheynikov 2009, section 2, fig. 9",
+       lowest_orbit_km=ANOMALY_PERIGEE_KM)
 def elliptic_anomaly(ctx: StudyContext) -> StudyOutput:
     lengths = QUICK_ANOMALY["lengths_m"] if ctx.quick else ANOMALY_LENGTHS_M
     anomalies = list(QUICK_ANOMALY["anomalies_deg"] if ctx.quick else ANOMALIES_DEG)

@@ -266,7 +266,8 @@ def _for_mission(ctx: StudyContext) -> StudyOutput:
 
 
 @study("entry_hypotheses", "Table 1's entry angles: which reading explains the 0.07-0.09 deg miss",
-       "Ishkov & Sheynikov 2009, Table 1 and section 1.3")
+       "Ishkov & Sheynikov 2009, Table 1 and section 1.3",
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def entry_hypotheses(ctx: StudyContext) -> StudyOutput:
     if ctx.mission is not None and not ctx.mission.paper_grid:
         return _for_mission(ctx)

@@ -176,7 +176,8 @@ def _fidelity_case(scenario_dict: dict, case: dict) -> dict:
 
 
 @study("fidelity", "The paper's idealisations, dropped one at a time on the massive tether plant",
-       "Ishkov & Sheynikov 2009, Table 1 relay laws; beyond the paper (issue 23)")
+       "Ishkov & Sheynikov 2009, Table 1 relay laws; beyond the paper (issue 23)",
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def fidelity(ctx: StudyContext) -> StudyOutput:
     n_beads = 8 if ctx.quick else 20
     rows = TABLE1.iloc[[CALIBRATION_ROW]] if ctx.quick else TABLE1

@@ -131,7 +131,8 @@ def _fits_figure(sweep, L7, fit7, th7, fig_data, side):
 
 
 @study("fits", "The paper's analytic fits (7), (12), (13) refitted from this package's numbers",
-       "Ishkov & Sheynikov 2009, section 1.5, eqs. (7), (12), (13)")
+       "Ishkov & Sheynikov 2009, section 1.5, eqs. (7), (12), (13)",
+       lowest_orbit_km=min(grid.ALTITUDES_KM))
 def fits(ctx: StudyContext) -> StudyOutput:
     alts, lens, fam_lens, families = grid.grids(ctx.quick, ctx.fine)
     sweep, family = grid.sweep_and_families(ctx, alts, lens, alts, fam_lens, families)

@@ -228,7 +228,8 @@ def _figure(records, stats):
 
 
 @study("landing", "To the ground: landing point, loads, footprint and sensitivities of the Table 1 cases",
-       "Ishkov & Sheynikov 2009, Table 1 cases flown to the ground (beyond the paper)")
+       "Ishkov & Sheynikov 2009, Table 1 cases flown to the ground (beyond the paper)",
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def landing(ctx: StudyContext) -> StudyOutput:
     n = 200 if ctx.quick else 1000
     if ctx.mission is not None and not ctx.mission.paper_grid:  # the user's mission, its own setup

@@ -218,7 +218,8 @@ def _reading(records: list[dict], theta_tol_deg: float = 1e-2) -> str:
 
 
 @study("relay_vs_optimal", "Relay law (6) vs the free optimal tension program, by Tmax",
-       "Ishkov & Sheynikov 2009, sec. 1.2: the maximum principle's claim that the optimum is the relay law")
+       "Ishkov & Sheynikov 2009, sec. 1.2: the maximum principle's claim that the optimum is the relay law",
+       lowest_orbit_km=ALTITUDE_KM)
 def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
     import pandas as pd
 
@@ -307,7 +308,8 @@ def relay_vs_optimal(ctx: StudyContext) -> StudyOutput:
 
 
 @study("mesh_convergence", "Objective, switch times and solve time of the free optimum vs the grid",
-       "Shows the optimum's structure (sec. 1.2) is not an artefact of the grid")
+       "Shows the optimum's structure (sec. 1.2) is not an artefact of the grid",
+       lowest_orbit_km=ALTITUDE_KM)
 def mesh_convergence(ctx: StudyContext) -> StudyOutput:
     from studies.runner.plotting import figure, legend_outside
     meshes = (50, 100) if ctx.quick else MESH

@@ -121,7 +121,8 @@ def per_row_one_set(per_row: pd.DataFrame) -> bool:
 
 
 @study("table1", "Table 1: relay solutions at the paper's lengths, design mode, per-row calibration",
-       "Ishkov & Sheynikov 2009, Table 1")
+       "Ishkov & Sheynikov 2009, Table 1",
+       lowest_orbit_km=float(TABLE1.altitude_km.min()))
 def table1(ctx: StudyContext) -> StudyOutput:
     rows = TABLE1.iloc[[CALIBRATION_ROW]] if ctx.quick else TABLE1
     records = ctx.map(_table1_case, rows.to_dict("records"), desc="table1")
@@ -271,7 +272,8 @@ def _calibration_case(scenario: dict, case: dict) -> dict:
 
 
 @study("calibration", "Calibration of capsule mass, T1 and r0 on Table 1's 400 km row and fit (7)",
-       "Ishkov & Sheynikov 2009, Table 1 row 400 km, eq. (7) of section 1.5")
+       "Ishkov & Sheynikov 2009, Table 1 row 400 km, eq. (7) of section 1.5",
+       lowest_orbit_km=float(TABLE1.altitude_km[CALIBRATION_ROW]))
 def calibration(ctx: StudyContext) -> StudyOutput:
     d = ctx.scenario
     starts = [(d.capsule_mass_kg, d.T1_N, d.r0_m), (10.0, 0.05, 4000.0), (25.0, 0.01, 2000.0)]

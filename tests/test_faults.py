@@ -521,6 +521,11 @@ def test_full_disk_exit_3_one_line(tmp_path, jobs):
      "interface_altitude_km = 399"),
     (("case", "deorbit", "--altitude-km", "300", "--length-m", "31200", "--set", "interface_altitude_km=350"),
      "interface_altitude_km = 350"),
+    # an interface above a grid's lowest orbit: refused before the first study, not when circular_sweep
+    # starts (table1 and calibration were written then); a mission's own orbit before its study runs
+    (("all", "--set", "interface_altitude_km=399"), "lowest base orbit the studies fly (250 km: table1"),
+    (("run", "elliptic_anomaly", "--set", "interface_altitude_km=390"), "< 382 km"),
+    (("run", "dispersion", "--mission", "yes2", "--set", "interface_altitude_km=300"), "perigee altitude 260.0"),
 ])
 def test_bad_input_and_sizes_exit_2_one_line_in_seconds(args, needle, tmp_path):
     """Refused before any work: the child's CPU time (not its wall time, which a loaded machine inflates

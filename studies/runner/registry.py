@@ -128,8 +128,10 @@ class StudyContext:
 class Study:
     """A registered study: name, one-line title, what of the papers it reproduces, the tether models
     ``run --tether`` and the plants ``run --plant`` may give it, the scenario keys it uses
-    (:mod:`models.scenario` key groups) and, for a study that has a meaning only on the paper's grid,
-    why (``paper_only``: another mission is refused)."""
+    (:mod:`models.scenario` key groups), for a study that has a meaning only on the paper's grid,
+    why (``paper_only``: another mission is refused), and the lowest base-orbit perigee (km) its
+    paper grid flies (``lowest_orbit_km``; None: no grid, or one that refuses its low orbits row by
+    row): an entry interface not below it is refused before any study runs."""
 
     name: str
     title: str
@@ -139,6 +141,7 @@ class Study:
     keys: frozenset = DEORBIT_KEYS
     paper_only: str = ""
     plants: tuple = ("paper",)
+    lowest_orbit_km: float | None = None
 
 
 @dataclass(frozen=True)
@@ -205,16 +208,18 @@ KEYS = {"circular_sweep": DEORBIT_KEYS - {"Tmax_N"}, "fits": DEORBIT_KEYS - {"Tm
 """The scenario keys a study or case command uses, where they are not the rigid deorbit's (DEORBIT_KEYS)."""
 
 
-def study(name: str, title: str, reproduces: str, tethers: tuple = ("rigid",), plants: tuple = ("paper",)):
+def study(name: str, title: str, reproduces: str, tethers: tuple = ("rigid",), plants: tuple = ("paper",),
+          lowest_orbit_km: float | None = None):
     """Decorator registering ``run(ctx) -> StudyOutput`` as study ``name`` (``ctx.tether`` one of
-    ``tethers``, ``ctx.plant`` one of ``plants``; its keys and paper-only reason from :data:`KEYS` and
-    :data:`PAPER_ONLY`)."""
+    ``tethers``, ``ctx.plant`` one of ``plants``, ``lowest_orbit_km`` its grid's lowest perigee, km; its
+    keys and paper-only reason from :data:`KEYS` and :data:`PAPER_ONLY`)."""
 
     def register(run):
         if name in STUDIES:
             raise RuntimeError(f"study {name!r} registered twice")
         STUDIES[name] = Study(name, title, reproduces, run, tuple(tethers), KEYS.get(name, DEORBIT_KEYS),
-                              PAPER_ONLY.get(name, ""), tuple(plants))
+                              PAPER_ONLY.get(name, ""), tuple(plants),
+                              None if lowest_orbit_km is None else float(lowest_orbit_km))
         return run
 
     return register
