@@ -115,6 +115,16 @@ def test_case_optimal_interrupted_exits_130_promptly(sig):
     assert run.stdout == "" and took < lifecycle.GRACE_S + 12.0  # 12 s: the unwinding at load 16
 
 
+def test_an_interrupted_command_exits_without_the_interpreters_finalization():
+    """Issue 28: `run --jobs 2` took 10-17 s from SIGINT to its exit beside 13 spinning processes
+    (benchmarks/bench_interrupt.py), all of it in the interpreter's finalization after the run had
+    reported and stored everything: the console script now leaves with os._exit(130)."""
+    code = ("import atexit, studies.runner.cli as c; atexit.register(lambda: print('finalized')); "
+            "c.main = lambda: 130; c.cli()")
+    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 130 and "finalized" not in run.stdout
+
+
 def _swallowing_case(scenario: dict, case: dict) -> dict:
     """A case whose solver swallows Ctrl-C, as CasADi does: it returns a 'result' anyway."""
     if case["x"] == 1:
@@ -525,7 +535,8 @@ def test_full_disk_exit_3_one_line(tmp_path, jobs):
     # starts (table1 and calibration were written then); a mission's own orbit before its study runs
     (("all", "--set", "interface_altitude_km=399"), "lowest base orbit the studies fly (250 km: table1"),
     (("run", "elliptic_anomaly", "--set", "interface_altitude_km=390"), "< 382 km"),
-    (("run", "dispersion", "--mission", "yes2", "--set", "interface_altitude_km=300"), "perigee altitude 260.0"),
+    (("run", "dispersion", "--mission", "yes2", "--set", "interface_altitude_km=300"),
+     "perigee altitude 260.0"),
 ])
 def test_bad_input_and_sizes_exit_2_one_line_in_seconds(args, needle, tmp_path):
     """Refused before any work: the child's CPU time (not its wall time, which a loaded machine inflates

@@ -394,4 +394,10 @@ def cli() -> None:
     """The ``tether-studies`` console script and ``python -m studies``: :func:`main` on the command line's
     arguments, figures drawn off-screen (Agg), exit with its status."""
     os.environ.setdefault("MPLBACKEND", "Agg")
-    sys.exit(main())
+    status = main()
+    if status == 130:  # interrupted, and everything finished is stored (files atomically): skip the
+        # interpreter's finalization (pools joined, solvers freed), 10-17 s at load 19 (bench_interrupt)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(status)
