@@ -34,7 +34,7 @@ from ocp.shooting import MAX_INTERVALS
 from studies import load_all, load_case
 from studies.runner.engine import CaseEngine, CaseStore, EnvironmentFault, code_version, json_ready
 from studies.runner.executors import StoredOnly, dask_executor
-from studies.runner.inputs import from_json, resolve_mission, scenario_arguments
+from studies.runner.inputs import check_interface, from_json, resolve_mission, scenario_arguments
 from studies.runner.lifecycle import (
     POLL_S,
     case_running,
@@ -160,7 +160,7 @@ def _run_studies(names: list[str], args) -> int:
     keys = frozenset().union(*(st.keys | (ELASTIC_KEYS if args.tether != "rigid" else frozenset())
                               for st in studies))
     mission = resolve_mission(args, keys, "the studies " + ", ".join(st.name for st in studies))
-    _check_interface(studies, mission)
+    check_interface(studies, mission)
     out = _out_folder(args.out)
     with ExitStack() as stack:
         executor = stack.enter_context(dask_executor(args.scheduler)) if args.scheduler else None
@@ -182,22 +182,6 @@ def _run_studies(names: list[str], args) -> int:
     if not args.quiet:
         print(f"index: {out / 'index.md'}", file=sys.stderr)
     return 0
-
-
-def _check_interface(studies, mission) -> None:
-    """Refuse, before any study runs, an entry interface that is not below every base orbit the studies
-    fly: a study's paper grid (:attr:`Study.lowest_orbit_km`) or, for a user's mission, its own orbit."""
-    if not mission.paper_grid and any(not st.paper_only and st.keys for st in studies):
-        mission.problem()  # the mission's orbit against its interface: a ValueError naming both keys
-    grids = [st for st in studies if st.lowest_orbit_km is not None and (mission.paper_grid or st.paper_only)]
-    interface_km = mission.scenario.interface_altitude_km
-    low = [st for st in grids if not interface_km < st.lowest_orbit_km]
-    if low:
-        lowest = min(st.lowest_orbit_km for st in low)
-        raise ValueError(f"scenario key interface_altitude_km = {interface_km:g} km must be below the lowest "
-                         f"base orbit the studies fly ({lowest:g} km: "
-                         f"{', '.join(f'{st.name} {st.lowest_orbit_km:g} km' for st in low)}); valid range "
-                         f"0 < interface_altitude_km < {lowest:g} km, or run studies with higher grids")
 
 
 def _run_each(studies, mission, engine, out, args, writer) -> None:

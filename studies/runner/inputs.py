@@ -2,7 +2,8 @@
 ``--calibrate`` and ``--from-json`` (the ``case`` JSON's echo, re-run).
 
 A scenario key a command does not use is refused, naming the key and the keys it uses; a capsule
-mass other than the one T1 and r0 were calibrated for, with T1 and r0 not stated, is warned about.
+mass other than the one T1 and r0 were calibrated for, with T1 and r0 not stated, is warned about; an
+entry interface not below every base orbit the studies fly is refused before any study runs.
 """
 
 from __future__ import annotations
@@ -66,6 +67,22 @@ def resolve_mission(args, keys: frozenset, user: str):
     for line in mission.warnings():
         print(f"warning: {line}", file=sys.stderr)
     return mission
+
+
+def check_interface(studies, mission) -> None:
+    """Refuse, before any study runs, an entry interface that is not below every base orbit the studies
+    fly: a study's paper grid (:attr:`Study.lowest_orbit_km`) or, for a user's mission, its own orbit."""
+    if not mission.paper_grid and any(not st.paper_only and st.keys for st in studies):
+        mission.problem()  # the mission's orbit against its interface: a ValueError naming both keys
+    grids = [st for st in studies if st.lowest_orbit_km is not None and (mission.paper_grid or st.paper_only)]
+    interface_km = mission.scenario.interface_altitude_km
+    low = [st for st in grids if not interface_km < st.lowest_orbit_km]
+    if low:
+        lowest = min(st.lowest_orbit_km for st in low)
+        raise ValueError(f"scenario key interface_altitude_km = {interface_km:g} km must be below the lowest "
+                         f"base orbit the studies fly ({lowest:g} km: "
+                         f"{', '.join(f'{st.name} {st.lowest_orbit_km:g} km' for st in low)}); valid range "
+                         f"0 < interface_altitude_km < {lowest:g} km, or run studies with higher grids")
 
 
 def from_json(args):
