@@ -190,42 +190,77 @@ UPPER_ROWS = (0, 1)
 """Constraint rows with an upper side (V_r at the lock <= lock_rate_max, r at the lock <= L + the reserve)."""
 
 
-@lru_cache(maxsize=None)
-def _patterns(nv: int, m: int) -> tuple:
-    """The sparsity of the QP's Q (H dense, the slacks' block diagonal) and G (the soft rows dense in v with
-    their slack, then the slacks' and the box's unit rows): the augmented system's LDL factorisation keeps
-    them (a dense 79 x 79 system cost 5x more)."""
-    lo, up = list(LOWER_ROWS), list(UPPER_ROWS)
-    eye, empty = ca.DM.eye(m), lambda r, c: ca.DM(r, c)  # noqa: E731  (structurally empty)
-    G = ca.vertcat(ca.horzcat(ca.DM.ones(len(lo), nv), eye[lo, :]),
-                   ca.horzcat(ca.DM.ones(len(up), nv), eye[up, :]), ca.horzcat(empty(m, nv), eye),
-                   ca.horzcat(ca.DM.eye(nv), empty(nv, m)), ca.horzcat(ca.DM.eye(nv), empty(nv, m)))
-    return ca.diagcat(ca.DM.ones(nv, nv), eye).sparsity(), G.sparsity()
+def _ldl_solver(K: list, order: list):
+    """``solve(b)`` for the symmetric SX matrix ``K`` (lists of entries): its LDL' factorisation in the pivot
+    ``order``, without pivoting (a quasi-definite matrix has one for every order), written out entry by entry
+    so that CasADi drops the structural zeros' operations."""
+    n = len(order)
+    a = [[K[i][j] for j in order] for i in order]
+    L, U, D = [[ca.SX(0)] * n for _ in range(n)], [[ca.SX(0)] * n for _ in range(n)], []  # U = L D
+    for j in range(n):
+        D.append(a[j][j] - sum((U[j][k] * L[j][k] for k in range(j) if not L[j][k].is_zero()), 0))
+        for i in range(j + 1, n):
+            v = ca.SX(a[i][j] - sum((U[i][k] * L[j][k] for k in range(j)
+                                     if not (L[i][k].is_zero() or L[j][k].is_zero())), 0))
+            if not v.is_zero():
+                U[i][j], L[i][j] = v, v / D[j]
+
+    def solve(b):
+        y = [b[i] for i in order]
+        for i in range(n):
+            y[i] = y[i] - sum((L[i][k] * y[k] for k in range(i) if not L[i][k].is_zero()), 0)
+        y = [y[i] / D[i] for i in range(n)]
+        for i in reversed(range(n)):
+            y[i] = y[i] - sum((L[k][i] * y[k] for k in range(i + 1, n) if not L[k][i].is_zero()), 0)
+        out = [None] * n
+        for i, j in enumerate(order):
+            out[j] = y[i]
+        return ca.vertcat(*out)
+    return solve
+
+
+def _inequalities(rows):
+    """G of the QP's ``G (v, s) >= h`` (:func:`_qp_step`): the soft rows (lower, then upper) with their
+    slacks, the slacks' and the box's unit rows."""
+    nv, m = rows.shape[1], rows.shape[0]
+    lo, up, eye = list(LOWER_ROWS), list(UPPER_ROWS), ca.DM.eye(m)
+    return ca.vertcat(ca.horzcat(rows[lo, :], eye[lo, :]), ca.horzcat(-rows[up, :], eye[up, :]),
+                      ca.horzcat(ca.DM(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM(nv, m)),
+                      ca.horzcat(-ca.DM.eye(nv), ca.DM(nv, m)))
 
 
 @lru_cache(maxsize=None)
 def _ipm_iteration(nv: int, m: int) -> ca.Function:
     """One Mehrotra predictor-corrector iteration of a primal-dual interior point for ``min 1/2 x'Qx + q'x``
-    s.t. ``G x >= h`` (``w = G x - h >= 0`` its slacks, ``lam >= 0`` their multipliers; infeasible start):
-    (x, w, lam, Q, q, G, h) -> (x, w, lam).  Each direction solves the symmetric quasi-definite augmented
-    system ``[[Q, G'], [G, -W/Lam]]`` (not the normal equations ``Q + G' (Lam/W) G``, whose precision was lost
-    as the barrier closed: answers 0.2 off in the unit box on 461 re-plans at 3x the errors); the step keeps
-    99 % of the way to the boundary; the complementarity target never goes below :data:`MU_FLOOR`.  A
-    non-finite system takes no step."""
-    sq, sg = _patterns(nv, m)
-    nx, ni = sg.size2(), sg.size1()
-    x, w, lam = ca.MX.sym("x", nx), ca.MX.sym("w", ni), ca.MX.sym("lam", ni)
-    Q, q, G, h = ca.MX.sym("Q", sq), ca.MX.sym("q", nx), ca.MX.sym("G", sg), ca.MX.sym("h", ni)
+    s.t. ``G x >= h`` (``x = (v, s)``, ``Q = diag(H, diag(qs))``, ``G`` :func:`_inequalities` of the
+    normalised rows; ``w = G x - h >= 0`` its slacks, ``lam >= 0`` their multipliers; infeasible start):
+    (x, w, lam, H, qs, q, rows, h) -> (x, w, lam).  Each direction solves the symmetric quasi-definite
+    augmented system ``[[Q, G'], [G, -W/Lam]]`` (regularised by :data:`KKT_REGULARISATION`) reduced exactly:
+    the unit rows' multipliers eliminated (a diagonal ``lam / w`` added to Q), then one LDL' factorisation
+    (:func:`_ldl_solver`, slacks, then v, then the soft rows' multipliers: 40 x 40, with the structure's
+    zeros known) serves the predictor and the corrector.  The normal equations ``Q + G' (Lam/W) G`` lost
+    their precision as the barrier closed (answers 0.2 off in the unit box on 461 re-plans at 3x the errors).
+    The step keeps 99 % of the way to the boundary; the complementarity target never goes below
+    :data:`MU_FLOOR`.  A non-finite step is not taken."""
+    ns = len(LOWER_ROWS) + len(UPPER_ROWS)
+    H, qs, rows = ca.SX.sym("H", nv, nv), ca.SX.sym("qs", m), ca.SX.sym("rows", m, nv)
+    G, Q = _inequalities(rows), ca.diagcat(H, ca.diag(qs))
+    nx, ni = nv + m, G.shape[0]
+    x, w, lam, q, h = (ca.SX.sym(k, n) for k, n in (("x", nx), ("w", ni), ("lam", ni), ("q", nx), ("h", ni)))
     rd, rp = Q @ x + q - G.T @ lam, G @ x - w - h
     mu = ca.dot(w, lam) / ni
-    K = ca.blockcat([[Q, G.T], [G, -ca.diag(w / lam + KKT_REGULARISATION)]])
-    sane = ca.mmin(ca.fabs(ca.vertcat(ca.vec(K), rd, rp)) < ca.inf)
-    K = ca.if_else(sane, K, ca.DM.eye(nx + ni))
+    d = 1 / (w / lam + KKT_REGULARISATION)  # the unit rows' lam / w
+    Gs, Gb, db = G[:ns, :], G[ns:, :], d[ns:]
+    K = ca.blockcat([[Q + Gb.T @ ca.diag(db) @ Gb, Gs.T], [Gs, -ca.diag(1 / d[:ns])]])
+    solve = _ldl_solver([[K[i, j] for j in range(nx + ns)] for i in range(nx + ns)],
+                        [*range(nv, nx), *range(nv), *range(nx, nx + ns)])
 
     def direction(rc):  # lam dw + w dl = rc
-        sol = ca.solve(K, ca.if_else(sane, ca.vertcat(-rd, rc / lam - rp), 0), "ldl")
-        dx, dl = sol[:nx], -sol[nx:]
-        return dx, G @ dx + rp, dl
+        rb = db * (rc[ns:] / lam[ns:] - rp[ns:])
+        sol = solve(ca.vertsplit(ca.vertcat(-rd + Gb.T @ rb, rc[:ns] / lam[:ns] - rp[:ns])))
+        dx = sol[:nx]
+        dw = G @ dx + rp
+        return dx, dw, ca.vertcat(-sol[nx:], db * (rc[ns:] / lam[ns:] - dw[ns:]))
 
     def longest(v, dv):  # the largest step in (0, 1] keeping v + a dv >= 0
         return ca.fmin(1.0, ca.mmin(ca.if_else(dv < 0, -v / dv, ca.inf)))
@@ -234,9 +269,11 @@ def _ipm_iteration(nv: int, m: int) -> ca.Function:
     a = ca.fmin(longest(w, dw), longest(lam, dl))
     sigma = ca.fmin((ca.dot(w + a * dw, lam + a * dl) / ni / ca.fmax(mu, MU_FLOOR)) ** 3, 1.0)
     dx, dw, dl = direction(-w * lam + ca.fmax(sigma * mu, MU_FLOOR) - dw * dl)  # corrector
-    a = ca.if_else(sane, 0.99 * ca.fmin(longest(w, dw), longest(lam, dl)), 0)
-    return ca.Function(f"rti_ipm_iteration_{nv}_{m}", [x, w, lam, Q, q, G, h],
-                       [x + a * dx, w + a * dw, lam + a * dl])
+    a = 0.99 * ca.fmin(longest(w, dw), longest(lam, dl))
+    new = ca.vertcat(x + a * dx, w + a * dw, lam + a * dl)
+    new = ca.if_else(ca.mmin(ca.fabs(new) < ca.inf), new, ca.vertcat(x, w, lam))
+    return ca.Function(f"rti_ipm_iteration_{nv}_{m}", [x, w, lam, H, qs, q, rows, h],
+                       ca.vertsplit(new, [0, nx, nx + ni, nx + 2 * ni]))
 
 
 def _qp_step(hess, grad, rows, lower, upper, lbx, ubx):
@@ -252,18 +289,15 @@ def _qp_step(hess, grad, rows, lower, upper, lbx, ubx):
     norm = ca.fmax(ca.sqrt(ca.sum2(rows**2)), 1e-12)
     rows, lower, upper = rows / norm, lower / norm, upper / norm  # (row i divided by norm[i])
     c = ca.fmax(1.0, ca.mmax(ca.diag(hess)))
-    eye = ca.DM.eye(m)
-    G = ca.vertcat(ca.horzcat(rows[lo, :], eye[lo, :]), ca.horzcat(-rows[up, :], eye[up, :]),
-                   ca.horzcat(ca.DM(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM(nv, m)),
-                   ca.horzcat(-ca.DM.eye(nv), ca.DM(nv, m)))  # G (v, s) >= h
+    G = _inequalities(rows)
     h = ca.vertcat(lower[lo], -upper[up], ca.DM.zeros(m), lbx, -ubx)
-    Q = ca.diagcat(hess, ca.diag(SLACK_QUADRATIC * norm**2)) / c
+    H, qs = hess / c, SLACK_QUADRATIC * norm**2 / c
     q = ca.vertcat(grad, SLACK_WEIGHT * norm) / c
     x = ca.vertcat((lbx + ubx) / 2, ca.DM.zeros(m))
     w, lam = ca.fmax(G @ x - h, 1.0), ca.MX.ones(G.shape[0])
     iteration = _ipm_iteration(nv, m)
     for _ in range(QP_ITERATIONS):
-        x, w, lam = iteration(x, w, lam, Q, q, G, h)
+        x, w, lam = iteration(x, w, lam, H, qs, q, rows, h)
     finite = ca.mmin(ca.fabs(x) < ca.inf)
     return ca.if_else(finite, ca.fmin(ca.fmax(x[:nv], lbx), ubx), 0), finite
 
