@@ -143,7 +143,8 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
         raise ValueError("the compiled NMPC locks at rest only (lock_rule 'rest')")
     model, K, n = nom.problem.model, nom.steps, nom.stages
     d, s = ca.MX.sym("d", N_PERTURBATION), ca.MX.sym("s", sensor_width(nom))
-    layout = {**cl._layout(nom), "qn": rti.NQ if kind == "rti" else 0}
+    layout = {**cl._layout(nom), "qn": rti.NQ if kind == "rti" else 0,
+              "flags": (1 + REST_STRETCH) * K if kind == "rti" else 0}
     q = ca.MX.sym("q", sum(layout.values()))
     parts, at = {}, 0
     for key, size in layout.items():
@@ -167,7 +168,6 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
     variances = ca.DM(ekf.measurement_variances(sensors))
     const = ca.vertcat(p, p_hat, T1, tmax, s[0], variances, parts["qn"])
     stretch = REST_STRETCH if lock_rule == "rest" else 1
-    flags = rti.schedule(nom.h, K, stretch, nom.solution.phase1_time_s) if kind == "rti" else None
     histories, j, t_end, set_point = [], 0, 0, "T1"
     for i, stage in enumerate(nom.plan):
         final = i == n - 1
@@ -186,7 +186,7 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
         readings = ca.vertcat(s[1 + m + j:1 + m + j + steps].T, s[1 + j:1 + j + steps].T)
         cols = [ca.horzcat(a[:, i * K:(i + 1) * K], ca.MX.zeros(4, steps - K)) for a in (x_ref, gains)]
         tensions = ca.horzcat(program[i * K:(i + 1) * K].T, ca.repmat(program[(i + 1) * K - 1], 1, steps - K))
-        flag = ca.DM(flags[i]).T if flags else ca.DM.zeros(1, steps)
+        flag = parts["flags"][j:j + steps].T if kind == "rti" else ca.DM.zeros(1, steps)
         args = [ca.repmat(h, 1, steps), mults, readings, cols[0], cols[1], flag, tensions,
                 ca.repmat(const, 1, steps)]
         first = 1 if kind == "rti" and i == 0 else 0
@@ -235,11 +235,13 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
 
 def parameters(nom, name: str, actuator: Actuator, lock_rate_max_m_s: float = 0.0) -> np.ndarray:
     """``q`` of :func:`sample_function` for controller ``name`` on the nominal ``nom`` (the open loop leads
-    its switch by ``actuator``'s delay)."""
+    its switch by ``actuator``'s delay; the NMPC's data and its re-plan flags per control step, numbers, so
+    one compiled function serves every case of the structure)."""
     if KINDS[name] != "rti":
         return cl.chain_parameters(nom, cl.controller(name, nom, actuator=actuator))
     base = cl.chain_parameters(nom, cl.controller("open_loop", nom))
-    return np.concatenate([base, rti.data(nom, lock_rate_max_m_s)])
+    flags = rti.schedule(nom.h, nom.steps, REST_STRETCH, nom.solution.phase1_time_s)
+    return np.concatenate([base, rti.data(nom, lock_rate_max_m_s), *flags])
 
 
 _FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule) -> compiled sample function
