@@ -236,15 +236,23 @@ def sample_function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
 def parameters(nom, name: str, actuator: Actuator, lock_rate_max_m_s: float = 0.0) -> np.ndarray:
     """``q`` of :func:`sample_function` for controller ``name`` on the nominal ``nom`` (the open loop leads
     its switch by ``actuator``'s delay; the NMPC's data and its re-plan flags per control step, numbers, so
-    one compiled function serves every case of the structure)."""
-    if KINDS[name] != "rti":
-        return cl.chain_parameters(nom, cl.controller(name, nom, actuator=actuator))
-    base = cl.chain_parameters(nom, cl.controller("open_loop", nom))
-    flags = rti.schedule(nom.h, nom.steps, REST_STRETCH, nom.solution.phase1_time_s)
-    return np.concatenate([base, rti.data(nom, lock_rate_max_m_s), *flags])
+    one compiled function serves every case of the structure).  Computed once per process and key (the
+    tracking law's gains and the entry gradient cost about 40 ms)."""
+    key = (id(nom), name, actuator, lock_rate_max_m_s)
+    if key not in _PARAMETERS:
+        if KINDS[name] != "rti":
+            q = cl.chain_parameters(nom, cl.controller(name, nom, actuator=actuator))
+        else:
+            flags = rti.schedule(nom.h, nom.steps, REST_STRETCH, nom.solution.phase1_time_s)
+            q = np.concatenate([cl.chain_parameters(nom, cl.controller("open_loop", nom)),
+                                rti.data(nom, lock_rate_max_m_s), *flags])
+        _PARAMETERS[key] = nom, q  # (nom kept: its id stays its own)
+    return _PARAMETERS[key][1]
 
 
-_FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule) -> compiled sample function
+_PARAMETERS: dict = {}  # (id(nominal), controller, actuator, lock rate) -> (nominal, q)
+_FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule, scale) -> compiled sample function;
+# (id(that function), rows) -> it mapped
 
 
 def function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
@@ -264,7 +272,10 @@ def evaluate(nom, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray, l
     :func:`ocp.problems.closed_loop_chain.evaluate`."""
     f = function(nom, name, actuator, lock_rule, error_scale)
     q = parameters(nom, name, actuator, lock_rate_max_m_s)
-    values = f.map(d.shape[0])(d.T, s.T, np.tile(q[:, None], (1, d.shape[0])))
+    mapped = (id(f), d.shape[0])  # (a map costs about 20 ms to build)
+    if mapped not in _FUNCTIONS:
+        _FUNCTIONS[mapped] = f.map(d.shape[0])
+    values = _FUNCTIONS[mapped](d.T, s.T, np.tile(q[:, None], (1, d.shape[0])))
     names = [f.name_out(i) for i in range(f.n_out())]
     out = dict(zip(names, values))
     extra = {k: np.asarray(out.pop(k)).ravel() for k in ("solves", "failed_solves") if k in out}
