@@ -219,7 +219,7 @@ def simulate(nom: Nominal, controller, d, s, actuator: Actuator, lock_rule: str 
                 x, true_tension = plant(x, p, h)
                 mean, dt = 0, h
             else:
-                demand = controller.command(i, k, t, z[:ekf.RATE_BIAS])  # the state and b
+                demand = controller.command(i, k, t, z[:ekf.RATE_BIAS], running)  # the state and b
                 if controller.feedback:  # a mean tension over the step: the set point that gives it
                     demand = actuator.lead(demand, tension, h)
                 u = actuator.set_point(demand, set_prev, h, T1, tmax)

@@ -93,7 +93,7 @@ def _step(nom, kind: str, i: int, actuator: Actuator, settings: ekf.EstimatorSet
         elif kind == "tracking":
             demand = T_nom / (1 + z[ekf.BIAS]) + ca.dot(gain, z[:4] - x_ref)
         else:
-            due = flag * (plan[-1] - t > rti.MIN_HORIZON_S)
+            due = flag * running * (plan[-1] - t > rti.MIN_HORIZON_S)  # (no plan for a locked line)
             plan_z = z[:ekf.RATE_BIAS]  # the controllers' x_hat: the state and b (as simulate's)
             solved = rti.replan(internal, rti.FIRST_ITERATIONS if first else 1)(plan_z, plan, t, qn)
             new = ca.if_else(due, ca.vertcat(*solved), ca.vertcat(plan, 0), True)

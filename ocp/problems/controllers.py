@@ -1,11 +1,11 @@
 """Deployment controllers behind one interface, and the sensor and actuator models they work through.
 
 A controller maps the estimate to a tension command:
-``command(stage, k, t, x_hat) -> T`` (N), called at every control step ``k`` of the
-law's payout ``stage`` (the relay's: 0 its T1 stage, 1 its T2 stage) at time ``t`` (s
-from the start).  ``x_hat`` is the estimate of :mod:`ocp.problems.closed_loop_chain`: the
-five states (length and rate measured, the in-plane angle and its rate *estimated*
-by the model from them), then the stage's relative tension bias.  The open loop
+``command(stage, k, t, x_hat, running) -> T`` (N), called at every control step ``k`` of the
+law's payout ``stage`` (the relay's: 0 its T1 stage, 1 its T2 stage) at time ``t`` (s from the
+start; ``running`` 0 once the reel has stopped).  ``x_hat`` is the estimate of
+:mod:`ocp.problems.closed_loop_chain`: the five states (length and rate measured, the in-plane angle
+and its rate *estimated* by the model from them), then the stage's relative tension bias.  The open loop
 commands a set point; a feedback controller the mean tension over the step (the
 simulation leads the brake's lag, :meth:`Actuator.lead`).  Three controllers:
 
@@ -160,7 +160,7 @@ class OpenLoop:
     feedback: bool = False
     symbolic: bool = True
 
-    def command(self, stage, k, t, x_hat):
+    def command(self, stage, k, t, x_hat, running=1):
         return self.program[stage * self.steps + min(k, self.steps - 1)]
 
 
@@ -183,7 +183,7 @@ class Tracking:
     feedback: bool = True
     symbolic: bool = True
 
-    def command(self, stage, k, t, x_hat):
+    def command(self, stage, k, t, x_hat, running=1):
         K = self.steps
         feed_forward = self.program[stage * K + min(k, K - 1)] / (1 + x_hat[5])
         if k >= K:  # beyond the horizon: hold the nominal (bias-corrected) until the reel stops
@@ -379,7 +379,7 @@ class NMPC:
         """When the current plan ends (the lock), s from the start; the nominal before any plan."""
         return self.nominal_lock_s if self._plan is None else self._plan_start + self._plan.tf
 
-    def command(self, phase, k, t, x_hat):
+    def command(self, phase, k, t, x_hat, running=1):
         t = float(t)
         holding = self._hold_until - t > self.lookahead_s
         due = t - self._last_solve >= 0.9 * (self.hold_period_s if holding else self.period_s)

@@ -10,7 +10,7 @@ u_N, t_s, tau)`` [N, s, s].  A re-plan at time ``t`` from the estimate ``z`` (th
 2. **linearise**: single shooting of the rigid model (:mod:`models.tether`, tension scaled by
    ``1 + b``) from ``z`` over the ``N`` intervals, :data:`SUBSTEPS` RK4 steps each; the lock state
    ``x_N`` and the payout rates at the nodes, and their CasADi Jacobians in ``(u, tau)``;
-3. **QP** (Gauss-Newton, dense, :func:`_qp_step`): minimise the squares of the NMPC's residuals (the same
+3. **QP** (Gauss-Newton, dense, :func:`_qp_data`): minimise the squares of the NMPC's residuals (the same
    objective as :func:`ocp.problems.controllers.nmpc_problem`: the linearised entry miss
    ``g . (x_N - x_lock)``, ``TIME_WEIGHT``, ``SPIN_WEIGHT`` and ``LENGTH_WEIGHT`` terms), plus a step
    penalty :data:`STEP_WEIGHT` on ``(du / Tmax)^2`` and ``(w dtau)^2`` (the Levenberg-Marquardt term that
@@ -18,8 +18,8 @@ u_N, t_s, tau)`` [N, s, s].  A re-plan at time ``t`` from the estimate ``z`` (th
    ``0 <= V_r(tau) <= lock_rate_max``, ``r(tau) <= L + LENGTH_RESERVE_M``, ``V_r >= 0`` at the inner
    nodes (all soft: slacks with an exact-penalty weight, so the QP is feasible for any data), the trust
    region :data:`TRUST_REGION`, ``T1 <= u <= Tmax`` and ``t + MIN_HORIZON_S <= tau <= tau_max``; solved by
-   a fixed number of interior-point iterations written in CasADi (:func:`_ipm_iteration`), so a compiled
-   sample has no solver that can fail;
+   a fixed number of interior-point iterations written in CasADi (:func:`ocp.problems.soft_qp.solve`), so a
+   compiled sample has no solver that can fail;
 4. **accept** the step unless its arithmetic broke down (a non-finite prediction or QP answer): then that
    iteration takes no step and the solve counts as failed.
 
@@ -27,7 +27,9 @@ Why the earlier version missed by 1 deg (10 samples at 400 km, 1-sigma errors): 
 so the QP's Hessian spanned 1e-4 .. 6e6, and CasADi's ``qrqp`` returned steps outside their own bounds
 (tensions below T1 and above Tmax) while reporting success; the plans then diverged.  With the step
 penalty 1.0 ``qrqp`` agreed with daqp but still stopped at its iteration limit on 35 of 461 re-plans at 3x
-the errors, and a failed ``conic`` call aborts a whole generated C function, so the QP is now solved here.
+the errors, and a failed ``conic`` call aborts a whole generated C function, so the QP is now solved by
+:mod:`ocp.problems.soft_qp` (30 interior-point iterations, each one LDL' written out in SX; with CasADi's
+sparse ``ldl`` called twice in each, a re-plan cost 7x more).
 
 This is not the shrinking-horizon NMPC of :class:`ocp.problems.controllers.NMPC` (Ipopt to
 convergence on a multiple-shooting transcription): each re-plan takes one step of that problem's
@@ -54,6 +56,7 @@ from ocp.problems.controllers import (
 )
 from ocp.problems.monte_carlo import REST_STRETCH
 from ocp.problems.relay import LENGTH_SCALE
+from ocp.problems.soft_qp import solve
 
 INTERVALS = 12
 """Plan intervals (the Ipopt NMPC's)."""
@@ -72,16 +75,6 @@ those plans drove the entry miss to 1 deg; at 1.0 the 10 samples fly the same wi
 miss 0.0016 deg)."""
 ROW_SCALE = ca.DM([0.01, 1.0, *[0.01] * (INTERVALS - 1)])
 """Units of the constraint rows (V_r at the lock m/s, the lock length m, V_r at the inner nodes m/s)."""
-QP_ITERATIONS = 30
-"""Interior-point iterations of each QP (:func:`_qp_step`): on 93 re-plans (every fifth of 6 samples' at 3x
-the errors, 400 km) the answers are within 4.5e-5 of daqp's (the step's units: Tmax, 1 / w), median 2.5e-7."""
-MU_FLOOR = 1e-13
-"""The interior point's complementarity target never goes below this (the objective's units over H's
-scale)."""
-KKT_REGULARISATION = 1e-10
-"""Added to the augmented system's ``W / Lam`` block (a regularised, strictly quasi-definite system): at an
-active row ``w / lam`` reaches 1e-17, and CasADi's linear solvers refuse a matrix that singular (the
-evaluation fails)."""
 TENSION_CEILING = 0.9
 """The plan's tensions are at most this times Tmax / (1 + b) (b the estimated bias): the true tension, the set
 point times 1 + bias + noise, then stays below Tmax but for the noise (5 % per segment at 1 sigma).  With
@@ -90,10 +83,6 @@ the plan up to Tmax the lock's peak tension (the braking tension when the reel s
 TRUST_REGION = 0.2
 """Largest step of one Gauss-Newton iteration in the QP's units (0.2 Tmax on a tension, 0.2 / w on the lock
 time: 180 s at 400 km)."""
-SLACK_WEIGHT = 1e4
-"""Exact-penalty weight of each row's slack, per row unit; ``SLACK_QUADRATIC`` keeps the QP strictly
-convex."""
-SLACK_QUADRATIC = 1.0
 MISS_SCALE_RAD = 1e-4
 """The objective's unit: residuals are divided by this (the QP sees O(1) numbers)."""
 DATA = ("g", 5), ("x_lock", 5), ("t_lock", 1), ("w", 1), ("length", 1), ("T1", 1), ("tmax", 1), \
@@ -190,116 +179,31 @@ UPPER_ROWS = (0, 1)
 """Constraint rows with an upper side (V_r at the lock <= lock_rate_max, r at the lock <= L + the reserve)."""
 
 
-def _ldl_solver(K: list, order: list):
-    """``solve(b)`` for the symmetric SX matrix ``K`` (lists of entries): its LDL' factorisation in the pivot
-    ``order``, without pivoting (a quasi-definite matrix has one for every order), written out entry by entry
-    so that CasADi drops the structural zeros' operations."""
-    n = len(order)
-    a = [[K[i][j] for j in order] for i in order]
-    L, U, D = [[ca.SX(0)] * n for _ in range(n)], [[ca.SX(0)] * n for _ in range(n)], []  # U = L D
-    for j in range(n):
-        D.append(a[j][j] - sum((U[j][k] * L[j][k] for k in range(j) if not L[j][k].is_zero()), 0))
-        for i in range(j + 1, n):
-            v = ca.SX(a[i][j] - sum((U[i][k] * L[j][k] for k in range(j)
-                                     if not (L[i][k].is_zero() or L[j][k].is_zero())), 0))
-            if not v.is_zero():
-                U[i][j], L[i][j] = v, v / D[j]
-
-    def solve(b):
-        y = [b[i] for i in order]
-        for i in range(n):
-            y[i] = y[i] - sum((L[i][k] * y[k] for k in range(i) if not L[i][k].is_zero()), 0)
-        y = [y[i] / D[i] for i in range(n)]
-        for i in reversed(range(n)):
-            y[i] = y[i] - sum((L[k][i] * y[k] for k in range(i + 1, n) if not L[k][i].is_zero()), 0)
-        out = [None] * n
-        for i, j in enumerate(order):
-            out[j] = y[i]
-        return ca.vertcat(*out)
-    return solve
-
-
-def _inequalities(rows):
-    """G of the QP's ``G (v, s) >= h`` (:func:`_qp_step`): the soft rows (lower, then upper) with their
-    slacks, the slacks' and the box's unit rows."""
-    nv, m = rows.shape[1], rows.shape[0]
-    lo, up, eye = list(LOWER_ROWS), list(UPPER_ROWS), ca.DM.eye(m)
-    return ca.vertcat(ca.horzcat(rows[lo, :], eye[lo, :]), ca.horzcat(-rows[up, :], eye[up, :]),
-                      ca.horzcat(ca.DM(m, nv), eye), ca.horzcat(ca.DM.eye(nv), ca.DM(nv, m)),
-                      ca.horzcat(-ca.DM.eye(nv), ca.DM(nv, m)))
-
-
 @lru_cache(maxsize=None)
-def _ipm_iteration(nv: int, m: int) -> ca.Function:
-    """One Mehrotra predictor-corrector iteration of a primal-dual interior point for ``min 1/2 x'Qx + q'x``
-    s.t. ``G x >= h`` (``x = (v, s)``, ``Q = diag(H, diag(qs))``, ``G`` :func:`_inequalities` of the
-    normalised rows; ``w = G x - h >= 0`` its slacks, ``lam >= 0`` their multipliers; infeasible start):
-    (x, w, lam, H, qs, q, rows, h) -> (x, w, lam).  Each direction solves the symmetric quasi-definite
-    augmented system ``[[Q, G'], [G, -W/Lam]]`` (regularised by :data:`KKT_REGULARISATION`) reduced exactly:
-    the unit rows' multipliers eliminated (a diagonal ``lam / w`` added to Q), then one LDL' factorisation
-    (:func:`_ldl_solver`, slacks, then v, then the soft rows' multipliers: 40 x 40, with the structure's
-    zeros known) serves the predictor and the corrector.  The normal equations ``Q + G' (Lam/W) G`` lost
-    their precision as the barrier closed (answers 0.2 off in the unit box on 461 re-plans at 3x the errors).
-    The step keeps 99 % of the way to the boundary; the complementarity target never goes below
-    :data:`MU_FLOOR`.  A non-finite step is not taken."""
-    ns = len(LOWER_ROWS) + len(UPPER_ROWS)
-    H, qs, rows = ca.SX.sym("H", nv, nv), ca.SX.sym("qs", m), ca.SX.sym("rows", m, nv)
-    G, Q = _inequalities(rows), ca.diagcat(H, ca.diag(qs))
-    nx, ni = nv + m, G.shape[0]
-    x, w, lam, q, h = (ca.SX.sym(k, n) for k, n in (("x", nx), ("w", ni), ("lam", ni), ("q", nx), ("h", ni)))
-    rd, rp = Q @ x + q - G.T @ lam, G @ x - w - h
-    mu = ca.dot(w, lam) / ni
-    d = 1 / (w / lam + KKT_REGULARISATION)  # the unit rows' lam / w
-    Gs, Gb, db = G[:ns, :], G[ns:, :], d[ns:]
-    K = ca.blockcat([[Q + Gb.T @ ca.diag(db) @ Gb, Gs.T], [Gs, -ca.diag(1 / d[:ns])]])
-    solve = _ldl_solver([[K[i, j] for j in range(nx + ns)] for i in range(nx + ns)],
-                        [*range(nv, nx), *range(nv), *range(nx, nx + ns)])
-
-    def direction(rc):  # lam dw + w dl = rc
-        rb = db * (rc[ns:] / lam[ns:] - rp[ns:])
-        sol = solve(ca.vertsplit(ca.vertcat(-rd + Gb.T @ rb, rc[:ns] / lam[:ns] - rp[:ns])))
-        dx = sol[:nx]
-        dw = G @ dx + rp
-        return dx, dw, ca.vertcat(-sol[nx:], db * (rc[ns:] / lam[ns:] - dw[ns:]))
-
-    def longest(v, dv):  # the largest step in (0, 1] keeping v + a dv >= 0
-        return ca.fmin(1.0, ca.mmin(ca.if_else(dv < 0, -v / dv, ca.inf)))
-
-    dx, dw, dl = direction(-w * lam)  # predictor
-    a = ca.fmin(longest(w, dw), longest(lam, dl))
-    sigma = ca.fmin((ca.dot(w + a * dw, lam + a * dl) / ni / ca.fmax(mu, MU_FLOOR)) ** 3, 1.0)
-    dx, dw, dl = direction(-w * lam + ca.fmax(sigma * mu, MU_FLOOR) - dw * dl)  # corrector
-    a = 0.99 * ca.fmin(longest(w, dw), longest(lam, dl))
-    new = ca.vertcat(x + a * dx, w + a * dw, lam + a * dl)
-    new = ca.if_else(ca.mmin(ca.fabs(new) < ca.inf), new, ca.vertcat(x, w, lam))
-    return ca.Function(f"rti_ipm_iteration_{nv}_{m}", [x, w, lam, H, qs, q, rows, h],
-                       ca.vertsplit(new, [0, nx, nx + ni, nx + 2 * ni]))
-
-
-def _qp_step(hess, grad, rows, lower, upper, lbx, ubx):
-    """The QP ``min 1/2 v'Hv + g'v + SLACK_WEIGHT sum(s) + SLACK_QUADRATIC/2 s's`` s.t. ``A v + s >= lower``
-    (rows :data:`LOWER_ROWS`), ``A v - s <= upper`` (rows :data:`UPPER_ROWS`), ``s >= 0``, ``lbx <= v <= ubx``
-    (the linearised rows soft: an exact penalty, feasible for any data), solved by :data:`QP_ITERATIONS`
-    iterations of :func:`_ipm_iteration` from ``v`` at the box's middle (a fixed count: no branch, no
-    solver status, nothing that can abort a compiled sample).  Solved normalised: each row and its slack
-    divided by the row's norm (the slack's weights multiplied back: the same problem), the objective divided
-    by H's largest diagonal entry.  Returns (v clipped to its bounds, 0 where the arithmetic broke down)."""
-    nv, m = hess.shape[0], rows.shape[0]
-    lo, up = list(LOWER_ROWS), list(UPPER_ROWS)
-    norm = ca.fmax(ca.sqrt(ca.sum2(rows**2)), 1e-12)
-    rows, lower, upper = rows / norm, lower / norm, upper / norm  # (row i divided by norm[i])
-    c = ca.fmax(1.0, ca.mmax(ca.diag(hess)))
-    G = _inequalities(rows)
-    h = ca.vertcat(lower[lo], -upper[up], ca.DM.zeros(m), lbx, -ubx)
-    H, qs = hess / c, SLACK_QUADRATIC * norm**2 / c
-    q = ca.vertcat(grad, SLACK_WEIGHT * norm) / c
-    x = ca.vertcat((lbx + ubx) / 2, ca.DM.zeros(m))
-    w, lam = ca.fmax(G @ x - h, 1.0), ca.MX.ones(G.shape[0])
-    iteration = _ipm_iteration(nv, m)
-    for _ in range(QP_ITERATIONS):
-        x, w, lam = iteration(x, w, lam, H, qs, q, rows, h)
-    finite = ca.mmin(ca.fabs(x) < ca.inf)
-    return ca.if_else(finite, ca.fmin(ca.fmax(x[:nv], lbx), ubx), 0), finite
+def _qp_data(model: TetherModel) -> ca.Function:
+    """(z, u, tau, t, qn) -> (H, g, A, lower, upper, lbx, ubx, finite): the QP of one Gauss-Newton
+    iteration about the plan ``u`` locking at ``tau`` (module doc, step 3; its variables ``du / Tmax`` and
+    ``w dtau``, its rows in :data:`ROW_SCALE` units) as :func:`ocp.problems.soft_qp.solve` takes it; zero
+    data and ``finite`` 0 where the prediction broke down (a NaN)."""
+    n = INTERVALS
+    z, u, tau, t, qn = (ca.MX.sym("z", 6), ca.MX.sym("u", n), ca.MX.sym("tau"), ca.MX.sym("t"),
+                        ca.MX.sym("qn", NQ))
+    q = split(qn)
+    unit = ca.vertcat(q["tmax"] * ca.DM.ones(n), 1 / q["w"])  # the QP's variables: du / Tmax, w dtau
+    res, jres, cons, jcons, lower, upper = _linearisation(model)(z, u, tau, t, qn)
+    finite = ca.vertcat(ca.vec(res), ca.vec(jres), ca.vec(cons), ca.vec(jcons))
+    finite = ca.mmin(ca.fabs(ca.densify(finite)) < ca.inf)
+    res, jres, cons, jcons = (ca.if_else(finite, v, 0) for v in (res, jres, cons, jcons))
+    scale = ca.diag(1 / ROW_SCALE)
+    jres, jcons = jres @ ca.diag(unit), scale @ jcons @ ca.diag(unit)
+    cons, lower, upper = (scale @ v for v in (cons, lower, upper))
+    lbx = ca.fmax(ca.vertcat(q["T1"] - u, t + MIN_HORIZON_S - tau) / unit, -TRUST_REGION)
+    ceiling = TENSION_CEILING * q["tmax"] / (1 + z[5])  # the estimated true tension's, N
+    ubx = ca.fmin(ca.vertcat(ceiling - u, q["tau_max"] - tau) / unit, TRUST_REGION)
+    lbx = ca.fmin(lbx, ubx)  # (only a plan already broken by a failed iteration has them crossed)
+    data = (jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons, lower - cons, upper - cons,
+            lbx, ubx)
+    return ca.Function(f"rti_qp_data_{model.name}", [z, u, tau, t, qn], [*data, finite])
 
 
 def _shift(plan, t):
@@ -317,31 +221,17 @@ def replan(model: TetherModel, iterations: int = 1) -> ca.Function:
     step)."""
     n = INTERVALS
     z, plan, t, qn = ca.MX.sym("z", 6), ca.MX.sym("plan", n + 2), ca.MX.sym("t"), ca.MX.sym("qn", NQ)
-    q = split(qn)
-    lin = _linearisation(model)
-    unit = ca.vertcat(q["tmax"] * ca.DM.ones(n), 1 / q["w"])  # the QP's variables: du / Tmax, w dtau
+    q, qp_data = split(qn), _qp_data(model)
     current, failed = _shift(plan, t), 0
     for _ in range(iterations):
         u, tau = current[:n], current[n + 1]
-        res, jres, cons, jcons, lower, upper = lin(z, u, tau, t, qn)
-        finite = ca.vertcat(ca.vec(res), ca.vec(jres), ca.vec(cons), ca.vec(jcons))
-        finite = ca.mmin(ca.fabs(ca.densify(finite)) < ca.inf)  # 0 where the prediction broke down (NaN)
-        res, jres, cons, jcons = (ca.if_else(finite, v, 0) for v in (res, jres, cons, jcons))
-        scale = ca.diag(1 / ROW_SCALE)
-        jres, jcons = jres @ ca.diag(unit), scale @ jcons @ ca.diag(unit)
-        cons, lower, upper = (scale @ v for v in (cons, lower, upper))
-        lbx = ca.fmax(ca.vertcat(q["T1"] - u, t + MIN_HORIZON_S - tau) / unit, -TRUST_REGION)
-        ceiling = TENSION_CEILING * q["tmax"] / (1 + z[5])  # the estimated true tension's, N
-        ubx = ca.fmin(ca.vertcat(ceiling - u, q["tau_max"] - tau) / unit, TRUST_REGION)
-        lbx = ca.fmin(lbx, ubx)  # (only a plan already broken by a failed iteration has them crossed)
-        dv, ok = _qp_step(jres.T @ jres + STEP_WEIGHT * ca.MX.eye(n + 1), jres.T @ res, jcons,
-                          lower - cons, upper - cons, lbx, ubx)
+        *data, finite = qp_data(z, u, tau, t, qn)
+        dv, ok = solve(*data, LOWER_ROWS, UPPER_ROWS)
         ok = ok * finite
         failed = ca.fmax(failed, 1 - ok)
-        step = ca.if_else(ok, dv * unit, 0)
+        step = ca.if_else(ok, dv * ca.vertcat(q["tmax"] * ca.DM.ones(n), 1 / q["w"]), 0)
         current = ca.vertcat(u + step[:n], t, tau + step[n])
-    new = current
-    return ca.Function(f"rti_replan_{model.name}_{iterations}", [z, plan, t, qn], [new, failed],
+    return ca.Function(f"rti_replan_{model.name}_{iterations}", [z, plan, t, qn], [current, failed],
                        ["z", "plan", "t", "qn"], ["plan_f", "failed"])
 
 
@@ -382,7 +272,8 @@ def schedule(h: tuple, steps: int, stretch: int, t1: float) -> tuple:
 class RTI:
     """The RTI NMPC as a controller of :func:`ocp.problems.closed_loop_chain.simulate` (numeric inputs
     only): the Python march of the algorithm that :mod:`ocp.problems.closed_loop_compiled` runs compiled.
-    Re-plans where :func:`schedule` says and more than :data:`MIN_HORIZON_S` of the plan remain;
+    Re-plans where :func:`schedule` says, while the reel runs (``running``: a locked line needs no plan) and
+    more than :data:`MIN_HORIZON_S` of the plan remain;
     ``solves`` records each (time, failed)."""
 
     name, feedback, symbolic = "nmpc_rti", True, True
@@ -391,8 +282,8 @@ class RTI:
         self.model, self.qn, self.plan, self.flags = model, ca.DM(qn), ca.DM(plan0), flags
         self.solves: list[dict] = []
 
-    def command(self, phase, k, t, x_hat):
-        if self.flags[phase][k] and float(self.plan[-1] - t) > MIN_HORIZON_S:
+    def command(self, phase, k, t, x_hat, running=1):
+        if self.flags[phase][k] and float(running) and float(self.plan[-1] - t) > MIN_HORIZON_S:
             plan, failed = replan(self.model, 1 if self.solves else FIRST_ITERATIONS)(x_hat, self.plan, t,
                                                                                         self.qn)
             self.plan = plan
