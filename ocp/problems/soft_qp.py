@@ -17,9 +17,11 @@ inequality rows, ``W`` and ``Lam`` their slacks and multipliers) reduced exactly
 factorisation (:func:`ldl_solver`: the slacks, then ``v``, then the soft rows' multipliers, without pivoting,
 which a quasi-definite matrix allows in any order) serves the predictor and the corrector.  Written entry by
 entry in SX, so the structure's zeros cost nothing: 16.7k operations per iteration for n = m = 13 (the RTI
-NMPC's), 5.5 us; the earlier version, CasADi's sparse ``ldl`` on the 79 x 79 system called twice per
-iteration, cost 40 us.  The normal equations ``Q + G' (Lam/W) G`` would be cheaper still, but they lose their
-precision as the barrier closes (answers 0.2 off in the unit box on 461 re-plans at 3x the errors).
+NMPC's).  A compiled RTI re-plan (30 iterations and the linearisation) took 185 us CPU against 1355 us with
+CasADi's sparse ``ldl`` on the 79 x 79 system called twice per iteration (load 9.5; the per-sample cost is
+``benchmarks/bench_closed_loop.py``'s).  The normal equations ``Q + G' (Lam/W) G`` would be cheaper still,
+but they lose their precision as the barrier closes (answers 0.2 off in the unit box on 461 re-plans at 3x
+the errors).
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ import casadi as ca
 
 QP_ITERATIONS = 30
 """Interior-point iterations of each QP.  On 751 re-plans of the RTI NMPC (5 samples each at 400 km with the
-1-sigma errors and at 500 km with 3x them, ``/tmp``-captured in order) the answers are within 2e-9 of 60
+1-sigma errors and at 500 km with 3x them; a work script, not in the project: ``tests/test_nmpc_rti_qp.py``
+checks one sample's against qpOASES) the answers are within 2e-9 of 60
 iterations of a pivoted dense solve (the step's units: Tmax, 1 / w); with 26 iterations one re-plan is 5e-3
 off, with 24 one is 0.12 off (the objective is flat in the null space of the residuals' Jacobian, so the
 answer there needs mu far below its curvature, 1e-6 of H's largest entry)."""
