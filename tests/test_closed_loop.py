@@ -294,17 +294,18 @@ def test_elastic_plant_steps_follow_the_h_sigma_rule(elastic_nom):
 def test_elastic_plant_with_zero_error_reproduces_the_elastic_nominal(elastic_nom, relay_400):
     """The elastic plant's nominal is its own relay solution (2e-4 deg from the rigid one, so the test
     tells them apart): the open loop flies it to rounding; the feedback controllers, whose model is the
-    rigid tether, to the issue's 1e-4 deg (measured: tracking 2.5e-5, NMPC 8.4e-5 deg)."""
+    rigid tether, to the issue's 1e-4 deg (measured: tracking 2.5e-5, NMPC 8.4e-5, RTI 7e-5 deg)."""
     nom = elastic_nom
     nominal = nom.solution.entry.flight_path_angle_deg
     assert abs(nominal - relay_400.entry.flight_path_angle_deg) > 1.5e-4
     d, s = _zero(nom)
     for name, actuator, tol_deg in (("open_loop", Actuator.ideal(), 1e-8), ("tracking", Actuator(), 1e-4),
-                                    ("nmpc", Actuator(), 1e-4)):
+                                    ("nmpc", Actuator(), 1e-4), ("nmpc_rti", Actuator(), 1e-4)):
         row = cc.run(nom, name, actuator, d, s)[0]
         assert abs(row["entry_angle_deg"] - nominal) < tol_deg, name
         assert row["violations"] == 0
-        assert all(q["success"] for q in row.get("solves", []))
+        assert (all(q["success"] for q in row["solves"]) if name == "nmpc"
+                else row.get("failed_solves", 0) == 0)
 
 
 def test_tether_elastic_is_refused_by_a_study_that_takes_the_rigid_tether_only(tmp_path, capsys):
