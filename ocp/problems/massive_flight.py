@@ -31,7 +31,17 @@ import numpy as np
 
 from models import entry, massive, orbits
 from models.massive import P, PlantOptions
-from ocp.problems.massive_step import AUX, BLOCK, block, functions, layout, step_size
+from ocp.problems import massive_locked
+from ocp.problems.massive_step import (
+    AUX,
+    BLOCK,
+    EXTRA,
+    block,
+    functions,
+    layout,
+    locked_worst_step,
+    step_size,
+)
 
 SWING_MARGIN_S = 3000.0
 """Time allowed after the lock for the swing to the vertical, s (a quarter libration is about 900 s)."""
@@ -199,7 +209,8 @@ def _setup(problem, schedule: Schedule, options: PlantOptions, omega_earth: floa
         + schedule.hold_s
     if duration_s is not None:
         horizon = duration_s
-    pa = np.r_[p, schedule.q, h, schedule.lock_time_s if timed else 1e30, float(duration_s is None),
+    pa = np.r_[p, schedule.q, h, locked_worst_step(p, n), schedule.lock_time_s if timed else 1e30,
+               float(duration_s is None),
                schedule.hold_length_m if schedule.has_hold else 1e30, schedule.hold_s]
     # a law without a hold starts in its last stage (massive_step.AUX)
     aux = {**dict.fromkeys(AUX, 0.0), "k": k0, "stage": 0.0 if schedule.has_hold else 2.0,
@@ -208,7 +219,7 @@ def _setup(problem, schedule: Schedule, options: PlantOptions, omega_earth: floa
     atm = (options.f107, options.ap, options.atmosphere)
     rate0 = _start_rate(n, schedule.tension, atm, x0[:, None], np.array([k0]), pa[:, None])[:, 0]
     X0 = np.r_[x0, [aux[a] for a in AUX], rate0, x0 * 0, rate0 * 0]
-    return n, p, h, X0, pa, int(np.ceil(horizon / h / BLOCK)), atm
+    return n, p, h, X0, pa, horizon, atm
 
 
 def _start_rate(n, law, atm, x0, k0, pa) -> np.ndarray:
@@ -228,9 +239,9 @@ def _finish(problem, n, p, h, X, pa, law, atm, blocks_run, build_s, run_s, nativ
     _, _, _, cut, label = functions(n, law, atm)
     nan = float("nan")
     done = aux["done"] > 0.5
-    if done:
+    if done:  # the cut comes in the locked block, in a step of h_locked
         frac = aux["th_a"] / (aux["th_a"] - aux["th_b"]) if aux["th_a"] != aux["th_b"] else 1.0
-        hf = frac * h
+        hf = frac * pa[len(massive.PARAM_NAMES) + law.size1_in(3) + EXTRA.index("h_locked")]
         x_cut = np.asarray(cut(X[at + nrate:at + nrate + nphys], X[at + nrate + nphys:], aux["snap_t"],
                                aux["k"], pa, hf, aux["t_slow"])).ravel()
         cut_t = aux["snap_t"] + hf
@@ -270,6 +281,24 @@ def _hold_record(aux: dict) -> dict:
             "hold_rate_m_s": float(aux["v_hold"]) if held else nan}
 
 
+def _advance(n: int, law: ca.Function, atm: tuple, X: np.ndarray, pa: np.ndarray, switched: np.ndarray,
+             threads: int) -> None:
+    """One block of every column of the step states X (their parameters pa), in place: a column past the
+    final lock flies the locked block (:mod:`ocp.problems.massive_locked`), the others the general one.  A
+    column entering the locked phase (``switched`` False) gets its ``h_locked`` at its exit segment's
+    actual length first (:func:`~ocp.problems.massive_step.step_size`)."""
+    npl = len(massive.PARAM_NAMES)
+    nphys, at = layout(n, law.size1_in(3))[0], npl + law.size1_in(3) + EXTRA.index("h_locked")
+    locked = massive_locked.is_locked(X, nphys)
+    for j in np.nonzero(locked & ~switched)[0]:
+        pa[at, j] = step_size(pa[:npl, j], n, X[nphys - 1, j])
+    switched |= locked
+    for cols, blocks in ((np.nonzero(~locked)[0], lambda w: block(n, law, atm, w, threads)[0]),
+                         (np.nonzero(locked)[0], lambda w: massive_locked.block(n, law, atm, w, threads))):
+        if cols.size:
+            X[:, cols] = np.asarray(blocks(cols.size)(X[:, cols], pa[:, cols]))
+
+
 def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(), *,
         omega_earth: float | None = None, keep_history: bool = False,
         duration_s: float | None = None) -> MassiveFlight:
@@ -280,21 +309,24 @@ def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(
     raises on a failed flight: see ``status`` and ``reason``.
     """
     t_start = time.perf_counter()
-    n, p, h, X, pa, max_blocks, atm = _setup(problem, schedule, plant_options, omega_earth, duration_s)
-    step_block, _, native = block(n, schedule.tension, atm)
+    n, p, h, X, pa, horizon, atm = _setup(problem, schedule, plant_options, omega_earth, duration_s)
+    _, _, native = block(n, schedule.tension, atm)
+    massive_locked.block(n, schedule.tension, atm)
     build_s = time.perf_counter() - t_start
     t_run, c_run = time.perf_counter(), time.process_time()
     nphys = layout(n, schedule.tension.size1_in(3))[0]
-    done_i = nphys + AUX.index("done")
+    done_i, t_i = nphys + AUX.index("done"), nphys + AUX.index("t")
     history, blocks = [], 0
-    while blocks < max_blocks:
-        X = np.asarray(step_block(X, pa)).ravel()
+    X, pa, switched = X[:, None], pa[:, None], np.zeros(1, dtype=bool)
+    while X[t_i, 0] < horizon:
+        _advance(n, schedule.tension, atm, X, pa, switched, 1)
         blocks += 1
         if keep_history:
-            history.append(X[:nphys + len(AUX)].copy())
-        if X[done_i] > 0.5 or not np.all(np.isfinite(X[:nphys])):
+            history.append(X[:nphys + len(AUX), 0].copy())
+        if X[done_i, 0] > 0.5 or not np.all(np.isfinite(X[:nphys])):
             break
     hist = {"X": np.array(history)} if keep_history else {}
+    X, pa = X[:, 0], pa[:, 0]
     out = _finish(problem, n, p, h, X, pa, schedule.tension, atm, blocks, build_s,
                   time.perf_counter() - t_run, native, hist, schedule.has_hold)
     out.cpu_time_s = time.process_time() - c_run
@@ -311,10 +343,11 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
     still flying only (a row that has cut or diverged leaves the batch).  Times are the batch's per
     sample."""
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
-    n, p, h, X0, pa0, max_blocks, atm = _setup(problem, schedule, plant_options, omega_earth)
+    n, p, h, X0, pa0, horizon, atm = _setup(problem, schedule, plant_options, omega_earth)
     nq, batch = schedule.q.size, qs.shape[0]
     t0 = time.perf_counter()
     _, _, native = block(n, schedule.tension, atm)
+    massive_locked.block(n, schedule.tension, atm)
     build_s = time.perf_counter() - t0
     t_run, c_run = time.perf_counter(), time.process_time()
     pa = np.repeat(pa0[:, None], batch, axis=1)
@@ -323,7 +356,8 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
         pa[P[name], :] = values
     X = np.repeat(X0[:, None], batch, axis=1)
     nphys = layout(n, nq)[0]
-    done_i, at, nrate = nphys + AUX.index("done"), nphys + len(AUX), 3 * (n + 2) + 1
+    done_i, t_i = nphys + AUX.index("done"), nphys + AUX.index("t")
+    at, nrate = nphys + len(AUX), 3 * (n + 2) + 1
     X[nphys + AUX.index("l_stage")] = pa[P["r0"]]  # the first stage begins at each row's r0
     if starts is not None:
         X[:nphys] = np.array([x for x, _ in starts]).T
@@ -331,12 +365,14 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
     if starts is not None or plant_columns:
         X[at:at + nrate] = _start_rate(n, schedule.tension, atm, X[:nphys], X[nphys + AUX.index("k")], pa)
     blocks = np.zeros(batch, dtype=int)
-    live = np.arange(batch)
-    while live.size and blocks[live[0]] < max_blocks:
-        step_block = block(n, schedule.tension, atm, live.size, threads)[0]
-        X[:, live] = np.asarray(step_block(X[:, live], pa[:, live]))
+    live, switched = np.arange(batch), np.zeros(batch, dtype=bool)
+    while live.size:
+        Xl, pl, sl = X[:, live], pa[:, live], switched[live]
+        _advance(n, schedule.tension, atm, Xl, pl, sl, threads)
+        X[:, live], pa[:, live], switched[live] = Xl, pl, sl
         blocks[live] += 1
-        flying = (X[done_i, live] < 0.5) & np.all(np.isfinite(X[:nphys, live]), axis=0)
+        flying = ((X[done_i, live] < 0.5) & (X[t_i, live] < horizon)
+                  & np.all(np.isfinite(X[:nphys, live]), axis=0))
         live = live[flying]
     run_s, cpu_s = (time.perf_counter() - t_run) / batch, (time.process_time() - c_run) / batch
     flights = [_finish(problem, n, pa[:len(massive.PARAM_NAMES), j], h, X[:, j], pa[:, j], schedule.tension,

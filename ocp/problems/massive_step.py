@@ -99,28 +99,46 @@ ends (s); ``t_hold``, ``l_hold``, ``v_hold`` the hold's start time, length and t
 stopped (s, m, m/s), ``t_release`` the time the reel was let go (s); ``t_slow`` the time to which the
 slow forces' impulse has been given (s, :data:`SLOW_STEPS`)."""
 
-EXTRA = ("h", "t_lock_cmd", "cut_on", "hold_length", "hold_s")
-"""The numbers after the plant's p and the law's q in the step's parameter vector (s, s, flag, m, s)."""
+EXTRA = ("h", "h_locked", "t_lock_cmd", "cut_on", "hold_length", "hold_s")
+"""The numbers after the plant's p and the law's q in the step's parameter vector: the step paying out
+and locked (s, s, :func:`step_size`), the lock time (s), the cut's flag, the hold's length (m) and
+duration (s)."""
+
+H_MAX = 1.0
+"""The longest step, s."""
 
 
-def step_size(p: np.ndarray, n: int) -> float:
-    """h = H_OMEGA / (omega_max (1 + 5 zeta)), s (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`),
-    omega_max the bead chain's top axial mode ``2 c / l_seg`` (c = sqrt(EA / lambda)), the short exit
-    segment after a lock, or the massless line's spring on the reduced mass."""
-    ea, lam, lseg, beta = p[P["EA"]], p[P["lambda"]], p[P["l_seg"]], p[P["beta"]]
+def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
+    """h = H_OMEGA / (omega_max (1 + 5 zeta)), s (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`).
+
+    ``exit_m``: the unstretched length of an elastic exit segment (locked: a hold or the final lock), m;
+    None while paying out, when the exit segment is the brake's rod and no spring.  omega_max: paying out,
+    the bead chain's top axial mode ``2 c / l_seg`` (c = sqrt(EA / lambda)); locked, also that of the chain
+    with the exit segment of ``b l_seg`` (``b = exit_m / l_seg``), ``(c / l_seg) sqrt(max(4, 2 / b + 1.3 b))``
+    (the largest eigenvalue of its stiffness over mass, bounded from above within 1 % for b in [0.05, 1.25];
+    at b = beta, the shortest, the old 1 / (beta (0.5 + beta)) was 20 % low at beta = 0.25), and the
+    exit spring on the reduced mass of capsule and base, ``sqrt(EA / exit_m (1 / m_A + 1 / M_s))``.  A
+    massless line (no beads, no chain) has only that spring, and paying out takes its bound at r0 (the
+    shortest line; it keeps the law's sampling of a relay switch as fine as when it was locked there)."""
+    ea, lam, lseg = p[P["EA"]], p[P["lambda"]], p[P["l_seg"]]
     m2 = 1 / p[P["m_A"]] + 1 / p[P["M_s"]]
-    omega = np.sqrt(ea / p[P["r0"]] * m2)  # the massless line, shortest at r0
     if lam > 0:
-        omega = max(omega, np.sqrt(ea / (beta * lseg) * m2))
         c = np.sqrt(ea / lam)
-        # the chain's top mode with the exit segment locked at its shortest, beta l_seg: the largest
-        # eigenvalue of its stiffness over mass, (c / l_seg)^2 (2 / beta + ~beta) (max(4, 2 / beta + 1.3 beta)
-        # bounds it from above within 1 % for beta in [0.05, 1.25]; the old 1 / (beta (0.5 + beta)) was
-        # 20 % low at beta = 0.25)
-        omega = max(omega, c / lseg * np.sqrt(max(4.0, 2 / beta + 1.3 * beta)))
+        omega = 2 * c / lseg
+        if exit_m is not None:
+            b = exit_m / lseg
+            omega = max(omega, np.sqrt(ea / exit_m * m2), c / lseg * np.sqrt(max(4.0, 2 / b + 1.3 * b)))
+    else:
+        omega = np.sqrt(ea / (p[P["r0"]] if exit_m is None else exit_m) * m2)
     zeta = p[P["zeta"]]
     factor = min(H_OMEGA, H_OMEGA_UNDAMPED + (H_OMEGA - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL)
-    return float(min(1.0, factor / (omega * (1 + 5 * zeta))))
+    return float(min(H_MAX, factor / (omega * (1 + 5 * zeta))))
+
+
+def locked_worst_step(p: np.ndarray, n: int) -> float:
+    """The step of a locked line whose exit segment is at its shortest (beta l_seg; a massless line: r0),
+    s: the step while a hold or the final lock may lock the exit segment inside a block."""
+    return step_size(p, n, p[P["beta"]] * p[P["l_seg"]] if p[P["lambda"]] > 0 else p[P["r0"]])
 
 
 def layout(n: int, nq: int) -> tuple[int, int, int]:
@@ -166,7 +184,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     phys, t, k, locked = ca.SX.sym("x", nphys), ca.SX.sym("t"), ca.SX.sym("k"), ca.SX.sym("locked")
     pa = ca.SX.sym("pa", npa)
     p, q = pa[:npl], pa[npl:npl + nq]
-    h, t_lock_cmd, cut_on, hold_length, hold_s = (pa[npl + nq + i] for i in range(len(EXTRA)))
+    h, h_locked, t_lock_cmd, cut_on, hold_length, hold_s = (pa[npl + nq + i] for i in range(len(EXTRA)))
 
     def brake(x, tau, kk, span, length_rate):
         """The law at x (time tau) averaged over :data:`LAW_SAMPLES` points of ``span`` s centred on tau
@@ -201,7 +219,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     aux = dict(zip(AUX, ca.vertsplit(X[nphys:at])))
     rate0 = X[at:at + nrate]
     done, lk, kk, tt, stage = aux["done"], aux["locked"], aux["k"], aux["t"], aux["stage"]
-    he = h * (1 - done)
+    he = ca.if_else(lk, h_locked, h) * (1 - done)  # a hold or the final lock: the exit segment a spring
 
     x1, (rate1, half_tension), t1 = leapfrog_step(
         lambda x, tau: forces(x, tau, kk, lk, pa, brake(x, tau, kk, he, rate0[-1])), x0, rate0, tt, he)
@@ -287,8 +305,9 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     rate_keep = ca.if_else(done, rate0, ca.vertcat(rate1[:nb], (1 - lk1) * rate1[-1]))
     out = ca.vertcat(x_keep, *[new_aux[a] for a in AUX], rate_keep, snap)
     step = ca.Function("massive_step", [X, pa], [out], {"cse": True})
-    # the slow forces' kick over SLOW_STEPS steps (none once the flight is done)
-    ds = SLOW_STEPS * h * (1 - done)
+    # the slow forces' kick, in the middle of its SLOW_STEPS steps (none once the flight is done): the
+    # impulse from t_slow (where the last one's interval ended) to as far past the kick as before it
+    ds = 2 * (tt - aux["t_slow"]) * (1 - done)
     kicked = ca.vertcat(X[:nb], X[nb:2 * nb] + ds * slow(x0, tt, kk, lk, pa), X[2 * nb:])
     kicked[nphys + AUX.index("t_slow")] += ds
     kick = ca.Function("massive_kick", [X, pa], [kicked])
