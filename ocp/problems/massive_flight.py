@@ -218,7 +218,7 @@ def _setup(problem, schedule: Schedule, options: PlantOptions, omega_earth: floa
            **dict.fromkeys(("t_lock", "theta_K", "l_lock", "v_lock", "dtheta_lock"), np.nan)}
     atm = (options.f107, options.ap, options.atmosphere)
     rate0 = _start_rate(n, schedule.tension, atm, x0[:, None], np.array([k0]), pa[:, None])[:, 0]
-    X0 = np.r_[x0, [aux[a] for a in AUX], rate0, x0 * 0, rate0 * 0]
+    X0 = np.r_[x0, [aux[a] for a in AUX], rate0]
     return n, p, h, X0, pa, horizon, atm
 
 
@@ -239,12 +239,12 @@ def _finish(problem, n, p, h, X, pa, law, atm, blocks_run, build_s, run_s, nativ
     _, _, _, cut, label = functions(n, law, atm)
     nan = float("nan")
     done = aux["done"] > 0.5
-    if done:  # the cut comes in the locked block, in a step of h_locked
+    if done:  # the locked block stopped after the step of h_locked where theta crossed zero: step back
         frac = aux["th_a"] / (aux["th_a"] - aux["th_b"]) if aux["th_a"] != aux["th_b"] else 1.0
-        hf = frac * pa[len(massive.PARAM_NAMES) + law.size1_in(3) + EXTRA.index("h_locked")]
-        x_cut = np.asarray(cut(X[at + nrate:at + nrate + nphys], X[at + nrate + nphys:], aux["snap_t"],
-                               aux["k"], pa, hf, aux["t_slow"])).ravel()
-        cut_t = aux["snap_t"] + hf
+        back = -(1 - frac) * pa[len(massive.PARAM_NAMES) + law.size1_in(3) + EXTRA.index("h_locked")]
+        x_cut = np.asarray(cut(X[:nphys], X[at:at + nrate], aux["t"], aux["k"], pa, back,
+                               aux["t_slow"])).ravel()
+        cut_t = aux["t"] + back
     else:
         x_cut, cut_t = X[:nphys], nan
     b = n + 2
@@ -290,8 +290,15 @@ def _advance(n: int, law: ca.Function, atm: tuple, X: np.ndarray, pa: np.ndarray
     npl = len(massive.PARAM_NAMES)
     nphys, at = layout(n, law.size1_in(3))[0], npl + law.size1_in(3) + EXTRA.index("h_locked")
     locked = massive_locked.is_locked(X, nphys)
-    for j in np.nonzero(locked & ~switched)[0]:
-        pa[at, j] = step_size(pa[:npl, j], n, X[nphys - 1, j])
+    new = np.nonzero(locked & ~switched)[0]
+    if new.size:  # theta_K, the swing rate at the lock and the cut's first theta; the locked step
+        swing = massive_locked.lock_swing(n, law, atm)
+        i = {a: nphys + AUX.index(a) for a in ("t", "k", "theta_K", "dtheta_lock", "th_prev")}
+        theta, rate = (np.asarray(v).ravel() for v in swing.map(new.size)(
+            X[:nphys, new], X[i["t"], new], X[i["k"], new], pa[:, new]))
+        X[i["theta_K"], new], X[i["dtheta_lock"], new], X[i["th_prev"], new] = theta, rate, theta
+        for j in new:
+            pa[at, j] = step_size(pa[:npl, j], n, X[nphys - 1, j])
     switched |= locked
     for cols, blocks in ((np.nonzero(~locked)[0], lambda w: block(n, law, atm, w, threads)[0]),
                          (np.nonzero(locked)[0], lambda w: massive_locked.block(n, law, atm, w, threads))):

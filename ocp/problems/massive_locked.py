@@ -52,8 +52,8 @@ def _constants(n: int, x, k, p):
 @lru_cache(maxsize=None)
 def step_function(n: int, nq: int) -> ca.Function:
     """``step(X, C, pa) -> X``: one locked leapfrog step of ``h_locked`` s on the step state X of
-    :func:`~ocp.problems.massive_step.layout` (the physical state, AUX, the last rate, the snapshot
-    before the cut), C the block's constants (:func:`_constants`)."""
+    :func:`~ocp.problems.massive_step.layout` (the physical state, AUX, the last rate), C the block's
+    constants (:func:`_constants`)."""
     nphys, nx, npa = layout(n, nq)
     b, npl = n + 2, len(massive.PARAM_NAMES)
     X, C, pa = ca.SX.sym("X", nx), ca.SX.sym("C", 6, b), ca.SX.sym("pa", npa)
@@ -96,12 +96,9 @@ def step_function(n: int, nq: int) -> ca.Function:
            "peak_T": ca.if_else(done, aux["peak_T"], ca.fmax(aux["peak_T"], ca.mmax(tension))),
            "th_a": ca.if_else(cross, aux["th_prev"], aux["th_a"]),
            "th_b": ca.if_else(cross, theta, aux["th_b"]),
-           "th_prev": ca.if_else(done, aux["th_prev"], theta),
-           "snap_t": ca.if_else(cross, aux["t"], aux["snap_t"])}
+           "th_prev": theta}
     x1 = ca.vertcat(ca.reshape(q1, 3 * b, 1), ca.reshape(u1, 3 * b, 1), X[nphys - 1])
-    rate1 = ca.if_else(done, rate0, ca.vertcat(ca.reshape(acc, 3 * b, 1), 0))
-    snap = ca.if_else(cross, ca.vertcat(X[:nphys], rate0), X[at + nrate:])
-    out = ca.vertcat(x1, *[new[a] for a in AUX], rate1, snap)
+    out = ca.vertcat(x1, *[new[a] for a in AUX], ca.reshape(acc, 3 * b, 1), 0)
     return ca.Function("massive_locked_step", [X, C, pa], [out], {"cse": True})
 
 
@@ -119,8 +116,9 @@ def _compiled_block(n: int, law: ca.Function, atmosphere: tuple):
     X, pa = ca.MX.sym("X", nx), ca.MX.sym("pa", npa)
     C = ca.MX.sym("C", 6, n + 2)
     half = step.mapaccum("massive_locked_half", SLOW_STEPS // 2)
+    mid = half(X, C, pa)[:, -1]
     split = ca.Function("massive_locked_split", [X, C, pa],
-                        [half(kick(half(X, C, pa)[:, -1], pa), C, pa)[:, -1]])
+                        [half(kick(mid, pa, mid[nphys + AUX.index("done")]), C, pa)[:, -1]])
     chain = split.mapaccum("massive_locked_chain", BLOCK // SLOW_STEPS)
     fn = ca.Function(f"massive_locked_block_{n}_{law.name()}", [X, pa],
                      [chain(X, constants(X[:nphys], X[nphys + AUX.index("k")], pa[:npl]), pa)[:, -1]])
@@ -133,6 +131,20 @@ def block(n: int, law: ca.Function, atmosphere: tuple, batch: int = 1, threads: 
     :func:`ocp.problems.massive_step.block`."""
     out = _compiled_block(n, law, atmosphere).function
     return out.map(batch, "thread", min(threads, batch)) if batch > 1 else out
+
+
+@lru_cache(maxsize=None)
+def lock_swing(n: int, law: ca.Function, atmosphere: tuple) -> ca.Function:
+    """``(phys, t, k, pa) -> (theta, theta')``: the swing angle of the locked line
+    (:func:`models.massive.swing_angle`, rad) and its time derivative along the whole plant's motion
+    (:func:`~ocp.problems.massive_step.functions`' ode), rad/s: theta_K and the swing rate at the lock, from
+    the state the lock left."""
+    ode = functions(n, law, atmosphere)[0]
+    nphys, _, npa = layout(n, law.size1_in(3))
+    phys, t, k, pa = ca.SX.sym("x", nphys), ca.SX.sym("t"), ca.SX.sym("k"), ca.SX.sym("pa", npa)
+    theta = massive.swing_angle(n, phys, k, 1.0, pa[:len(massive.PARAM_NAMES)])
+    rate = ca.jtimes(theta, phys, ode(phys, t, k, 1.0, pa))
+    return ca.Function("massive_lock_swing", [phys, t, k, pa], [theta, rate])
 
 
 def is_locked(X: np.ndarray, nphys: int) -> np.ndarray:

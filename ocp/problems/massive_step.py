@@ -90,7 +90,7 @@ REEL_RESERVE = 0.1
 runs out if it has not stopped (tether drag at 250 km keeps it going)."""
 
 AUX = ("t", "k", "locked", "done", "t_lock", "theta_K", "peak_T", "th_a", "th_b", "l_lock", "th_prev",
-       "v_lock", "snap_t", "dtheta_lock", "stage", "l_stage", "hold_end", "t_hold", "l_hold", "v_hold",
+       "v_lock", "dtheta_lock", "stage", "l_stage", "hold_end", "t_hold", "l_hold", "v_hold",
        "t_release", "t_slow")
 """The discrete state beside the physical one.  ``peak_T``: the largest line tension where the forces are
 evaluated (the half steps; :func:`models.massive.rhs`), N.  ``stage``: 0 before the hold, 1 in it, 2 the last
@@ -142,11 +142,10 @@ def locked_worst_step(p: np.ndarray, n: int) -> float:
 
 
 def layout(n: int, nq: int) -> tuple[int, int, int]:
-    """(physical state size; step state size: physical, AUX, the last rate (:func:`leapfrog_step`), the
-    snapshot before the cut (physical and rate); parameter size)."""
+    """(physical state size; step state size: physical, AUX, the last rate (:func:`leapfrog_step`);
+    parameter size)."""
     nphys = 6 * (n + 2) + 1
-    nrate = 3 * (n + 2) + 1
-    return nphys, nphys + len(AUX) + 2 * nrate + nphys, len(massive.PARAM_NAMES) + nq + len(EXTRA)
+    return nphys, nphys + len(AUX) + 3 * (n + 2) + 1, len(massive.PARAM_NAMES) + nq + len(EXTRA)
 
 
 def leapfrog_step(f, x, rate, t, h):
@@ -174,9 +173,11 @@ def leapfrog_step(f, x, rate, t, h):
 @lru_cache(maxsize=None)
 def functions(n: int, law: ca.Function, atmosphere: tuple):
     """(ode, step, kick, cut, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot`` (the whole
-    plant); ``step(X, pa) -> X`` (the fast forces: every force but J2 and drag); ``kick(X, pa) -> X`` (J2 and
-    drag over :data:`SLOW_STEPS` steps); ``cut(phys, rate, t, k, pa, h, t_slow) -> phys``: one locked
-    leapfrog step of h s (the cut's partial step) with the slow forces' impulse brought to its end."""
+    plant); ``step(X, pa) -> X`` (the fast forces: every force but J2 and drag; a column past its final
+    lock stands still); ``kick(X, pa, frozen) -> X`` (J2 and drag over :data:`SLOW_STEPS` steps, none
+    where ``frozen`` is 1); ``cut(phys, rate, t, k, pa, h, t_slow) -> phys``: one locked leapfrog step of
+    h s (the cut's partial step, h < 0 back from the step after the crossing) with the slow forces'
+    impulse brought to its end."""
     rho_fn, label = msis.source(*atmosphere)
     nq = law.size1_in(3)
     nphys, nx, npa = layout(n, nq)
@@ -218,8 +219,10 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     at = nphys + len(AUX)
     aux = dict(zip(AUX, ca.vertsplit(X[nphys:at])))
     rate0 = X[at:at + nrate]
-    done, lk, kk, tt, stage = aux["done"], aux["locked"], aux["k"], aux["t"], aux["stage"]
-    he = ca.if_else(lk, h_locked, h) * (1 - done)  # a hold or the final lock: the exit segment a spring
+    lk, kk, tt, stage = aux["locked"], aux["k"], aux["t"], aux["stage"]
+    # a hold: the exit segment a spring; after the final lock the column waits for the locked block
+    final = lk * (stage > 1.5)
+    he = ca.if_else(lk, h_locked, h) * (1 - final)
 
     x1, (rate1, half_tension), t1 = leapfrog_step(
         lambda x, tau: forces(x, tau, kk, lk, pa, brake(x, tau, kk, he, rate0[-1])), x0, rate0, tt, he)
@@ -240,13 +243,13 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         return p[P["M_s"]] - p[P["lambda"]] * (l0 + kk * lseg - p[P["r0"]]), p[P["lambda"]] * l0 / 2
 
     # 0. release: the hold's half of the exit line leaves the base (the reverse of the lock's kick)
-    release = (1 - done) * (ca.fabs(stage - 1) < 0.5) * (t1 >= aux["hold_end"])
+    release = (ca.fabs(stage - 1) < 0.5) * (t1 >= aux["hold_end"])
     m_base, dm = base_and_half_line(x1[-1])
     vel = vel - (release * dm / m_base * v1 * e_exit) @ base_side
     lk = lk - release
     # 1. lock: the hold (its length reached in the stage before it) or the final lock (the last stage)
     brake = t_cmd - (1 - p[P["exit_flux"]]) * p[P["lambda"]] * v1**2
-    free = (1 - lk) * (1 - done)
+    free = 1 - lk
     l_stage = ca.if_else(release, out_m, aux["l_stage"])
     hold_now = free * (stage < 0.5) * (out_m >= hold_length)
     final_now = free * (1 - hold_now) * ca.logic_or(ca.logic_or(t1 >= t_lock_cmd, ca.logic_and(
@@ -262,7 +265,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     vel = vel + (lock_now * dm / (m_base + dm) * v1 * e_exit) @ base_side
     stage1 = ca.if_else(hold_now, 1, ca.if_else(release + final_now > 0.5, 2, stage))
     # 2. birth
-    born = (1 - lk1) * (1 - done) * p[P["birth"]] * (kk < n - 0.5) * (x1[-1] > (1 + p[P["beta"]]) * lseg)
+    born = (1 - lk1) * p[P["birth"]] * (kk < n - 0.5) * (x1[-1] > (1 + p[P["beta"]]) * lseg)
     new_hot = ca.fabs(bodies - (n - kk)) < 0.5
     # a bead on the rod at l_seg stretched to the tension just outside the deployer, moving with the rod
     frac = ca.fmax(1 - lseg * stretched / chord, 0)
@@ -275,22 +278,14 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     k1n = kk + born
     l0_born = ca.if_else(born, frac * chord / stretched, x1[-1])
     x1 = ca.vertcat(ca.reshape(pos, 3 * (n + 2), 1), ca.reshape(vel, 3 * (n + 2), 1), l0_born)
-    # 3. cut (armed by the final lock only) and bookkeeping
-    theta1 = massive.swing_angle(n, x1, k1n, lk1, p)
-    cross = lk * (stage > 1.5) * (1 - done) * cut_on * (aux["th_prev"] * theta1 <= 0)
+    # bookkeeping (the cut, theta_K and the swing rate at the lock: ocp.problems.massive_locked)
     length_now = x1[-1] + k1n * lseg
     new_aux = {
-        "t": t1, "k": k1n, "locked": lk1, "done": done + cross,
+        **aux, "t": t1, "k": k1n, "locked": lk1,
         "t_lock": ca.if_else(final_now, t1, aux["t_lock"]),
-        "theta_K": ca.if_else(final_now, theta1, aux["theta_K"]),
-        "peak_T": ca.if_else(done, aux["peak_T"], ca.fmax(aux["peak_T"], half_tension)),
-        "th_a": ca.if_else(cross, aux["th_prev"], aux["th_a"]),
-        "th_b": ca.if_else(cross, theta1, aux["th_b"]),
+        "peak_T": ca.fmax(aux["peak_T"], half_tension),
         "l_lock": ca.if_else(final_now, length_now, aux["l_lock"]),
-        "th_prev": ca.if_else(done, aux["th_prev"], theta1),
         "v_lock": ca.if_else(final_now, v1, aux["v_lock"]),
-        "snap_t": ca.if_else(cross, tt, aux["snap_t"]),
-        "dtheta_lock": ca.if_else(final_now, (theta1 - aux["th_prev"]) / h, aux["dtheta_lock"]),
         "stage": stage1,
         "l_stage": l_stage,
         "hold_end": ca.if_else(hold_now, t1 + hold_s, aux["hold_end"]),
@@ -298,19 +293,17 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         "l_hold": ca.if_else(hold_now, length_now, aux["l_hold"]),
         "v_hold": ca.if_else(hold_now, v1, aux["v_hold"]),
         "t_release": ca.if_else(release, t1, aux["t_release"]),
-        "t_slow": aux["t_slow"],
     }
-    snap = ca.if_else(cross, ca.vertcat(x0, rate0), X[at + nrate:])
-    x_keep = ca.if_else(done, x0, x1)
-    rate_keep = ca.if_else(done, rate0, ca.vertcat(rate1[:nb], (1 - lk1) * rate1[-1]))
-    out = ca.vertcat(x_keep, *[new_aux[a] for a in AUX], rate_keep, snap)
+    out = ca.vertcat(x1, *[new_aux[a] for a in AUX], rate1[:nb], (1 - lk1) * rate1[-1])
     step = ca.Function("massive_step", [X, pa], [out], {"cse": True})
-    # the slow forces' kick, in the middle of its SLOW_STEPS steps (none once the flight is done): the
-    # impulse from t_slow (where the last one's interval ended) to as far past the kick as before it
-    ds = 2 * (tt - aux["t_slow"]) * (1 - done)
+    # the slow forces' kick, in the middle of its SLOW_STEPS steps (none in a frozen column: after the
+    # final lock in this block, after the cut in the locked one): the impulse from t_slow (where the last
+    # kick's interval ended) to as far past the kick as before it
+    frozen = ca.SX.sym("frozen")
+    ds = 2 * (tt - aux["t_slow"]) * (1 - frozen)
     kicked = ca.vertcat(X[:nb], X[nb:2 * nb] + ds * slow(x0, tt, kk, lk, pa), X[2 * nb:])
     kicked[nphys + AUX.index("t_slow")] += ds
-    kick = ca.Function("massive_kick", [X, pa], [kicked])
+    kick = ca.Function("massive_kick", [X, pa, frozen], [kicked])
     return ode, step, kick, cut, label
 
 
@@ -321,7 +314,9 @@ def _compiled_block(n: int, law: ca.Function, atmosphere: tuple):
     _, step, kick, _, _ = functions(n, law, atmosphere)
     X, pa = ca.MX.sym("X", step.size1_in(0)), ca.MX.sym("pa", step.size1_in(1))
     half = step.mapaccum("massive_half", SLOW_STEPS // 2)
-    split = ca.Function("massive_split", [X, pa], [half(kick(half(X, pa)[:, -1], pa), pa)[:, -1]])
+    mid, nphys = half(X, pa)[:, -1], layout(n, law.size1_in(3))[0]
+    final = mid[nphys + AUX.index("locked")] * (mid[nphys + AUX.index("stage")] > 1.5)  # frozen
+    split = ca.Function("massive_split", [X, pa], [half(kick(mid, pa, final), pa)[:, -1]])
     chain = split.mapaccum("massive_chain", BLOCK // SLOW_STEPS)
     fn = ca.Function(f"massive_block_{n}_{law.name()}", [X, pa], [chain(X, pa)[:, -1]])
     return compiled(fn)
