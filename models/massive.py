@@ -236,7 +236,7 @@ def segment_geometry(n: int, x):
     d = pos[:, 1:] - pos[:, :-1]
     dv = vel[:, 1:] - vel[:, :-1]
     length = ca.sqrt(ca.sum1(d**2) + 1e-12)
-    e = d / ca.repmat(length, 3, 1)
+    e = d * ca.repmat(1 / length, 3, 1)  # one division a segment (gcc keeps x / a exact)
     rate = ca.sum1(e * dv)
     return d, length, e, rate
 
@@ -303,7 +303,7 @@ def rhs(n: int, x, k, locked, tension_law, p, rho_fn, line_tension: bool = False
     g = gravity(pos, p)
     a_base = g[:, 0] + (force[:, 0] + ca.sum2(force * ca.repmat(stowed, 3, 1))) / m[0]
     on = 1 - stowed
-    acc = ca.repmat(on, 3, 1) * (g + force / ca.repmat(m + stowed, 3, 1)) + a_base @ stowed
+    acc = ca.repmat(on, 3, 1) * (g + force * ca.repmat(1 / (m + stowed), 3, 1)) + a_base @ stowed
     acc[:, 0] = a_base
     a_head = ca.sum2(acc * ca.repmat(hd, 3, 1))
     acc = acc + (_paying_head(n, x, k, v, pos, vel, hd, m, g, force, a_base, p) - a_head) @ hd * (1 - locked)

@@ -73,7 +73,7 @@ def step_function(n: int, nq: int) -> ca.Function:
     u_p = vel + he / 2 * ca.reshape(rate0[:3 * b], 3, b)
     d, dv = q_m[:, 1:] - q_m[:, :-1], u_p[:, 1:] - u_p[:, :-1]
     length = ca.sqrt(ca.sum1(d**2) + 1e-12)
-    e = d / ca.repmat(length, 3, 1)
+    e = d * ca.repmat(1 / length, 3, 1)
     tension = ca.if_else(length > lu, ca.fmax(0, stiff * (length - lu) + damping * ca.sum1(e * dv)), 0)
     pull = e * ca.repmat(tension, 3, 1)
     force = ca.horzcat(pull, ca.DM.zeros(3, 1)) - ca.horzcat(ca.DM.zeros(3, 1), pull)

@@ -245,7 +245,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     # 0. release: the hold's half of the exit line leaves the base (the reverse of the lock's kick)
     release = (ca.fabs(stage - 1) < 0.5) * (t1 >= aux["hold_end"])
     m_base, dm = base_and_half_line(x1[-1])
-    vel = vel - (release * dm / m_base * v1 * e_exit) @ base_side
+    base_dv = -release * dm / m_base  # times v1 e_exit, on the base side (below, with the lock's)
     lk = lk - release
     # 1. lock: the hold (its length reached in the stage before it) or the final lock (the last stage)
     brake = t_cmd - (1 - p[P["exit_flux"]]) * p[P["lambda"]] * v1**2
@@ -262,7 +262,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     # the lock stops the rod's line at the exit: half its mass joins the base, momentum conserved
     # (models.massive.body_masses)
     m_base, dm = base_and_half_line(x1[-1])
-    vel = vel + (lock_now * dm / (m_base + dm) * v1 * e_exit) @ base_side
+    vel = vel + ((base_dv + lock_now * dm / (m_base + dm)) * v1 * e_exit) @ base_side
     stage1 = ca.if_else(hold_now, 1, ca.if_else(release + final_now > 0.5, 2, stage))
     # 2. birth
     born = (1 - lk1) * p[P["birth"]] * (kk < n - 0.5) * (x1[-1] > (1 + p[P["beta"]]) * lseg)
@@ -272,9 +272,9 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     x_new = pos[:, 0] + frac * (x_head - pos[:, 0])
     v_rel = v_head - vel[:, 0]
     v_new = vel[:, 0] + v1 * e_exit + frac * (v_rel - v1 * e_exit)
-    sel = born * ca.repmat(new_hot, 3, 1)
-    pos = pos + sel * (x_new @ ca.DM.ones(1, n + 2) - pos)
-    vel = vel + sel * (v_new @ ca.DM.ones(1, n + 2) - vel)
+    # (the new bead was stowed: where the base is, at its velocity)
+    pos = pos + (born * (x_new - pos[:, 0])) @ new_hot
+    vel = vel + (born * (v_new - vel[:, 0])) @ new_hot
     k1n = kk + born
     l0_born = ca.if_else(born, frac * chord / stretched, x1[-1])
     x1 = ca.vertcat(ca.reshape(pos, 3 * (n + 2), 1), ca.reshape(vel, 3 * (n + 2), 1), l0_born)
