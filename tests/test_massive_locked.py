@@ -82,4 +82,5 @@ def test_the_pay_out_step_bound_is_above_the_chains_top_axial_mode():
     for name, value in (("EA", ea), ("lambda", lam), ("l_seg", lseg), ("m_A", m_a), ("M_s", 6000.0),
                         ("zeta", 0.05), ("beta", 0.25), ("r0", 100.0)):
         p[massive.P[name]] = value
-    assert ms.step_size(p, 20) * bound * (1 + 5 * 0.05) == pytest.approx(ms.H_OMEGA, rel=1e-12)
+    limit = ms.stability_limit(np.sqrt(2) * 0.05)
+    assert ms.step_size(p, 20) * bound == pytest.approx(ms.H_MARGIN * limit, rel=1e-9)

@@ -32,8 +32,9 @@ with every force in every step; the density (a degree-24 Chebyshev series at 23 
 were 40 % of a step's operations.
 
 Steps: a ``mapaccum`` of :data:`BLOCK` steps compiled to C (:mod:`ocp.jit`), built once per bead count,
-law and atmosphere; ``h = H_OMEGA / (omega_max (1 + 5 zeta))`` (:func:`step_size`).  A law without a
-hold starts in its last stage (``stage`` 2) and flies exactly as before the hold existed.
+law and atmosphere; ``h`` is :data:`H_MARGIN` of the leapfrog's stability limit over omega_max
+(:func:`step_size`).  A law without a hold starts in its last stage (``stage`` 2) and flies exactly as
+before the hold existed.
 """
 
 from __future__ import annotations
@@ -50,22 +51,20 @@ from ocp.jit import compiled
 BLOCK = 250
 """Leapfrog steps per compiled call."""
 
-H_OMEGA = 1.8
-"""Step times the fastest axial angular frequency, before the damping's factor ``1 + 5 zeta``
-(:func:`step_size`).  The leapfrog with the damping force at the predicted half-step velocity is stable
-on the damped oscillator ``x'' = -w^2 x - 2 z w x'`` to ``h w = 2.0, 1.74, 1.17, 0.34`` at
-``z = 0, 0.07, 0.28, 1.41`` (the spectral radius of its 3 x 3 step map); the chain's top (zigzag) mode
-has ``z = sqrt(2) zeta``, and ``1.8 / (1 + 5 zeta)`` is at most 0.9 of that limit for zeta in [0, 1]."""
+H_MARGIN = 0.9
+"""Step times the fastest axial angular frequency, as a fraction of the leapfrog's stability limit on
+that mode (:func:`stability_limit`; :func:`step_size`)."""
 
 H_OMEGA_UNDAMPED = 0.9
-"""The step factor of an undamped line (zeta = 0), rising linearly to :data:`H_OMEGA` at zeta =
-:data:`ZETA_FULL`.  The leapfrog has no numerical damping: a line that goes slack (the bilinear spring of
-a segment) gains energy at its slack-taut crossings above about ``h w = 1`` (a 5 km undamped line on 5
-beads, 3000 s: relative energy drift 1e-12 at 1.0, 3e-10 at 1.4, 4e-9 at 1.8, where the line buckles);
+"""The step times the fastest axial angular frequency of an undamped line (zeta = 0), rising linearly to
+:data:`H_MARGIN` of the stability limit at zeta = :data:`ZETA_FULL`.  The leapfrog has no numerical
+damping: a line that goes slack (the bilinear spring of a segment) gains energy at its slack-taut
+crossings above about ``h w = 1`` (a 5 km undamped line on 5 beads, 3000 s: relative energy drift 1e-12
+at 1.0, 3e-10 at 1.4, 4e-9 at 1.8, where the line buckles);
 with zeta = 0.05 at ``h w = 1.44`` it drifts by 2e-14 of the orbit's energy and stays straight."""
 
 ZETA_FULL = 0.05
-"""The damping ratio from which the step factor is :data:`H_OMEGA`."""
+"""The damping ratio from which the step is :data:`H_MARGIN` of the stability limit."""
 
 SLOW = ("J2", "CdA_capsule", "CdA_base", "Cd_d_tether")
 """The slow forces, J2 and every drag (with the atmosphere): an operator split, Strang's, their kick of
@@ -108,8 +107,35 @@ H_MAX = 1.0
 """The longest step, s."""
 
 
+@lru_cache(maxsize=None)
+def stability_limit(z: float) -> float:
+    """The largest ``h w`` at which :func:`leapfrog_step` (the damping force at the predicted half-step
+    velocity) is stable on the damped oscillator ``x'' = -w^2 x - 2 z w x'``: where the spectral radius of
+    its 3 x 3 step map on (x, x', the last acceleration) first exceeds 1 (bisection to 1e-6).  2.0 at
+    z = 0; 1.737, 1.172, 0.636 and 0.343 at z = 0.071, 0.28, 0.71 and 1.41."""
+
+    def radius(hw):
+        cols = []
+        for x, u, a_prev in np.eye(3):
+            x_m, u_p = x + hw / 2 * u, u + hw / 2 * a_prev
+            a = -x_m - 2 * z * u_p
+            u1 = u + hw * a
+            cols.append((x_m + hw / 2 * u1, u1, a))
+        return np.max(np.abs(np.linalg.eigvals(np.array(cols).T)))
+
+    lo, hi = 1e-3, 0.01
+    while radius(hi) <= 1 + 1e-12:
+        lo, hi = hi, hi + 0.01
+    while hi - lo > 1e-6:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if radius(mid) <= 1 + 1e-12 else (lo, mid)
+    return lo
+
+
 def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
-    """h = H_OMEGA / (omega_max (1 + 5 zeta)), s (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`).
+    """h = H_MARGIN stability_limit(sqrt(2) zeta) / omega_max, s: the chain's top (zigzag) mode has the
+    damping ratio ``sqrt(2) zeta`` (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`).  At zeta =
+    0.05, ``h omega_max = 1.563`` (the factor ``1.8 / (1 + 5 zeta)`` before it gave 1.44, 0.83 of the limit).
 
     ``exit_m``: the unstretched length of an elastic exit segment (locked: a hold or the final lock), m;
     None while paying out, when the exit segment is the brake's rod and no spring.  omega_max: paying out,
@@ -131,8 +157,9 @@ def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
     else:
         omega = np.sqrt(ea / (p[P["r0"]] if exit_m is None else exit_m) * m2)
     zeta = p[P["zeta"]]
-    factor = min(H_OMEGA, H_OMEGA_UNDAMPED + (H_OMEGA - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL)
-    return float(min(H_MAX, factor / (omega * (1 + 5 * zeta))))
+    full = H_MARGIN * stability_limit(round(float(np.sqrt(2) * max(zeta, ZETA_FULL)), 12))
+    factor = full if zeta >= ZETA_FULL else H_OMEGA_UNDAMPED + (full - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL
+    return float(min(H_MAX, factor / omega))
 
 
 def locked_worst_step(p: np.ndarray, n: int) -> float:
