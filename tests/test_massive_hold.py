@@ -25,17 +25,16 @@ from ocp.problems.relay import solve_relay
 LINE = PlantOptions(n_beads=5, tether_linear_density_kg_m=0.19e-3)
 """5 beads of 0.19 g/m line, drag and J2 off (cheap; the hold's logic does not depend on the count)."""
 
-BEFORE = {"entry_angle_deg": -1.3707929928568166, "lock_length_m": 30835.081262802712,
-          "cut_time_s": 3434.604918058601, "deployment_time_s": 2394.62037314362,
-          "peak_tension_N": 13.166715499273659}
+BEFORE = {"entry_angle_deg": -1.3707878263852542, "lock_length_m": 30834.912245604657,
+          "cut_time_s": 3434.599901854541, "deployment_time_s": 2394.5332167547153,
+          "peak_tension_N": 13.170261455958691}
 """The 400 km, 31.2 km relay case on :data:`LINE`:
 ``fly(problem, relay_schedule(solve_relay(problem, 31200.0)), LINE).summary()`` with the leapfrog step
-(ocp.problems.massive_step), paying out at the chain's own step (0.115 s on 5 beads) and locked at the
-exit segment's actual length (ocp.problems.massive_locked).  At half and a quarter of its steps it gives
--1.3707755 and -1.3707741 deg: 1.9e-5 deg from those, from the rate lock's timing on the pay-out step
-(the lock length 0.29 m longer; at the locked step's bound while paying out, 0.080 s, -1.3707744 deg).
-The leapfrog before it, at 0.080 s throughout (commit 781bc58), gave -1.3707738706 deg; the RK4 step
-(commit b03540a) -1.3707474 deg."""
+(ocp.problems.massive_step), paying out at the chain's own step (0.125 s on 5 beads) and locked at the
+exit segment's actual length (ocp.problems.massive_locked).  At half, a quarter and an eighth of its
+steps it gives -1.3707815, -1.3707734 and -1.3707757 deg: 1.3e-5 deg from those, mostly the rate
+lock's timing on the pay-out step.  The leapfrog before it, at 0.080 s throughout (commit 781bc58), gave
+-1.3707738706 deg; the RK4 step (commit b03540a) -1.3707474 deg."""
 
 
 @pytest.fixture(scope="module")

@@ -36,6 +36,7 @@ from ocp.problems.massive_step import (
     AUX,
     BLOCK,
     EXTRA,
+    REEL_RESERVE,
     block,
     functions,
     layout,
@@ -211,7 +212,8 @@ def _setup(problem, schedule: Schedule, options: PlantOptions, omega_earth: floa
         horizon = duration_s
     pa = np.r_[p, schedule.q, h, locked_worst_step(p, n), schedule.lock_time_s if timed else 1e30,
                float(duration_s is None),
-               schedule.hold_length_m if schedule.has_hold else 1e30, schedule.hold_s]
+               schedule.hold_length_m if schedule.has_hold else 1e30, schedule.hold_s,
+               (1 + REEL_RESERVE) * (n + 1) * p[P["l_seg"]]]
     # a law without a hold starts in its last stage (massive_step.AUX)
     aux = {**dict.fromkeys(AUX, 0.0), "k": k0, "stage": 0.0 if schedule.has_hold else 2.0,
            "l_stage": p[P["r0"]],
@@ -281,12 +283,49 @@ def _hold_record(aux: dict) -> dict:
             "hold_rate_m_s": float(aux["v_hold"]) if held else nan}
 
 
+def levels(n: int) -> tuple[int, ...]:
+    """The bead counts of the steps that fly a line of n beads, smallest first, ending with n: n // 4,
+    n // 2 and 3 n // 4 as well from n = 12 beads on.  While k beads are out, the stowed ones only ride with
+    the base, so the general step of m >= k + 2 beads (the base, the last m beads, the capsule; the same
+    l_seg, masses, reel and events) flies the same line at about (m + 2) / (n + 2) of the cost; two free
+    beads leave room for the births of a block (one every l_seg / v, more than a block's 9 s)."""
+    return tuple(m for m in (n // 4, n // 2, 3 * n // 4) if n >= 12) + (n,)
+
+
+@lru_cache(maxsize=None)
+def _rows(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the rows of an n-bead step state that make the m-bead one: the base, beads n - m + 1 ... n and the
+    capsule, their positions, velocities and rates, l0, AUX; the rows of the stowed beads 1 ... n - m that
+    the m-bead step leaves out; the base's rows they copy, riding with it)."""
+    b, nphys = n + 2, 6 * (n + 2) + 1
+    at = nphys + len(AUX)
+    bodies = [0, *range(n - m + 1, n + 2)]
+
+    def xyz(start, of):
+        return [start + 3 * j + c for j in of for c in range(3)]
+
+    rows = xyz(0, bodies) + xyz(3 * b, bodies) + [6 * b, *range(nphys, at)] + xyz(at, bodies) + [at + 3 * b]
+    stowed = range(1, n - m + 1)
+    dst = xyz(0, stowed) + xyz(3 * b, stowed) + xyz(at, stowed)
+    src = [start + c for start in (0, 3 * b, at) for _ in stowed for c in range(3)]
+    return np.array(rows), np.array(dst, dtype=int), np.array(src, dtype=int)
+
+
+def _build(n: int, law: ca.Function, atm: tuple) -> None:
+    """Compile (or load) every block a flight of n beads may call: the general steps of :func:`levels`
+    and the locked block."""
+    for m in levels(n):
+        block(m, law, atm)
+    massive_locked.block(n, law, atm)
+
+
 def _advance(n: int, law: ca.Function, atm: tuple, X: np.ndarray, pa: np.ndarray, switched: np.ndarray,
              threads: int) -> None:
     """One block of every column of the step states X (their parameters pa), in place: a column past the
-    final lock flies the locked block (:mod:`ocp.problems.massive_locked`), the others the general one.  A
-    column entering the locked phase (``switched`` False) gets its ``h_locked`` at its exit segment's
-    actual length first (:func:`~ocp.problems.massive_step.step_size`)."""
+    final lock flies the locked block (:mod:`ocp.problems.massive_locked`), the others the general step of
+    the fewest beads that holds theirs (:func:`levels`).  A column entering the locked phase (``switched``
+    False) first gets theta_K, its swing rate at the lock (:func:`~ocp.problems.massive_locked.lock_swing`)
+    and its ``h_locked`` at its exit segment's actual length (:func:`ocp.problems.massive_step.step_size`)."""
     npl = len(massive.PARAM_NAMES)
     nphys, at = layout(n, law.size1_in(3))[0], npl + law.size1_in(3) + EXTRA.index("h_locked")
     locked = massive_locked.is_locked(X, nphys)
@@ -300,10 +339,24 @@ def _advance(n: int, law: ca.Function, atm: tuple, X: np.ndarray, pa: np.ndarray
         for j in new:
             pa[at, j] = step_size(pa[:npl, j], n, X[nphys - 1, j])
     switched |= locked
-    for cols, blocks in ((np.nonzero(~locked)[0], lambda w: block(n, law, atm, w, threads)[0]),
-                         (np.nonzero(locked)[0], lambda w: massive_locked.block(n, law, atm, w, threads))):
-        if cols.size:
-            X[:, cols] = np.asarray(blocks(cols.size)(X[:, cols], pa[:, cols]))
+    cols = np.nonzero(locked)[0]
+    if cols.size:
+        locked_block = massive_locked.block(n, law, atm, cols.size, threads)
+        X[:, cols] = np.asarray(locked_block(X[:, cols], pa[:, cols]))
+    beads, level = X[nphys + AUX.index("k")], np.full(X.shape[1], n)
+    for m in levels(n)[-2::-1]:
+        level[beads <= m - 2] = m
+    for m in levels(n):
+        cols = np.nonzero(~locked & (level == m))[0]
+        if not cols.size:
+            continue
+        step_block = block(m, law, atm, cols.size, threads)[0]
+        if m == n:
+            X[:, cols] = np.asarray(step_block(X[:, cols], pa[:, cols]))
+            continue
+        rows, dst, src = _rows(n, m)
+        X[np.ix_(rows, cols)] = np.asarray(step_block(X[np.ix_(rows, cols)], pa[:, cols]))
+        X[np.ix_(dst, cols)] = X[np.ix_(src, cols)]
 
 
 def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(), *,
@@ -318,7 +371,7 @@ def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(
     t_start = time.perf_counter()
     n, p, h, X, pa, horizon, atm = _setup(problem, schedule, plant_options, omega_earth, duration_s)
     _, _, native = block(n, schedule.tension, atm)
-    massive_locked.block(n, schedule.tension, atm)
+    _build(n, schedule.tension, atm)
     build_s = time.perf_counter() - t_start
     t_run, c_run = time.perf_counter(), time.process_time()
     nphys = layout(n, schedule.tension.size1_in(3))[0]
@@ -354,7 +407,7 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
     nq, batch = schedule.q.size, qs.shape[0]
     t0 = time.perf_counter()
     _, _, native = block(n, schedule.tension, atm)
-    massive_locked.block(n, schedule.tension, atm)
+    _build(n, schedule.tension, atm)
     build_s = time.perf_counter() - t0
     t_run, c_run = time.perf_counter(), time.process_time()
     pa = np.repeat(pa0[:, None], batch, axis=1)

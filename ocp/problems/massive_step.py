@@ -98,10 +98,11 @@ ends (s); ``t_hold``, ``l_hold``, ``v_hold`` the hold's start time, length and t
 stopped (s, m, m/s), ``t_release`` the time the reel was let go (s); ``t_slow`` the time to which the
 slow forces' impulse has been given (s, :data:`SLOW_STEPS`)."""
 
-EXTRA = ("h", "h_locked", "t_lock_cmd", "cut_on", "hold_length", "hold_s")
+EXTRA = ("h", "h_locked", "t_lock_cmd", "cut_on", "hold_length", "hold_s", "reel")
 """The numbers after the plant's p and the law's q in the step's parameter vector: the step paying out
 and locked (s, s, :func:`step_size`), the lock time (s), the cut's flag, the hold's length (m) and
-duration (s)."""
+duration (s), the reel's length (m; ``(1 + REEL_RESERVE) (N + 1) l_seg`` of the plant's N beads, also
+where a step of fewer beads flies its first part, :func:`ocp.problems.massive_flight.levels`)."""
 
 H_MAX = 1.0
 """The longest step, s."""
@@ -212,7 +213,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     phys, t, k, locked = ca.SX.sym("x", nphys), ca.SX.sym("t"), ca.SX.sym("k"), ca.SX.sym("locked")
     pa = ca.SX.sym("pa", npa)
     p, q = pa[:npl], pa[npl:npl + nq]
-    h, h_locked, t_lock_cmd, cut_on, hold_length, hold_s = (pa[npl + nq + i] for i in range(len(EXTRA)))
+    h, h_locked, t_lock_cmd, cut_on, hold_length, hold_s, reel = (pa[npl + nq + i] for i in range(len(EXTRA)))
 
     def brake(x, tau, kk, span, length_rate):
         """The law at x (time tau) averaged over :data:`LAW_SAMPLES` points of ``span`` s centred on tau
@@ -280,7 +281,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     l_stage = ca.if_else(release, out_m, aux["l_stage"])
     hold_now = free * (stage < 0.5) * (out_m >= hold_length)
     final_now = free * (1 - hold_now) * ca.logic_or(ca.logic_or(t1 >= t_lock_cmd, ca.logic_and(
-        v1 <= 0, out_m > l_stage + ARM_M)), out_m >= (1 + REEL_RESERVE) * (n + 1) * lseg)
+        v1 <= 0, out_m > l_stage + ARM_M)), out_m >= reel)
     lock_now = hold_now + final_now
     t_out = ca.fmax(brake + p[P["lambda"]] * v1**2, 0)  # the line's tension just outside the deployer
     stretched = 1 + t_out / p[P["EA"]]
