@@ -1,11 +1,14 @@
 """Fly a deployment on the massive tether plant (:mod:`models.massive`) to the cut and the interface.
 
-Method: the compiled step of :mod:`ocp.problems.massive_step` (a leapfrog step, then the release at a
-hold's end, the lock, the birth of beads and the cut at the vertical), in blocks of
-:data:`~ocp.problems.massive_step.BLOCK` steps called until the cut; :func:`fly_batch` maps a block
-over the samples still flying (threads).  The cut is finished by one leapfrog step of the interpolated
-fraction of ``h`` from the step before; the capsule then flies its two-body orbit to the interface
-(:func:`models.entry.entry_conditions`, as :mod:`ocp.problems.release` does).
+Method: blocks of :data:`~ocp.problems.massive_step.BLOCK` compiled leapfrog steps, called until the
+cut (:func:`_advance`): to the final lock the general step of :mod:`ocp.problems.massive_step` (a
+leapfrog step, then the release at a hold's end, the lock and the birth of beads), with as few beads as
+are out plus two while few are (:func:`levels`); after it the locked block of
+:mod:`ocp.problems.massive_locked` (the fixed chain's swing and the cut at the vertical).
+:func:`fly_batch` maps each block over the samples still flying (threads).  The cut is finished by a
+leapfrog step back from the step after the crossing, to the interpolated fraction of it; the capsule
+then flies its two-body orbit to the interface (:func:`models.entry.entry_conditions`, as
+:mod:`ocp.problems.release` does).
 
 The start (:func:`start_state`): the line of length r0 on the vertical, every body co-rotating with
 the orbital frame, plus the scenario's Vr0 along the line (YES2's springs eject at 3 m/s; the paper's
@@ -31,7 +34,7 @@ import numpy as np
 
 from models import entry, massive, orbits
 from models.massive import P, PlantOptions
-from ocp.problems import massive_locked
+from ocp.problems.massive_advance import advance, build
 from ocp.problems.massive_step import (
     AUX,
     BLOCK,
@@ -114,7 +117,9 @@ class MassiveFlight:
     """A deployment flown on the massive plant: lock, cut, release and interface (SI, angles rad).
 
     ``status`` is 'converged' when the line locked, the chord passed the vertical and the capsule
-    reaches the interface; otherwise 'not_converged' with ``reason``.
+    reaches the interface; otherwise 'not_converged' with ``reason``.  ``step_s`` is the pay-out step
+    (the locked swing's, at the exit segment's length, is up to 0.69 of it); ``steps`` counts the blocks'
+    steps, the ones a column stood still after its final lock or the cut included.
     """
 
     status: str
@@ -283,82 +288,6 @@ def _hold_record(aux: dict) -> dict:
             "hold_rate_m_s": float(aux["v_hold"]) if held else nan}
 
 
-def levels(n: int) -> tuple[int, ...]:
-    """The bead counts of the steps that fly a line of n beads, smallest first, ending with n: n // 4,
-    n // 2 and 3 n // 4 as well from n = 12 beads on.  While k beads are out, the stowed ones only ride with
-    the base, so the general step of m >= k + 2 beads (the base, the last m beads, the capsule; the same
-    l_seg, masses, reel and events) flies the same line at about (m + 2) / (n + 2) of the cost; two free
-    beads leave room for the births of a block (one every l_seg / v, more than a block's 9 s)."""
-    return tuple(m for m in (n // 4, n // 2, 3 * n // 4) if n >= 12) + (n,)
-
-
-@lru_cache(maxsize=None)
-def _rows(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(the rows of an n-bead step state that make the m-bead one: the base, beads n - m + 1 ... n and the
-    capsule, their positions, velocities and rates, l0, AUX; the rows of the stowed beads 1 ... n - m that
-    the m-bead step leaves out; the base's rows they copy, riding with it)."""
-    b, nphys = n + 2, 6 * (n + 2) + 1
-    at = nphys + len(AUX)
-    bodies = [0, *range(n - m + 1, n + 2)]
-
-    def xyz(start, of):
-        return [start + 3 * j + c for j in of for c in range(3)]
-
-    rows = xyz(0, bodies) + xyz(3 * b, bodies) + [6 * b, *range(nphys, at)] + xyz(at, bodies) + [at + 3 * b]
-    stowed = range(1, n - m + 1)
-    dst = xyz(0, stowed) + xyz(3 * b, stowed) + xyz(at, stowed)
-    src = [start + c for start in (0, 3 * b, at) for _ in stowed for c in range(3)]
-    return np.array(rows), np.array(dst, dtype=int), np.array(src, dtype=int)
-
-
-def _build(n: int, law: ca.Function, atm: tuple) -> None:
-    """Compile (or load) every block a flight of n beads may call: the general steps of :func:`levels`
-    and the locked block."""
-    for m in levels(n):
-        block(m, law, atm)
-    massive_locked.block(n, law, atm)
-
-
-def _advance(n: int, law: ca.Function, atm: tuple, X: np.ndarray, pa: np.ndarray, switched: np.ndarray,
-             threads: int) -> None:
-    """One block of every column of the step states X (their parameters pa), in place: a column past the
-    final lock flies the locked block (:mod:`ocp.problems.massive_locked`), the others the general step of
-    the fewest beads that holds theirs (:func:`levels`).  A column entering the locked phase (``switched``
-    False) first gets theta_K, its swing rate at the lock (:func:`~ocp.problems.massive_locked.lock_swing`)
-    and its ``h_locked`` at its exit segment's actual length (:func:`ocp.problems.massive_step.step_size`)."""
-    npl = len(massive.PARAM_NAMES)
-    nphys, at = layout(n, law.size1_in(3))[0], npl + law.size1_in(3) + EXTRA.index("h_locked")
-    locked = massive_locked.is_locked(X, nphys)
-    new = np.nonzero(locked & ~switched)[0]
-    if new.size:  # theta_K, the swing rate at the lock and the cut's first theta; the locked step
-        swing = massive_locked.lock_swing(n, law, atm)
-        i = {a: nphys + AUX.index(a) for a in ("t", "k", "theta_K", "dtheta_lock", "th_prev")}
-        theta, rate = (np.asarray(v).ravel() for v in swing.map(new.size)(
-            X[:nphys, new], X[i["t"], new], X[i["k"], new], pa[:, new]))
-        X[i["theta_K"], new], X[i["dtheta_lock"], new], X[i["th_prev"], new] = theta, rate, theta
-        for j in new:
-            pa[at, j] = step_size(pa[:npl, j], n, X[nphys - 1, j])
-    switched |= locked
-    cols = np.nonzero(locked)[0]
-    if cols.size:
-        locked_block = massive_locked.block(n, law, atm, cols.size, threads)
-        X[:, cols] = np.asarray(locked_block(X[:, cols], pa[:, cols]))
-    beads, level = X[nphys + AUX.index("k")], np.full(X.shape[1], n)
-    for m in levels(n)[-2::-1]:
-        level[beads <= m - 2] = m
-    for m in levels(n):
-        cols = np.nonzero(~locked & (level == m))[0]
-        if not cols.size:
-            continue
-        step_block = block(m, law, atm, cols.size, threads)[0]
-        if m == n:
-            X[:, cols] = np.asarray(step_block(X[:, cols], pa[:, cols]))
-            continue
-        rows, dst, src = _rows(n, m)
-        X[np.ix_(rows, cols)] = np.asarray(step_block(X[np.ix_(rows, cols)], pa[:, cols]))
-        X[np.ix_(dst, cols)] = X[np.ix_(src, cols)]
-
-
 def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(), *,
         omega_earth: float | None = None, keep_history: bool = False,
         duration_s: float | None = None) -> MassiveFlight:
@@ -371,7 +300,7 @@ def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(
     t_start = time.perf_counter()
     n, p, h, X, pa, horizon, atm = _setup(problem, schedule, plant_options, omega_earth, duration_s)
     _, _, native = block(n, schedule.tension, atm)
-    _build(n, schedule.tension, atm)
+    build(n, schedule.tension, atm)
     build_s = time.perf_counter() - t_start
     t_run, c_run = time.perf_counter(), time.process_time()
     nphys = layout(n, schedule.tension.size1_in(3))[0]
@@ -379,7 +308,7 @@ def fly(problem, schedule: Schedule, plant_options: PlantOptions = PlantOptions(
     history, blocks = [], 0
     X, pa, switched = X[:, None], pa[:, None], np.zeros(1, dtype=bool)
     while X[t_i, 0] < horizon:
-        _advance(n, schedule.tension, atm, X, pa, switched, 1)
+        advance(n, schedule.tension, atm, X, pa, switched, 1)
         blocks += 1
         if keep_history:
             history.append(X[:nphys + len(AUX), 0].copy())
@@ -407,7 +336,7 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
     nq, batch = schedule.q.size, qs.shape[0]
     t0 = time.perf_counter()
     _, _, native = block(n, schedule.tension, atm)
-    _build(n, schedule.tension, atm)
+    build(n, schedule.tension, atm)
     build_s = time.perf_counter() - t0
     t_run, c_run = time.perf_counter(), time.process_time()
     pa = np.repeat(pa0[:, None], batch, axis=1)
@@ -428,7 +357,7 @@ def fly_batch(problem, schedule: Schedule, qs: np.ndarray, plant_options: PlantO
     live, switched = np.arange(batch), np.zeros(batch, dtype=bool)
     while live.size:
         Xl, pl, sl = X[:, live], pa[:, live], switched[live]
-        _advance(n, schedule.tension, atm, Xl, pl, sl, threads)
+        advance(n, schedule.tension, atm, Xl, pl, sl, threads)
         X[:, live], pa[:, live], switched[live] = Xl, pl, sl
         blocks[live] += 1
         flying = ((X[done_i, live] < 0.5) & (X[t_i, live] < horizon)

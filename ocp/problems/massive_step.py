@@ -1,8 +1,8 @@
 """The compiled step of the massive tether plant (:mod:`models.massive`): leapfrog, then the discrete maps.
 
 One step: a drift-kick-drift leapfrog (Stormer-Verlet) of the plant's SX right-hand side over a fixed
-step ``h`` (:func:`leapfrog_step`: one evaluation of the forces a step, where RK4 takes four), then, in
-this order:
+step (:func:`leapfrog_step`: one evaluation of the forces a step, where RK4 takes four), then, in this
+order:
 
 0. release (a law with a hold only): at the hold's end (``hold_s`` after it began) the reel is let go:
    the exit segment is the paying rod again (its unstretched length ``l0`` kept; the half of its line
@@ -17,23 +17,28 @@ this order:
      zero before the hold is a final lock too (the deployment stopped short; its length says so).
    Both kinds: the exit segment becomes elastic of ``l0 = d / (1 + T_out / EA)`` (``T_out = T_b +
    lambda v^2``: its tension continuous), half its line joins the base, momentum conserved;
-2. birth: the rule of :mod:`models.massive` (a bead on the exit chord when ``l0 > (1 + beta) l_seg``);
-3. cut: after the final lock (never during a hold), where the base-to-capsule chord passes the centre
-   of mass's local vertical (:func:`models.massive.swing_angle` changes sign); the flight
-   (:mod:`ocp.problems.massive_flight`) finishes it by one leapfrog step of the interpolated fraction
-   of ``h`` from the step before.
+2. birth: the rule of :mod:`models.massive` (a bead on the exit chord when ``l0 > (1 + beta) l_seg``).
 
-The slow forces (J2 and drag, :data:`SLOW`) are split off (Strang): every :data:`SLOW_STEPS` steps
-they kick the velocities once, by their acceleration at that instant times ``SLOW_STEPS h``, between
-two halves of steps under the rest of the forces; the cut's partial step brings their impulse to the
-cut's time.  The split's error is second order in ``SLOW_STEPS h`` (1.14 s): on the 400 km relay flight
-with every drag and J2 on (20 beads, 0.19 g/m), 5e-7 deg in the entry angle against the same leapfrog
-with every force in every step; the density (a degree-24 Chebyshev series at 23 points) and the drag
-were 40 % of a step's operations.
+After the final lock a column stands still (its step is 0) until the block ends; the flight
+(:mod:`ocp.problems.massive_flight`) then takes theta_K and the swing rate at the lock from that state
+and flies the locked swing in the block of :mod:`ocp.problems.massive_locked`, which makes the cut
+(where the base-to-capsule chord passes the centre of mass's local vertical).
+
+Two step sizes (:func:`step_size`, :data:`H_MARGIN` of the leapfrog's stability limit over the fastest
+axial mode): paying out, ``h`` of the bead chain alone (the exit segment is the brake's rod, no spring);
+locked (a hold here, the final lock's swing in the locked block), ``h_locked`` with the exit segment a
+spring, here at its shortest (:func:`locked_worst_step`), 0.69 of ``h`` at beta = 0.25.
+
+The slow forces (J2 and drag, :data:`SLOW`) are split off (Strang): every :data:`SLOW_STEPS` steps they
+kick the velocities once, in the middle of their interval, by their acceleration at that instant times
+the interval (from where the last kick's interval ended to as far past the kick as before it, so the
+intervals tile the time where the step changes), between two halves of steps under the rest of the
+forces; the cut's partial step brings their impulse to the cut's time.  The split's error is second
+order in the interval (1.8 s at 20 beads; see :data:`SLOW_STEPS`); the density (a degree-24 Chebyshev
+series at 23 points) and the drag were 40 % of a step's operations.
 
 Steps: a ``mapaccum`` of :data:`BLOCK` steps compiled to C (:mod:`ocp.jit`), built once per bead count,
-law and atmosphere; ``h`` is :data:`H_MARGIN` of the leapfrog's stability limit over omega_max
-(:func:`step_size`).  A law without a hold starts in its last stage (``stage`` 2) and flies exactly as
+law and atmosphere.  A law without a hold starts in its last stage (``stage`` 2) and flies exactly as
 before the hold existed.
 """
 
