@@ -5,7 +5,8 @@ deployment ends with), from 50 deg in plane, for 1100 s (about the swing to the 
 right-hand side (``massive_flight``'s CasADi ODE, evaluated one state at a time) drives
 ``solve_ivp``.  Accuracy of both is measured against a reference (DOP853 at rtol 1e-12) on the
 capsule's position; scipy is timed at the loosest rtol that is at least as accurate as the package
-(RK45 and DOP853), the package at its default step (:func:`ocp.problems.massive_flight.step_size`).
+(RK45 and DOP853), the package at its default step (:func:`ocp.problems.massive_step.step_size`; the
+locked block of :mod:`ocp.problems.massive_locked`).
 Prints both times and their ratio.  First, the issue's speed case: the paper's 400 km relay law flown
 on the default plant (20 beads, 31.2 km of 0.19 g/m line, E S 2e5 N) to the cut, processor time of
 the warm run (target: at most 2 s on one core).  Last, the issue's Monte Carlo case: ``case dispersion
@@ -42,7 +43,7 @@ def deployment() -> None:
     mf.fly(problem, sched, opts)  # compile / load once
     c0, t0 = time.process_time(), time.perf_counter()
     flight = mf.fly(problem, sched, opts)
-    print(f"deployment to the cut: {N} beads, {flight.steps} steps of {flight.step_s:.4f} s, "
+    print(f"deployment to the cut: {N} beads, {flight.steps} steps (paying out {flight.step_s:.4f} s), "
           f"cpu {time.process_time() - c0:.2f} s, wall {time.perf_counter() - t0:.2f} s, "
           f"entry angle {flight.entry.flight_path_angle_deg:.5f} deg ({flight.status})")
 
