@@ -16,7 +16,7 @@ the mean, the 1-sigma and the corridor fraction.  Its settings (corridor, sample
 ``run dispersion --plant massive``: the same programs and the same seeded sample rows (the first
 :data:`MASSIVE_SAMPLES` of each case's), flown on the massive tether plant
 (:mod:`ocp.problems.massive_dispersion`, every drag and J2 on, 20 beads), at the paper's lengths only.
-A massive flight costs seconds of processor time (a paper-plant sample microseconds), and each case
+A massive flight costs about 0.2 s of processor time (a paper-plant sample microseconds), and each case
 also flies its 47 one-at-a-time rows, so the sample count is what fits a study run, not the paper
 plant's; a flight the massive plant could not fly (not a perigee above the interface) fails its case.
 """
@@ -62,8 +62,10 @@ LENGTH_SETS = ("paper", "design")
 """Nominal lengths: Table 1's, and the design lengths for the -1.5 deg target (same samples)."""
 CHUNK_SAMPLES = 500
 """Samples per engine case: a Table 1 case is split so that the cases balance over workers."""
-MASSIVE_SAMPLES = 40
-"""Samples per case on the massive plant (module doc; ``--quick``: 30 at 400 km, 8 beads)."""
+MASSIVE_SAMPLES = 200
+"""Samples per case on the massive plant (module doc; ``--quick``: 30 at 400 km, 8 beads): the five
+cases' 5 x 247 flights take about the processor time their 5 x 87 did at 40 samples before the
+faster massive step (0.2 against 0.66 s a flight, benchmarks/bench_massive.py)."""
 PERIGEE_UP = "perigee is above the interface"
 """The massive flight's reason (:mod:`ocp.problems.massive_flight`) for a sample that does not enter."""
 

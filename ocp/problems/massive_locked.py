@@ -13,9 +13,10 @@ fast right-hand side of :func:`models.massive.rhs` at ``locked = 1`` written for
 
 with ``l_i`` (l_seg, or l0 for the exit segment), ``k_i = EA / l_i``, ``c_i = 2 zeta sqrt(k_i mu_i)`` and
 the masses :func:`models.massive.body_masses` computed once per block call (:func:`_constants`), not every
-step: a step costs about a quarter of the general step's operations.  Its step ``h_locked`` (the step's
-parameter of that name) is :func:`~ocp.problems.massive_step.step_size` at the exit segment's actual
-length (:func:`ocp.problems.massive_flight.fly` sets it at the switch), not at its shortest.  The cut: where
+step: 2946 operations a step against the general step's 5993 (``n_instructions()``, 20 beads, the
+dispersion's law).  Its step ``h_locked`` (the step's parameter of that name) is
+:func:`~ocp.problems.massive_step.step_size` at the exit segment's actual length
+(:func:`ocp.problems.massive_advance.advance` sets it at the switch), not at its shortest.  The cut: where
 the base-to-capsule chord passes the local vertical of the centre of mass
 (:func:`models.massive.swing_angle`, with the fixed masses), as in the general step.
 """
