@@ -76,7 +76,11 @@ SLOW = ("J2", "CdA_capsule", "CdA_base", "Cd_d_tether")
 :data:`SLOW_STEPS` steps between two halves of that many steps of the rest (:func:`_compiled_block`)."""
 
 SLOW_STEPS = 50
-"""Steps per slow kick (even, a divisor of :data:`BLOCK`)."""
+"""Steps per slow kick (even, a divisor of :data:`BLOCK`).  The split's check, for a step resonance of
+the kicks with the line's axial modes (0.6 to 44 rad/s at 20 beads) as well: the 400 km relay flight on
+the dispersion's plant (20 beads, every drag and J2) gives the entry angle -1.4317435, -1.4317436,
+-1.4317425 and -1.4317450 deg and the peak tension 11.685, 11.685, 11.685 and 11.695 N at 2, 10, 50 and
+250 steps a kick (intervals 0.07, 0.36, 1.79 and 8.96 s)."""
 
 LAW_SAMPLES = 8
 """Points of a step where the tension law is averaged for the step's brake force (:func:`functions`):
