@@ -84,3 +84,23 @@ def test_the_pay_out_step_bound_is_above_the_chains_top_axial_mode():
         p[massive.P[name]] = value
     limit = ms.stability_limit(np.sqrt(2) * 0.05)
     assert ms.step_size(p, 20) * bound == pytest.approx(ms.H_MARGIN * limit, rel=1e-9)
+
+
+def test_the_steps_of_fewer_beads_fly_the_same_line(monkeypatch):
+    """12 beads at 400 km (0.19 g/m, the relay law): flown with the steps of 3, 6 and 9 beads while few
+    are out (massive_advance.levels) and with the 12-bead step alone, the same lock, cut and entry angle
+    to rounding (the stowed beads only ride with the base; 1e-9 relative, 1e-8 deg)."""
+    from ocp.problems import massive_advance
+    from ocp.problems.relay import solve_relay
+
+    problem = DeorbitProblem.circular(Scenario(), 400.0)
+    sched = mf.relay_schedule(solve_relay(problem, 31200.0))
+    opts = PlantOptions(n_beads=12, inclination_deg=63.0, tether_linear_density_kg_m=0.19e-3)
+    assert massive_advance.levels(12) == (3, 6, 9, 12)
+    levelled = mf.fly(problem, sched, opts).summary()
+    monkeypatch.setattr(massive_advance, "levels", lambda n: (n,))
+    full = mf.fly(problem, sched, opts).summary()
+    assert levelled["status"] == full["status"] == "converged"
+    assert abs(levelled["entry_angle_deg"] - full["entry_angle_deg"]) < 1e-8
+    for key in ("lock_length_m", "deployment_time_s", "cut_time_s", "peak_tension_N", "beads_born"):
+        assert levelled[key] == pytest.approx(full[key], rel=1e-9), key
