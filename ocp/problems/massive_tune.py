@@ -24,8 +24,8 @@ Method: Newton with a forward-difference Jacobian, the two perturbed neighbours 
 batch (:func:`ocp.problems.massive_flight.fly_batch`), a step halved while it does not reduce |R| (a
 trial that does not stop counts as no reduction); where no halving does, the differences are taken
 again closer (:data:`SMALL_STEP`).  R_1 is resolved to a step's change of the swing rate: the stop
-falls on a step of the plant (h = 0.023 s at 400 km, 20 beads), over which theta' changes by about
-3 n^2 |theta| h = 8.8e-8 rad/s (n = 1.13e-3 rad/s, |theta| = 1 rad), i.e. 0.009 in R_1; the differences
+falls on a pay-out step of the plant (h = 0.036 s at 400 km, 20 beads), over which theta' changes by
+about 3 n^2 |theta| h = 1.4e-7 rad/s (n = 1.13e-3 rad/s, |theta| = 1 rad), i.e. 0.014 in R_1; the differences
 (:data:`STEP`) move R_1 by many times that.  R_1 also jumps, by about -27 (-2.7e-4 rad/s), where the
 payout rate's dip first touches zero and the stop moves earlier in the swing (500 km, r_n = 36553 m in
 table fidelity_retune_stop_curve), so a difference across the jump is no slope.  Where Newton from the
