@@ -118,7 +118,7 @@ class MassiveFlight:
 
     ``status`` is 'converged' when the line locked, the chord passed the vertical and the capsule
     reaches the interface; otherwise 'not_converged' with ``reason``.  ``step_s`` is the pay-out step
-    (the locked swing's, at the exit segment's length, is up to 0.69 of it); ``steps`` counts the blocks'
+    (the locked swing's, at the exit segment's length, is 0.69 to 1 of it); ``steps`` counts the blocks'
     steps, the ones a column stood still after its final lock or the cut included.
     """
 

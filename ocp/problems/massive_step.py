@@ -154,8 +154,9 @@ def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
     (the largest eigenvalue of its stiffness over mass, bounded from above within 1 % for b in [0.05, 1.25];
     at b = beta, the shortest, the old 1 / (beta (0.5 + beta)) was 20 % low at beta = 0.25), and the
     exit spring on the reduced mass of capsule and base, ``sqrt(EA / exit_m (1 / m_A + 1 / M_s))``.  A
-    massless line (no beads, no chain) has only that spring, and paying out takes its bound at r0 (the
-    shortest line; it keeps the law's sampling of a relay switch as fine as when it was locked there)."""
+    massless line (no beads, no chain) has only that spring, and takes its bound at r0 (the shortest line)
+    in both phases: it keeps the law's sampling of a relay switch as fine as before, and the locked step
+    never longer than the pay-out one (``step_s`` bounds every step of a flight)."""
     ea, lam, lseg = p[P["EA"]], p[P["lambda"]], p[P["l_seg"]]
     m2 = 1 / p[P["m_A"]] + 1 / p[P["M_s"]]
     if lam > 0:
@@ -165,7 +166,7 @@ def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
             b = exit_m / lseg
             omega = max(omega, np.sqrt(ea / exit_m * m2), c / lseg * np.sqrt(max(4.0, 2 / b + 1.3 * b)))
     else:
-        omega = np.sqrt(ea / (p[P["r0"]] if exit_m is None else exit_m) * m2)
+        omega = np.sqrt(ea / p[P["r0"]] * m2)
     zeta = p[P["zeta"]]
     full = H_MARGIN * stability_limit(round(float(np.sqrt(2) * max(zeta, ZETA_FULL)), 12))
     factor = full if zeta >= ZETA_FULL else H_OMEGA_UNDAMPED + (full - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL
@@ -173,9 +174,9 @@ def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
 
 
 def locked_worst_step(p: np.ndarray, n: int) -> float:
-    """The step of a locked line whose exit segment is at its shortest (beta l_seg; a massless line: r0),
-    s: the step while a hold or the final lock may lock the exit segment inside a block."""
-    return step_size(p, n, p[P["beta"]] * p[P["l_seg"]] if p[P["lambda"]] > 0 else p[P["r0"]])
+    """The step of a locked line whose exit segment is at its shortest (beta l_seg), s: the step while a
+    hold or the final lock may lock the exit segment inside a block."""
+    return step_size(p, n, p[P["beta"]] * p[P["l_seg"]])
 
 
 def layout(n: int, nq: int) -> tuple[int, int, int]:
