@@ -1,8 +1,8 @@
 """The compiled step of the massive tether plant (:mod:`models.massive`): leapfrog, then the discrete maps.
 
 One step: a drift-kick-drift leapfrog (Stormer-Verlet) of the plant's SX right-hand side over a fixed
-step ``h`` (:func:`leapfrog_step`: one evaluation of the forces a step, where RK4 takes four), then, in
-this order:
+step (:func:`leapfrog_step`: one evaluation of the forces a step, where RK4 takes four), then, in this
+order:
 
 0. release (a law with a hold only): at the hold's end (``hold_s`` after it began) the reel is let go:
    the exit segment is the paying rod again (its unstretched length ``l0`` kept; the half of its line
@@ -17,23 +17,29 @@ this order:
      zero before the hold is a final lock too (the deployment stopped short; its length says so).
    Both kinds: the exit segment becomes elastic of ``l0 = d / (1 + T_out / EA)`` (``T_out = T_b +
    lambda v^2``: its tension continuous), half its line joins the base, momentum conserved;
-2. birth: the rule of :mod:`models.massive` (a bead on the exit chord when ``l0 > (1 + beta) l_seg``);
-3. cut: after the final lock (never during a hold), where the base-to-capsule chord passes the centre
-   of mass's local vertical (:func:`models.massive.swing_angle` changes sign); the flight
-   (:mod:`ocp.problems.massive_flight`) finishes it by one leapfrog step of the interpolated fraction
-   of ``h`` from the step before.
+2. birth: the rule of :mod:`models.massive` (a bead on the exit chord when ``l0 > (1 + beta) l_seg``).
 
-The slow forces (J2 and drag, :data:`SLOW`) are split off (Strang): every :data:`SLOW_STEPS` steps
-they kick the velocities once, by their acceleration at that instant times ``SLOW_STEPS h``, between
-two halves of steps under the rest of the forces; the cut's partial step brings their impulse to the
-cut's time.  The split's error is second order in ``SLOW_STEPS h`` (1.14 s): on the 400 km relay flight
-with every drag and J2 on (20 beads, 0.19 g/m), 5e-7 deg in the entry angle against the same leapfrog
-with every force in every step; the density (a degree-24 Chebyshev series at 23 points) and the drag
-were 40 % of a step's operations.
+After the final lock a column stands still (its step is 0) until the block ends; the flight
+(:mod:`ocp.problems.massive_flight`) then takes theta_K and the swing rate at the lock from that state
+and flies the locked swing in the block of :mod:`ocp.problems.massive_locked`, which makes the cut
+(where the base-to-capsule chord passes the centre of mass's local vertical).
+
+Two step sizes (:func:`step_size`, :data:`H_MARGIN` of the leapfrog's stability limit over the fastest
+axial mode): paying out, ``h`` of the bead chain alone (the exit segment is the brake's rod, no spring);
+locked (a hold here, the final lock's swing in the locked block), ``h_locked`` with the exit segment a
+spring, here at its shortest (:func:`locked_worst_step`), 0.69 of ``h`` at beta = 0.25.
+
+The slow forces (J2 and drag, :data:`SLOW`) are split off (Strang): every :data:`SLOW_STEPS` steps they
+kick the velocities once, in the middle of their interval, by their acceleration at that instant times
+the interval (from where the last kick's interval ended to as far past the kick as before it, so the
+intervals tile the time where the step changes), between two halves of steps under the rest of the
+forces; the cut's partial step brings their impulse to the cut's time.  The split's error is second
+order in the interval (1.8 s at 20 beads; see :data:`SLOW_STEPS`); the density (a degree-24 Chebyshev
+series at 23 points) and the drag were 40 % of a step's operations.
 
 Steps: a ``mapaccum`` of :data:`BLOCK` steps compiled to C (:mod:`ocp.jit`), built once per bead count,
-law and atmosphere; ``h = H_OMEGA / (omega_max (1 + 5 zeta))`` (:func:`step_size`).  A law without a
-hold starts in its last stage (``stage`` 2) and flies exactly as before the hold existed.
+law and atmosphere.  A law without a hold starts in its last stage (``stage`` 2) and flies exactly as
+before the hold existed.
 """
 
 from __future__ import annotations
@@ -50,29 +56,31 @@ from ocp.jit import compiled
 BLOCK = 250
 """Leapfrog steps per compiled call."""
 
-H_OMEGA = 1.8
-"""Step times the fastest axial angular frequency, before the damping's factor ``1 + 5 zeta``
-(:func:`step_size`).  The leapfrog with the damping force at the predicted half-step velocity is stable
-on the damped oscillator ``x'' = -w^2 x - 2 z w x'`` to ``h w = 2.0, 1.74, 1.17, 0.34`` at
-``z = 0, 0.07, 0.28, 1.41`` (the spectral radius of its 3 x 3 step map); the chain's top (zigzag) mode
-has ``z = sqrt(2) zeta``, and ``1.8 / (1 + 5 zeta)`` is at most 0.9 of that limit for zeta in [0, 1]."""
+H_MARGIN = 0.9
+"""Step times the fastest axial angular frequency, as a fraction of the leapfrog's stability limit on
+that mode (:func:`stability_limit`; :func:`step_size`)."""
 
 H_OMEGA_UNDAMPED = 0.9
-"""The step factor of an undamped line (zeta = 0), rising linearly to :data:`H_OMEGA` at zeta =
-:data:`ZETA_FULL`.  The leapfrog has no numerical damping: a line that goes slack (the bilinear spring of
-a segment) gains energy at its slack-taut crossings above about ``h w = 1`` (a 5 km undamped line on 5
-beads, 3000 s: relative energy drift 1e-12 at 1.0, 3e-10 at 1.4, 4e-9 at 1.8, where the line buckles);
+"""The step times the fastest axial angular frequency of an undamped line (zeta = 0), rising linearly to
+:data:`H_MARGIN` of the stability limit at zeta = :data:`ZETA_FULL`.  The leapfrog has no numerical
+damping: a line that goes slack (the bilinear spring of a segment) gains energy at its slack-taut
+crossings above about ``h w = 1`` (a 5 km undamped line on 5 beads, 3000 s: relative energy drift 1e-12
+at 1.0, 3e-10 at 1.4, 4e-9 at 1.8, where the line buckles);
 with zeta = 0.05 at ``h w = 1.44`` it drifts by 2e-14 of the orbit's energy and stays straight."""
 
 ZETA_FULL = 0.05
-"""The damping ratio from which the step factor is :data:`H_OMEGA`."""
+"""The damping ratio from which the step is :data:`H_MARGIN` of the stability limit."""
 
 SLOW = ("J2", "CdA_capsule", "CdA_base", "Cd_d_tether")
 """The slow forces, J2 and every drag (with the atmosphere): an operator split, Strang's, their kick of
 :data:`SLOW_STEPS` steps between two halves of that many steps of the rest (:func:`_compiled_block`)."""
 
 SLOW_STEPS = 50
-"""Steps per slow kick (even, a divisor of :data:`BLOCK`)."""
+"""Steps per slow kick (even, a divisor of :data:`BLOCK`).  The split's check, for a step resonance of
+the kicks with the line's axial modes (0.6 to 44 rad/s at 20 beads) as well: the 400 km relay flight on
+the dispersion's plant (20 beads, every drag and J2) gives the entry angle -1.4317435, -1.4317436,
+-1.4317425 and -1.4317450 deg and the peak tension 11.685, 11.685, 11.685 and 11.695 N at 2, 10, 50 and
+250 steps a kick (intervals 0.07, 0.36, 1.79 and 8.96 s)."""
 
 LAW_SAMPLES = 8
 """Points of a step where the tension law is averaged for the step's brake force (:func:`functions`):
@@ -90,7 +98,7 @@ REEL_RESERVE = 0.1
 runs out if it has not stopped (tether drag at 250 km keeps it going)."""
 
 AUX = ("t", "k", "locked", "done", "t_lock", "theta_K", "peak_T", "th_a", "th_b", "l_lock", "th_prev",
-       "v_lock", "snap_t", "dtheta_lock", "stage", "l_stage", "hold_end", "t_hold", "l_hold", "v_hold",
+       "v_lock", "dtheta_lock", "stage", "l_stage", "hold_end", "t_hold", "l_hold", "v_hold",
        "t_release", "t_slow")
 """The discrete state beside the physical one.  ``peak_T``: the largest line tension where the forces are
 evaluated (the half steps; :func:`models.massive.rhs`), N.  ``stage``: 0 before the hold, 1 in it, 2 the last
@@ -99,36 +107,83 @@ ends (s); ``t_hold``, ``l_hold``, ``v_hold`` the hold's start time, length and t
 stopped (s, m, m/s), ``t_release`` the time the reel was let go (s); ``t_slow`` the time to which the
 slow forces' impulse has been given (s, :data:`SLOW_STEPS`)."""
 
-EXTRA = ("h", "t_lock_cmd", "cut_on", "hold_length", "hold_s")
-"""The numbers after the plant's p and the law's q in the step's parameter vector (s, s, flag, m, s)."""
+EXTRA = ("h", "h_locked", "t_lock_cmd", "cut_on", "hold_length", "hold_s", "reel")
+"""The numbers after the plant's p and the law's q in the step's parameter vector: the step paying out
+and locked (s, s, :func:`step_size`), the lock time (s), the cut's flag, the hold's length (m) and
+duration (s), the reel's length (m; ``(1 + REEL_RESERVE) (N + 1) l_seg`` of the plant's N beads, also
+where a step of fewer beads flies its first part, :func:`ocp.problems.massive_flight.levels`)."""
+
+H_MAX = 1.0
+"""The longest step, s."""
 
 
-def step_size(p: np.ndarray, n: int) -> float:
-    """h = H_OMEGA / (omega_max (1 + 5 zeta)), s (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`),
-    omega_max the bead chain's top axial mode ``2 c / l_seg`` (c = sqrt(EA / lambda)), the short exit
-    segment after a lock, or the massless line's spring on the reduced mass."""
-    ea, lam, lseg, beta = p[P["EA"]], p[P["lambda"]], p[P["l_seg"]], p[P["beta"]]
+@lru_cache(maxsize=None)
+def stability_limit(z: float) -> float:
+    """The largest ``h w`` at which :func:`leapfrog_step` (the damping force at the predicted half-step
+    velocity) is stable on the damped oscillator ``x'' = -w^2 x - 2 z w x'``: where the spectral radius of
+    its 3 x 3 step map on (x, x', the last acceleration) first exceeds 1 (bisection to 1e-6).  2.0 at
+    z = 0; 1.737, 1.172, 0.636 and 0.343 at z = 0.071, 0.28, 0.71 and 1.41."""
+
+    def radius(hw):
+        cols = []
+        for x, u, a_prev in np.eye(3):
+            x_m, u_p = x + hw / 2 * u, u + hw / 2 * a_prev
+            a = -x_m - 2 * z * u_p
+            u1 = u + hw * a
+            cols.append((x_m + hw / 2 * u1, u1, a))
+        return np.max(np.abs(np.linalg.eigvals(np.array(cols).T)))
+
+    lo, hi = 1e-3, 0.01
+    while radius(hi) <= 1 + 1e-12:
+        lo, hi = hi, hi + 0.01
+    while hi - lo > 1e-6:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if radius(mid) <= 1 + 1e-12 else (lo, mid)
+    return lo
+
+
+def step_size(p: np.ndarray, n: int, exit_m: float | None = None) -> float:
+    """h = H_MARGIN stability_limit(sqrt(2) zeta) / omega_max, s: the chain's top (zigzag) mode has the
+    damping ratio ``sqrt(2) zeta`` (less below zeta = ZETA_FULL: :data:`H_OMEGA_UNDAMPED`).  At zeta =
+    0.05, ``h omega_max = 1.563`` (the factor ``1.8 / (1 + 5 zeta)`` before it gave 1.44, 0.83 of the limit).
+
+    ``exit_m``: the unstretched length of an elastic exit segment (locked: a hold or the final lock), m;
+    None while paying out, when the exit segment is the brake's rod and no spring.  omega_max: paying out,
+    the bead chain's top axial mode ``2 c / l_seg`` (c = sqrt(EA / lambda)); locked, also that of the chain
+    with the exit segment of ``b l_seg`` (``b = exit_m / l_seg``), ``(c / l_seg) sqrt(max(4, 2 / b + 1.3 b))``
+    (the largest eigenvalue of its stiffness over mass, bounded from above within 1 % for b in [0.05, 1.25];
+    at b = beta, the shortest, the old 1 / (beta (0.5 + beta)) was 20 % low at beta = 0.25), and the
+    exit spring on the reduced mass of capsule and base, ``sqrt(EA / exit_m (1 / m_A + 1 / M_s))``.  A
+    massless line (no beads, no chain) has only that spring, and takes its bound at r0 (the shortest line)
+    in both phases: it keeps the law's sampling of a relay switch as fine as before, and the locked step
+    never longer than the pay-out one (``step_s`` bounds every step of a flight)."""
+    ea, lam, lseg = p[P["EA"]], p[P["lambda"]], p[P["l_seg"]]
     m2 = 1 / p[P["m_A"]] + 1 / p[P["M_s"]]
-    omega = np.sqrt(ea / p[P["r0"]] * m2)  # the massless line, shortest at r0
     if lam > 0:
-        omega = max(omega, np.sqrt(ea / (beta * lseg) * m2))
         c = np.sqrt(ea / lam)
-        # the chain's top mode with the exit segment locked at its shortest, beta l_seg: the largest
-        # eigenvalue of its stiffness over mass, (c / l_seg)^2 (2 / beta + ~beta) (max(4, 2 / beta + 1.3 beta)
-        # bounds it from above within 1 % for beta in [0.05, 1.25]; the old 1 / (beta (0.5 + beta)) was
-        # 20 % low at beta = 0.25)
-        omega = max(omega, c / lseg * np.sqrt(max(4.0, 2 / beta + 1.3 * beta)))
+        omega = 2 * c / lseg
+        if exit_m is not None:
+            b = exit_m / lseg
+            omega = max(omega, np.sqrt(ea / exit_m * m2), c / lseg * np.sqrt(max(4.0, 2 / b + 1.3 * b)))
+    else:
+        omega = np.sqrt(ea / p[P["r0"]] * m2)
     zeta = p[P["zeta"]]
-    factor = min(H_OMEGA, H_OMEGA_UNDAMPED + (H_OMEGA - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL)
-    return float(min(1.0, factor / (omega * (1 + 5 * zeta))))
+    full = H_MARGIN * stability_limit(round(float(np.sqrt(2) * max(zeta, ZETA_FULL)), 12))
+    factor = full if zeta >= ZETA_FULL else H_OMEGA_UNDAMPED + (full - H_OMEGA_UNDAMPED) * zeta / ZETA_FULL
+    return float(min(H_MAX, factor / omega))
+
+
+def locked_worst_step(p: np.ndarray, n: int) -> float:
+    """The step of a locked line whose exit segment is at its shortest (beta l_seg), s: the step while a
+    hold or the final lock may lock the exit segment inside a block."""
+    return step_size(p, n, p[P["beta"]] * p[P["l_seg"]])
 
 
 def layout(n: int, nq: int) -> tuple[int, int, int]:
-    """(physical state size; step state size: physical, AUX, the last rate (:func:`leapfrog_step`), the
-    snapshot before the cut (physical and rate); parameter size)."""
+    """(physical state size; step state size: physical, AUX, the last rate (:func:`leapfrog_step`);
+    parameter size)."""
     nphys = 6 * (n + 2) + 1
-    nrate = 3 * (n + 2) + 1
-    return nphys, nphys + len(AUX) + 2 * nrate + nphys, len(massive.PARAM_NAMES) + nq + len(EXTRA)
+    return nphys, nphys + len(AUX) + 3 * (n + 2) + 1, len(massive.PARAM_NAMES) + nq + len(EXTRA)
 
 
 def leapfrog_step(f, x, rate, t, h):
@@ -156,9 +211,11 @@ def leapfrog_step(f, x, rate, t, h):
 @lru_cache(maxsize=None)
 def functions(n: int, law: ca.Function, atmosphere: tuple):
     """(ode, step, kick, cut, atmosphere label): ``ode(phys, t, k, locked, pa) -> phys_dot`` (the whole
-    plant); ``step(X, pa) -> X`` (the fast forces: every force but J2 and drag); ``kick(X, pa) -> X`` (J2 and
-    drag over :data:`SLOW_STEPS` steps); ``cut(phys, rate, t, k, pa, h, t_slow) -> phys``: one locked
-    leapfrog step of h s (the cut's partial step) with the slow forces' impulse brought to its end."""
+    plant); ``step(X, pa) -> X`` (the fast forces: every force but J2 and drag; a column past its final
+    lock stands still); ``kick(X, pa, frozen) -> X`` (J2 and drag over :data:`SLOW_STEPS` steps, none
+    where ``frozen`` is 1); ``cut(phys, rate, t, k, pa, h, t_slow) -> phys``: one locked leapfrog step of
+    h s (the cut's partial step, h < 0 back from the step after the crossing) with the slow forces'
+    impulse brought to its end."""
     rho_fn, label = msis.source(*atmosphere)
     nq = law.size1_in(3)
     nphys, nx, npa = layout(n, nq)
@@ -166,7 +223,7 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     phys, t, k, locked = ca.SX.sym("x", nphys), ca.SX.sym("t"), ca.SX.sym("k"), ca.SX.sym("locked")
     pa = ca.SX.sym("pa", npa)
     p, q = pa[:npl], pa[npl:npl + nq]
-    h, t_lock_cmd, cut_on, hold_length, hold_s = (pa[npl + nq + i] for i in range(len(EXTRA)))
+    h, h_locked, t_lock_cmd, cut_on, hold_length, hold_s, reel = (pa[npl + nq + i] for i in range(len(EXTRA)))
 
     def brake(x, tau, kk, span, length_rate):
         """The law at x (time tau) averaged over :data:`LAW_SAMPLES` points of ``span`` s centred on tau
@@ -200,8 +257,10 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     at = nphys + len(AUX)
     aux = dict(zip(AUX, ca.vertsplit(X[nphys:at])))
     rate0 = X[at:at + nrate]
-    done, lk, kk, tt, stage = aux["done"], aux["locked"], aux["k"], aux["t"], aux["stage"]
-    he = h * (1 - done)
+    lk, kk, tt, stage = aux["locked"], aux["k"], aux["t"], aux["stage"]
+    # a hold: the exit segment a spring; after the final lock the column waits for the locked block
+    final = lk * (stage > 1.5)
+    he = ca.if_else(lk, h_locked, h) * (1 - final)
 
     x1, (rate1, half_tension), t1 = leapfrog_step(
         lambda x, tau: forces(x, tau, kk, lk, pa, brake(x, tau, kk, he, rate0[-1])), x0, rate0, tt, he)
@@ -222,17 +281,17 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         return p[P["M_s"]] - p[P["lambda"]] * (l0 + kk * lseg - p[P["r0"]]), p[P["lambda"]] * l0 / 2
 
     # 0. release: the hold's half of the exit line leaves the base (the reverse of the lock's kick)
-    release = (1 - done) * (ca.fabs(stage - 1) < 0.5) * (t1 >= aux["hold_end"])
+    release = (ca.fabs(stage - 1) < 0.5) * (t1 >= aux["hold_end"])
     m_base, dm = base_and_half_line(x1[-1])
-    vel = vel - (release * dm / m_base * v1 * e_exit) @ base_side
+    base_dv = -release * dm / m_base  # times v1 e_exit, on the base side (below, with the lock's)
     lk = lk - release
     # 1. lock: the hold (its length reached in the stage before it) or the final lock (the last stage)
     brake = t_cmd - (1 - p[P["exit_flux"]]) * p[P["lambda"]] * v1**2
-    free = (1 - lk) * (1 - done)
+    free = 1 - lk
     l_stage = ca.if_else(release, out_m, aux["l_stage"])
     hold_now = free * (stage < 0.5) * (out_m >= hold_length)
     final_now = free * (1 - hold_now) * ca.logic_or(ca.logic_or(t1 >= t_lock_cmd, ca.logic_and(
-        v1 <= 0, out_m > l_stage + ARM_M)), out_m >= (1 + REEL_RESERVE) * (n + 1) * lseg)
+        v1 <= 0, out_m > l_stage + ARM_M)), out_m >= reel)
     lock_now = hold_now + final_now
     t_out = ca.fmax(brake + p[P["lambda"]] * v1**2, 0)  # the line's tension just outside the deployer
     stretched = 1 + t_out / p[P["EA"]]
@@ -241,38 +300,30 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
     # the lock stops the rod's line at the exit: half its mass joins the base, momentum conserved
     # (models.massive.body_masses)
     m_base, dm = base_and_half_line(x1[-1])
-    vel = vel + (lock_now * dm / (m_base + dm) * v1 * e_exit) @ base_side
+    vel = vel + ((base_dv + lock_now * dm / (m_base + dm)) * v1 * e_exit) @ base_side
     stage1 = ca.if_else(hold_now, 1, ca.if_else(release + final_now > 0.5, 2, stage))
     # 2. birth
-    born = (1 - lk1) * (1 - done) * p[P["birth"]] * (kk < n - 0.5) * (x1[-1] > (1 + p[P["beta"]]) * lseg)
+    born = (1 - lk1) * p[P["birth"]] * (kk < n - 0.5) * (x1[-1] > (1 + p[P["beta"]]) * lseg)
     new_hot = ca.fabs(bodies - (n - kk)) < 0.5
     # a bead on the rod at l_seg stretched to the tension just outside the deployer, moving with the rod
     frac = ca.fmax(1 - lseg * stretched / chord, 0)
     x_new = pos[:, 0] + frac * (x_head - pos[:, 0])
     v_rel = v_head - vel[:, 0]
     v_new = vel[:, 0] + v1 * e_exit + frac * (v_rel - v1 * e_exit)
-    sel = born * ca.repmat(new_hot, 3, 1)
-    pos = pos + sel * (x_new @ ca.DM.ones(1, n + 2) - pos)
-    vel = vel + sel * (v_new @ ca.DM.ones(1, n + 2) - vel)
+    # (the new bead was stowed: where the base is, at its velocity)
+    pos = pos + (born * (x_new - pos[:, 0])) @ new_hot
+    vel = vel + (born * (v_new - vel[:, 0])) @ new_hot
     k1n = kk + born
     l0_born = ca.if_else(born, frac * chord / stretched, x1[-1])
     x1 = ca.vertcat(ca.reshape(pos, 3 * (n + 2), 1), ca.reshape(vel, 3 * (n + 2), 1), l0_born)
-    # 3. cut (armed by the final lock only) and bookkeeping
-    theta1 = massive.swing_angle(n, x1, k1n, lk1, p)
-    cross = lk * (stage > 1.5) * (1 - done) * cut_on * (aux["th_prev"] * theta1 <= 0)
+    # bookkeeping (the cut, theta_K and the swing rate at the lock: ocp.problems.massive_locked)
     length_now = x1[-1] + k1n * lseg
     new_aux = {
-        "t": t1, "k": k1n, "locked": lk1, "done": done + cross,
+        **aux, "t": t1, "k": k1n, "locked": lk1,
         "t_lock": ca.if_else(final_now, t1, aux["t_lock"]),
-        "theta_K": ca.if_else(final_now, theta1, aux["theta_K"]),
-        "peak_T": ca.if_else(done, aux["peak_T"], ca.fmax(aux["peak_T"], half_tension)),
-        "th_a": ca.if_else(cross, aux["th_prev"], aux["th_a"]),
-        "th_b": ca.if_else(cross, theta1, aux["th_b"]),
+        "peak_T": ca.fmax(aux["peak_T"], half_tension),
         "l_lock": ca.if_else(final_now, length_now, aux["l_lock"]),
-        "th_prev": ca.if_else(done, aux["th_prev"], theta1),
         "v_lock": ca.if_else(final_now, v1, aux["v_lock"]),
-        "snap_t": ca.if_else(cross, tt, aux["snap_t"]),
-        "dtheta_lock": ca.if_else(final_now, (theta1 - aux["th_prev"]) / h, aux["dtheta_lock"]),
         "stage": stage1,
         "l_stage": l_stage,
         "hold_end": ca.if_else(hold_now, t1 + hold_s, aux["hold_end"]),
@@ -280,18 +331,17 @@ def functions(n: int, law: ca.Function, atmosphere: tuple):
         "l_hold": ca.if_else(hold_now, length_now, aux["l_hold"]),
         "v_hold": ca.if_else(hold_now, v1, aux["v_hold"]),
         "t_release": ca.if_else(release, t1, aux["t_release"]),
-        "t_slow": aux["t_slow"],
     }
-    snap = ca.if_else(cross, ca.vertcat(x0, rate0), X[at + nrate:])
-    x_keep = ca.if_else(done, x0, x1)
-    rate_keep = ca.if_else(done, rate0, ca.vertcat(rate1[:nb], (1 - lk1) * rate1[-1]))
-    out = ca.vertcat(x_keep, *[new_aux[a] for a in AUX], rate_keep, snap)
+    out = ca.vertcat(x1, *[new_aux[a] for a in AUX], rate1[:nb], (1 - lk1) * rate1[-1])
     step = ca.Function("massive_step", [X, pa], [out], {"cse": True})
-    # the slow forces' kick over SLOW_STEPS steps (none once the flight is done)
-    ds = SLOW_STEPS * h * (1 - done)
+    # the slow forces' kick, in the middle of its SLOW_STEPS steps (none in a frozen column: after the
+    # final lock in this block, after the cut in the locked one): the impulse from t_slow (where the last
+    # kick's interval ended) to as far past the kick as before it
+    frozen = ca.SX.sym("frozen")
+    ds = 2 * (tt - aux["t_slow"]) * (1 - frozen)
     kicked = ca.vertcat(X[:nb], X[nb:2 * nb] + ds * slow(x0, tt, kk, lk, pa), X[2 * nb:])
     kicked[nphys + AUX.index("t_slow")] += ds
-    kick = ca.Function("massive_kick", [X, pa], [kicked])
+    kick = ca.Function("massive_kick", [X, pa, frozen], [kicked])
     return ode, step, kick, cut, label
 
 
@@ -302,7 +352,9 @@ def _compiled_block(n: int, law: ca.Function, atmosphere: tuple):
     _, step, kick, _, _ = functions(n, law, atmosphere)
     X, pa = ca.MX.sym("X", step.size1_in(0)), ca.MX.sym("pa", step.size1_in(1))
     half = step.mapaccum("massive_half", SLOW_STEPS // 2)
-    split = ca.Function("massive_split", [X, pa], [half(kick(half(X, pa)[:, -1], pa), pa)[:, -1]])
+    mid, nphys = half(X, pa)[:, -1], layout(n, law.size1_in(3))[0]
+    final = mid[nphys + AUX.index("locked")] * (mid[nphys + AUX.index("stage")] > 1.5)  # frozen
+    split = ca.Function("massive_split", [X, pa], [half(kick(mid, pa, final), pa)[:, -1]])
     chain = split.mapaccum("massive_chain", BLOCK // SLOW_STEPS)
     fn = ca.Function(f"massive_block_{n}_{law.name()}", [X, pa], [chain(X, pa)[:, -1]])
     return compiled(fn)
