@@ -58,17 +58,26 @@ class RootSolver:
     native : bool
         Compile Newton's function to C (disk-cached, :mod:`ocp.jit`); without a
         compiler it runs in CasADi's virtual machine.  ``self.native`` says which.
+    jacobian : bool
+        ``residual``'s second output is already dG/dz (dense; e.g. carried through an
+        integration, :mod:`ocp.tangent`), so it is taken as it is, not differentiated;
+        the extra outputs follow it.
     """
 
-    def __init__(self, residual: ca.Function, lower, upper, tol=1e-10, max_iter=30, *, native=False):
+    def __init__(self, residual: ca.Function, lower, upper, tol=1e-10, max_iter=30, *, native=False,
+                 jacobian=False):
         self.residual = residual
         self.tol = tol
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         self.max_iter = max_iter
-        args = residual.sx_in() if residual.is_a("SXFunction") else residual.mx_in()
-        r, *extra = residual.call(args)
-        fn = ca.Function(f"{residual.name()}_newton", args, [r, ca.densify(ca.jacobian(r, args[0])), *extra])
+        if jacobian:
+            fn = residual
+        else:
+            args = residual.sx_in() if residual.is_a("SXFunction") else residual.mx_in()
+            r, *extra = residual.call(args)
+            fn = ca.Function(f"{residual.name()}_newton", args,
+                             [r, ca.densify(ca.jacobian(r, args[0])), *extra])
         build = compiled(fn) if native else None
         self._fn = build.function if build else fn
         self.native = bool(build and build.native)

@@ -173,7 +173,7 @@ MUTATIONS = [
     m("ocp/problems/controllers.py", "lower[R], upper[R] = base.state_lower[R], length_m + LENGTH_RESERVE_M",
       "lower[R], upper[R] = length_m, length_m", "NMPC without the reel's reserve", "closed_loop"),
     # ocp/problems/relay.py
-    m("ocp/problems/relay.py", "    if not res.success:\n        return False, (f\"root solve",
+    m("ocp/problems/relay_solution.py", "    if not res.success:\n        return False, (f\"root solve",
       "    if False:\n        return False, (f\"root solve", "relay ignores its root solve",
       "converged_flags"),
     m("ocp/problems/relay.py", "z0 = z0 + guess.dz_dL", "z0 = z0 - guess.dz_dL",

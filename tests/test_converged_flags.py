@@ -15,7 +15,7 @@ import pytest
 
 from models.deorbit import DeorbitProblem
 from models.scenario import Scenario
-from ocp.problems import relay, tether_ocp
+from ocp.problems import relay, relay_solution, tether_ocp
 from ocp.roots import RootSolver
 from studies import elastic_effect as elastic_study
 from studies import table1
@@ -75,7 +75,7 @@ def test_relay_needs_its_root_solve(case400, monkeypatch):
 
 def test_relay_needs_its_swing_check(case400, monkeypatch):
     problem, rel = case400
-    monkeypatch.setattr(relay, "swing_reason", lambda theta: "forced: not the first return")
+    monkeypatch.setattr(relay_solution, "swing_reason", lambda theta: "forced: not the first return")
     sol = relay.solve_relay(problem, L, guess=rel)
     assert sol.solve.success and not sol.converged and sol.reason == "forced: not the first return"
 

@@ -134,7 +134,8 @@ def test_reported_residual_is_the_residual_at_the_answer(relay_400, problem_400)
     """The norm in the result is G at the returned z, re-evaluated here by the VM's unrolled SX."""
     vm = relay._residual(RelayOptions().steps_per_phase, False, problem_400.model, False)
     c = relay.numbers(problem_400, 31200.0, None)
-    res, _, tension, capsule = (np.asarray(v) for v in vm(relay_400.z, c))
+    out = {name: np.asarray(v) for name, v in vm.call({"z": relay_400.z, "c": c}).items()}
+    res, tension, capsule = out["res"], out["T"], out["C"]
     assert relay_400.solve.residual_norm == pytest.approx(np.max(np.abs(res)), abs=1e-13)
     assert relay_400.solve.residual_norm <= RelayOptions().tol
     assert relay_400.trajectory["T"][-1] == pytest.approx(tension[0, -1], rel=1e-12)

@@ -23,21 +23,21 @@ those of :mod:`ocp.problems.release`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from functools import lru_cache, partial
+from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from models import elastic
-from models.entry import EntryConditions
-from models.tether import NU, THETA, V_R, V_THETA, R, TetherModel, reel_at_rest
+from models.tether import TetherModel, reel_at_rest
 from ocp.integrators import rk4, rk4_fold
 from ocp.problems import laws
 from ocp.problems.laws import LENGTH_SCALE, Relay, TensionLaw, condition_residuals, flight, stage_duration
-from ocp.problems.release import Release, cut_entry, entry_reason, release, swing_reason
-from ocp.problems.results import TimeHistory
-from ocp.roots import RootResult, RootSolver
+from ocp.problems.relay_solution import RelaySolution, assemble, base_at_lock_and_cut  # noqa: F401
+from ocp.problems.release import cut_entry
+from ocp.roots import RootSolver
+from ocp.tangent import TangentChain
 
 UNROLLED_STEPS = 200
 """Up to this many RK4 steps a phase the phases are unrolled SX (fastest to solve); above it they are
@@ -107,17 +107,18 @@ def _residual(steps: int, design: bool, model: TetherModel, native: bool, law_ke
               ) -> ca.Function:
     """residual(z, c) -> (res, X, T, C): the scaled conditions, the stages' and the swing's trajectories
     (stacked in time order) and tensions, the capsule's radius, speed and flight-path angle at the
-    cut (C: the release, computed with the rest); for compiling (``native``) the steps are a
-    mapaccum of one RK4 step (the smallest C code: about 2 s to compile at any step count), otherwise
-    unrolled SX up to :data:`UNROLLED_STEPS` (fastest in the VM)."""
+    cut (C: the release, computed with the rest).  For compiling (``native``) it is Newton's
+    function, (res, J, X, T, C) with J = d res/dz carried through the steps (:mod:`ocp.tangent`: a
+    mapaccum of one RK4 step and its tangent, about 3 s to compile at any step count); otherwise the
+    steps are unrolled SX up to :data:`UNROLLED_STEPS` (fastest in the VM) and folded above."""
     law = laws.law_of(law_key)
     idx, nc = layout(model, law)
     sym = ca.MX if native or steps > UNROLLED_STEPS else ca.SX  # SX symbols would unroll the fold again
     nz = len(law.unknowns)
     z = sym.sym("z", nz + (1 if design else 0))
     c = sym.sym("c", nc)
-    ends, trajs, tensions = phases(model, z, c, steps, partial(rk4_fold, block_steps=1) if native else None,
-                                   law)
+    chain = TangentChain(z) if native else None
+    ends, trajs, tensions = phases(model, z, c, steps, chain, law)
     length = z[nz] * LENGTH_SCALE if design else c[idx["L"]]
     res = condition_residuals(law, ends[-2], ends[-1], length, c[idx["w_ref"]])
     res += law.residuals(ends, law.values(z[:nz], c[idx["law"]], c[idx["T1"]]))
@@ -126,9 +127,30 @@ def _residual(steps: int, design: bool, model: TetherModel, native: bool, law_ke
         # (cos gamma_e - cos gamma_t) / sin|gamma_t| ~ gamma_e - gamma_t in rad near the target
         res.append((cos_e - c[idx["cos_t"]]) / c[idx["sin_t"]])
     name = f"relay_{law.tag}{model.name}_{'design' if design else 'fixed'}_{steps}" + ("_native" * native)
-    outs = [ca.vertcat(*res), ca.horzcat(*trajs), ca.horzcat(*tensions),
+    res = ca.vertcat(*res)
+    outs = [*_history(law, z, c, idx, steps, trajs, tensions),
             ca.vertcat(*model.capsule_state(ends[-1], c[idx["p"]], c[idx["s"]]))]
-    return ca.Function(name, [z, c], outs, ["z", "c"], ["res", "X", "T", "C"])
+    names = ["X", "T", "t", "T_set", "C"]
+    if native:
+        return ca.Function(name, [z, c], chain.close([res, ca.densify(chain.derivative(res)), *outs]),
+                           ["z", "c"], ["res", "J", *names])
+    return ca.Function(name, [z, c], [res, *outs], ["z", "c"], ["res", *names])
+
+
+def _history(law: TensionLaw, z, c, idx: dict, steps: int, trajs: list, tensions: list) -> list:
+    """(X, T, t, T_set): the states and tensions of every stage and the swing in time order (a stage's
+    first point, its predecessor's last, once: the lock's is the lock state), their times, the brake's
+    highest set point."""
+    w_ref, nz = c[idx["w_ref"]], len(law.unknowns)
+    durations = [stage_duration(law, st, z[:nz], c[idx["law"]], w_ref) for st in law.stages()]
+    start, times, fraction = 0, [0], ca.DM(np.arange(1, steps + 1) / steps).T
+    for duration in durations + [z[nz - 1] / w_ref]:  # and the swing
+        times.append(start + duration * fraction)
+        start = start + duration
+    set_points = [t for t, stage in zip(tensions, law.stages()) if stage.tension is not None]
+    return [ca.horzcat(trajs[0], *(x[:, 1:] for x in trajs[1:])),
+            ca.horzcat(tensions[0], *(t[:, 1:] for t in tensions[1:])), ca.horzcat(*times),
+            ca.mmax(ca.horzcat(*set_points))]
 
 
 @lru_cache(maxsize=None)
@@ -140,84 +162,11 @@ def _solver(options: RelayOptions, design: bool, model: TetherModel, law_key: tu
     steps = options.steps_per_phase
     bounds = (np.zeros(n), np.full(n, np.inf), options.tol, options.max_iter)
     if steps <= NATIVE_STEPS:
-        solver = RootSolver(_residual(steps, design, model, True, law_key), *bounds, native=True)
+        solver = RootSolver(_residual(steps, design, model, True, law_key), *bounds, native=True,
+                            jacobian=True)
         if solver.native:
             return solver
     return RootSolver(_residual(steps, design, model, False, law_key), *bounds)
-
-
-@dataclass(frozen=True, repr=False)
-class RelaySolution(TimeHistory):
-    """A tension law's BVP, swing and cut for one case; SI units, angles in rad.
-
-    ``converged`` is True only if the root solve succeeded and the answer is
-    physical (positive durations and T2, the tether paying out throughout, the cut
-    at the first return to the vertical, L inside the orbit's range, the brake's set points
-    within Tmax); otherwise ``reason`` says why not.  ``cut`` is the capsule at the cut and at the
-    interface (:class:`ocp.problems.release.Release`).  ``trajectory`` holds the times ``t``,
-    states ``x`` (rows), tensions ``T`` and anomalies ``nu`` of all stages and the swing, and
-    ``lock_index``, the row of the lock.  ``z`` are the scaled unknowns and ``dz_dL`` their
-    derivative along the fixed-length family, per metre (NaN unless the solve converged).
-    ``T2_N`` is the brake's last set point (the tension at the lock), ``r_n_m`` the switch length
-    (NaN for a law without one), ``phase1_time_s`` and ``phase2_time_s`` the times to the switch and
-    from it to the lock, ``lock_miss`` the lock's r - L, V_r, V_theta where the law imposes none.
-    """
-
-    length_m: float
-    T2_N: float
-    r_n_m: float
-    phase1_time_s: float
-    phase2_time_s: float
-    swing_time_s: float
-    theta_K: float
-    max_tension_N: float
-    cut: Release
-    solve: RootResult
-    converged: bool
-    reason: str
-    z: np.ndarray
-    trajectory: dict
-    dz_dL: np.ndarray
-    law: TensionLaw = RELAY
-    stage_times_s: tuple = ()
-    lock_miss: dict = field(default_factory=dict)
-
-    @property
-    def entry(self) -> EntryConditions:
-        """The capsule at the entry interface."""
-        return self.cut.entry
-
-    @property
-    def deployment_time_s(self) -> float:
-        """Duration of the controlled deployment (every stage), s."""
-        return self.phase1_time_s + self.phase2_time_s
-
-    @property
-    def k_ratio(self) -> float:
-        """The paper's k = (r_n - r0) / (L - r0)."""
-        r0 = self.trajectory["x"][0, R]
-        return (self.r_n_m - r0) / (self.length_m - r0)
-
-    def summary(self) -> dict:
-        """Flat dict with units in the keys (JSON- and DataFrame-ready)."""
-        e = self.entry
-        record = {
-            "length_m": self.length_m, "r_n_m": self.r_n_m, "T2_N": self.T2_N,
-            "k": self.k_ratio, "theta_K_deg": float(np.degrees(self.theta_K)),
-            "deployment_time_s": self.deployment_time_s, "swing_time_s": self.swing_time_s,
-            "delta_v_m_s": self.cut.delta_v_m_s, "max_tension_N": self.max_tension_N,
-            "entry_reached": e.reaches, "entry_angle_deg": e.flight_path_angle_deg,
-            "entry_speed_km_s": e.speed / 1e3, "time_to_interface_s": e.time_to_interface,
-            "downrange_deg": float(np.degrees(e.downrange_angle)),
-            "release_altitude_km": self.cut.altitude_km,
-            "status": "converged" if self.converged else "not_converged", "reason": self.reason,
-            "solver_status": self.solve.status, "solver_method": self.solve.method,
-            "iterations": self.solve.iterations, "residual_norm": self.solve.residual_norm,
-            "wall_time_s": self.solve.wall_time_s,
-        }
-        if self.law.name != "relay":
-            record.update(law=self.law.name, stage_times_s=list(self.stage_times_s), **self.lock_miss)
-        return record
 
 
 def numbers(problem, length_m, target_deg, law: TensionLaw = RELAY) -> np.ndarray:
@@ -242,85 +191,6 @@ def cold_guess(problem, length_m: float, law: TensionLaw = RELAY) -> np.ndarray:
     return law.guess(problem, length_m)  # the law's own estimate (the relay's: laws.relay_guess)
 
 
-def _validate(problem, res: RootResult, stages: list, payout: list, length, set_points,
-              brake_limit: bool) -> tuple[bool, str]:
-    """Physical checks on top of the solver's word."""
-    if not res.success:
-        return False, (f"root solve did not converge ({res.method}: {res.status}, "
-                       f"|res| = {res.residual_norm:.2e})")
-    if np.any(res.z <= 0):
-        return False, "a stage duration or a tension is not positive"
-    if not problem.scenario.r0_m < length < problem.max_length():
-        return False, (f"the tether length {length:.0f} m is outside (r0, {problem.max_length():.0f} m), "
-                       "the range this orbit allows")
-    last = max(i for i, pays in enumerate(payout) if pays)  # its end is the lock: V_r = 0 imposed there
-    vr = np.concatenate([x[V_R, 1:(-1 if i == last else None)] for i, x in enumerate(stages[:-1])
-                         if payout[i]])
-    if np.any(vr < 0):
-        return False, "the tether would have to reel in (V_r < 0 during deployment)"
-    tmax = problem.scenario.Tmax_N
-    if brake_limit and np.max(set_points) > tmax * (1 + 1e-12):
-        return False, (f"the brake's set point reaches {np.max(set_points):.4g} N, above Tmax_N = {tmax:g} N "
-                       "(the brake's limit)")
-    bad = swing_reason(stages[-1][THETA])
-    return (False, bad) if bad else (True, "converged")
-
-
-def _solution(problem, options, design, res: RootResult, c, law: TensionLaw = RELAY) -> RelaySolution:
-    idx, _ = layout(problem.model, law)
-    n = options.steps_per_phase
-    n_stages = len(law.stages()) + 1  # and the swing
-    stages = [res.extra[0][:, i * (n + 1):(i + 1) * (n + 1)] for i in range(n_stages)]
-    tensions = [res.extra[1][0, i * (n + 1):(i + 1) * (n + 1)] for i in range(n_stages)]
-    z, w = res.z, problem.mean_motion
-    nz = len(law.unknowns)
-    q = list(law.params().values())
-    durations = [float(stage_duration(law, st, z, q, w)) for st in law.stages()]
-    ts = z[nz - 1] / w
-    length = z[nz] * LENGTH_SCALE if design else float(c[idx["L"]])
-    step = np.arange(1, n + 1) / n
-    starts = np.concatenate([[0.0], np.cumsum(durations)])
-    times = np.concatenate([[0.0]] + [starts[i] + d * step for i, d in enumerate(durations + [ts])])
-    states = np.hstack([stages[0]] + [x[:, 1:] for x in stages[1:]]).T
-    tension = np.concatenate([tensions[0]] + [t[1:] for t in tensions[1:]])
-    payout = [st.tension is not None for st in law.stages()]
-    set_points = np.concatenate([t for t, pays in zip(tensions, payout) if pays])
-    ok, reason = _validate(problem, res, stages, payout, length, set_points, options.brake_limit)
-    x_lock, x_cut = stages[-2][:, -1], stages[-1][:, -1]
-    cut = release(problem, x_cut, res.extra[2].ravel())
-    reason = (entry_reason(cut) or reason) if ok else reason
-    switch = law.switch_stage
-    t_switch = float(starts[switch + 1]) if switch is not None else float(starts[-1])
-    miss = {"r": ("lock_miss_r_m", x_lock[R] - length), "V_r": ("lock_miss_V_r_m_s", x_lock[V_R]),
-            "V_theta": ("lock_miss_V_theta_rad_s", x_lock[V_THETA])}
-    return RelaySolution(
-        length_m=length, T2_N=float(tensions[-2][-1]),
-        r_n_m=float(stages[switch][R, -1]) if switch is not None else float("nan"),
-        phase1_time_s=t_switch, phase2_time_s=float(starts[-1]) - t_switch,
-        swing_time_s=ts, theta_K=float(x_lock[THETA]), max_tension_N=float(np.max(tension)), cut=cut,
-        solve=res, converged=ok, reason=reason, z=z.copy(), dz_dL=_tangent(res, nz),
-        trajectory={"t": times, "x": states, "T": tension, "nu": states[:, NU],
-                    "lock_index": int(len(durations) * n)},
-        law=law, stage_times_s=tuple(float(d) for d in durations),
-        lock_miss={name: float(v) for cond, (name, v) in miss.items() if cond not in law.conditions},
-    )
-
-
-def _tangent(res: RootResult, nz: int) -> np.ndarray:
-    """dz/dL of the fixed-length problem at a converged answer, per metre; NaN otherwise.
-
-    Its residuals depend on L only through (r - L) / LENGTH_SCALE, the first one, so J dz/dL =
-    e_0 / LENGTH_SCALE with J the Jacobian in the law's unknowns (the leading block in design mode too)."""
-    if not res.success or res.jacobian is None:
-        return np.full(nz, np.nan)
-    try:
-        e0 = np.zeros(nz)
-        e0[0] = 1.0 / LENGTH_SCALE
-        return np.linalg.solve(res.jacobian[:nz, :nz], e0)
-    except np.linalg.LinAlgError:
-        return np.full(nz, np.nan)
-
-
 def solve_relay(problem, length_m: float, *, guess=None, law: TensionLaw = RELAY,
                 options: RelayOptions = RelayOptions()) -> RelaySolution:
     """The law's BVP for a given tether length L (m) (the relay law's T2 and r_n by default), then
@@ -339,7 +209,7 @@ def solve_relay(problem, length_m: float, *, guess=None, law: TensionLaw = RELAY
     if isinstance(guess, RelaySolution) and "r" in law.conditions and np.all(np.isfinite(guess.dz_dL)):
         z0 = z0 + guess.dz_dL * (length_m - guess.length_m)
     res = _solver(options, False, problem.model, laws.key(law)).solve(z0, c)
-    return _solution(problem, options, False, res, c, law)
+    return assemble(problem, res, law, options.steps_per_phase, float(length_m), options.brake_limit)
 
 
 def design_length(problem, *, target_deg: float | None = None, guess=None, law: TensionLaw = RELAY,
@@ -365,7 +235,7 @@ def design_length(problem, *, target_deg: float | None = None, guess=None, law: 
     options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
     z0 = _guess_z(guess, nz + 1, length_guess_m)
     res = _solver(options, True, problem.model, laws.key(law)).solve(z0, c)
-    return _solution(problem, options, True, res, c, law)
+    return assemble(problem, res, law, options.steps_per_phase, res.z[nz] * LENGTH_SCALE, options.brake_limit)
 
 
 def _guess_z(guess, n: int, length_guess_m: float | None = None) -> np.ndarray:
@@ -386,14 +256,3 @@ line gets more (:func:`models.elastic.steps_for`)."""
 def options_for(model: TetherModel) -> RelayOptions:
     """Relay method settings for a tether model: the elastic one needs fine steps."""
     return RelayOptions(ELASTIC_STEPS_PER_PHASE) if model.name == "elastic" else RelayOptions()
-
-
-def base_at_lock_and_cut(problem, solution: RelaySolution) -> dict:
-    """The base's true anomaly at the lock and at the cut (deg), and its radius, altitude and
-    flight-path angle at the cut (km, km, deg)."""
-    nu = solution.trajectory["nu"]
-    base = problem.base_state(float(nu[-1]))
-    return {"true_anomaly_at_lock_deg": float(np.degrees(nu[solution.trajectory["lock_index"]]) % 360),
-            "true_anomaly_at_cut_deg": float(np.degrees(nu[-1]) % 360),
-            "base_radius_at_cut_km": base["radius_km"], "base_altitude_at_cut_km": base["altitude_km"],
-            "base_flight_path_angle_at_cut_deg": base["flight_path_angle_deg"]}
