@@ -4,11 +4,14 @@ Baseline: the same equations (1) written in numpy, solve_ivp(DOP853) for each ph
 and scipy.optimize.fsolve on (T2, t1, t2) for the terminal conditions.  Accuracy of
 both is measured against a reference (this package with 2000 RK4 steps a phase), and
 the baseline is timed at the loosest tolerance that is at least as accurate as the
-package's default (60 steps a phase).  Same cases, same run; medians of repeated
-solves, cold (from the Coriolis-free guess), warm (both from the solution at a
-neighbouring length, 100 m away, moved along its tangent dz/dL) and "warm z" (from
+package's default (60 steps a phase).  Same cases, same run, interleaved: each of ``ROUNDS``
+rounds times ``PACKAGE_PER_ROUND`` package solves and one scipy solve of every start, so a slow
+spell of the shared machine falls on both; medians with bootstrap 95 % intervals (of the
+medians and of their ratio).  Starts: cold (from the Coriolis-free guess), warm (both from the
+solution at a neighbouring length, 100 m away, moved along its tangent dz/dL) and "warm z" (from
 that solution's unknowns alone).  The package's Newton runs on one compiled function of
-residual, Jacobian and trajectories; its compile time is printed apart.  Also times the
+residual, Jacobian (carried through the steps, :mod:`ocp.tangent`) and trajectories; its
+compile time is printed apart.  Also times the
 whole ``table1`` study in process, and the elastic tether's relay (1200 RK4 steps a
 phase) in its first call (build of the functions and the solve) and warm, its phases
 folded (a mapaccum of a block of RK4 steps, the package's way above ``UNROLLED_STEPS``)
@@ -22,6 +25,7 @@ Run: python benchmarks/bench_relay.py
 """
 
 import argparse
+import os
 import statistics
 import time
 
@@ -34,9 +38,13 @@ from models.scenario import Scenario
 from ocp.problems import relay
 from ocp.problems.relay import RelayOptions, cold_guess, solve_relay
 
-REPEATS = 15
-PACKAGE_REPEATS = 201
-"""The package's solves take about a millisecond: many repeats steady their median on a loaded machine."""
+REPEATS = 5
+"""Repeats of the elastic relay's warm solve (each about 0.1 s)."""
+
+ROUNDS = 40
+PACKAGE_PER_ROUND = 8
+"""Interleaved rounds, and the package's solves in each (a few tenths of a millisecond each, against
+scipy's several milliseconds): n = 40 scipy and 320 package times a start."""
 
 
 def _rhs(t, x, tension, mu, radius, m2):
@@ -65,15 +73,26 @@ def scipy_relay(problem, length, guess, rtol=1e-10):
     return z, ier == 1
 
 
+def cpu_time(fn) -> float:
+    """CPU time of one call ``fn()``, s (``time.process_time``: on a shared machine wall time grows with
+    the load, CPU time barely)."""
+    start = time.process_time()
+    fn()
+    return time.process_time() - start
+
+
 def median_time(fn, repeats=REPEATS):
-    """Median CPU time of ``fn()`` over ``repeats`` calls, s (``time.process_time``: on a shared machine
-    wall time grows with the load, CPU time barely)."""
-    times = []
-    for _ in range(repeats):
-        start = time.process_time()
-        fn()
-        times.append(time.process_time() - start)
-    return statistics.median(times)
+    """Median CPU time of ``fn()`` over ``repeats`` calls, s."""
+    return statistics.median(cpu_time(fn) for _ in range(repeats))
+
+
+def medians(rng, package: np.ndarray, peer: np.ndarray, draws: int = 2000):
+    """((median, 95 % interval) of the package's times, of the peer's, and of the ratio peer / package):
+    bootstrap, each sample resampled with replacement ``draws`` times."""
+    boot = [np.median(rng.choice(v, (draws, v.size)), axis=1) for v in (package, peer)]
+    ci = [tuple(np.quantile(d, [0.025, 0.975])) for d in (*boot, boot[1] / boot[0])]
+    mid = float(np.median(package)), float(np.median(peer))
+    return (mid[0], ci[0]), (mid[1], ci[1]), (mid[1] / mid[0], ci[2])
 
 
 def elastic_relay(unrolled_steps, native_steps):
@@ -127,23 +146,32 @@ def main():
             rtol = trial
     rtol = rtol or 1e-10
     print(f"baseline timed at rtol {rtol:.0e} (first at least as accurate as the package)")
-    rows = []
     predicted = near.z + near.dz_dL * (31200.0 - near.length_m)  # what the package starts from
     starts = (("cold", None, cold_z[:3]), ("warm", near, predicted[:3]), ("warm z", near.z, near.z[:3]))
-    for label, guess_pkg, guess_sc in starts:
-        t_pkg = median_time(lambda: solve_relay(problem, 31200.0, guess=guess_pkg), PACKAGE_REPEATS)
-        t_sc = median_time(lambda: scipy_relay(problem, 31200.0, guess_sc, rtol))
-        rows.append((label, t_pkg, t_sc))
+    times = {label: ([], []) for label, _, _ in starts}
+    for _ in range(ROUNDS):
+        for label, guess_pkg, guess_sc in starts:
+            pkg, sc = times[label]
+            for _ in range(PACKAGE_PER_ROUND):
+                pkg.append(cpu_time(lambda: solve_relay(problem, 31200.0, guess=guess_pkg)))
+            sc.append(cpu_time(lambda: scipy_relay(problem, 31200.0, guess_sc, rtol)))
     print(f"build of the CasADi functions (once per process): {build:.2f} s, of which compiling Newton's "
           f"function {solver.compile_time_s:.2f} s (0 on a disk-cache hit); compiled: {solver.native}")
-    print(f"CPU time, median of {PACKAGE_REPEATS} (package) and {REPEATS} (scipy) solves:")
-    print(f"{'start':<6} {'package ms':>11} {'scipy ms':>10} {'speed-up':>9}")
-    for label, t_pkg, t_sc in rows:
-        print(f"{label:<6} {1e3 * t_pkg:>11.2f} {1e3 * t_sc:>10.1f} {t_sc / t_pkg:>8.0f}x")
+    print(f"CPU time, median [bootstrap 95 %] of n = {ROUNDS * PACKAGE_PER_ROUND} (package) and {ROUNDS} "
+          f"(scipy) solves, interleaved; load average {os.getloadavg()[0]:.2f}")
+    print(f"{'start':<6} {'package ms':>22} {'scipy ms':>22} {'speed-up':>20}")
+    rng = np.random.default_rng(0)
+    rows = []
+    for label, (pkg, sc) in times.items():
+        (t_pkg, pkg_ci), (t_sc, sc_ci), (ratio, ratio_ci) = medians(rng, np.array(pkg), np.array(sc))
+        rows.append((label, t_pkg, t_sc, ratio))
+        print(f"{label:<6} {1e3 * t_pkg:>8.3f} [{1e3 * pkg_ci[0]:.3f}, {1e3 * pkg_ci[1]:.3f}] "
+              f"{1e3 * t_sc:>8.2f} [{1e3 * sc_ci[0]:.2f}, {1e3 * sc_ci[1]:.2f}] "
+              f"{ratio:>6.1f}x [{ratio_ci[0]:.1f}, {ratio_ci[1]:.1f}]")
     print("warm: both from the 31.1 km solution moved along its tangent dz/dL; warm z: from its unknowns")
-    for label, t_pkg, t_sc in rows:  # the summary of python -m benchmarks
-        print(f"ROW | relay BVP, 400 km, {label} | {1e3 * t_pkg:.2f} ms (T2 error {err_pkg:.0e} N) | "
-              f"scipy DOP853 + fsolve, rtol {rtol:.0e} | {1e3 * t_sc:.1f} ms | {t_sc / t_pkg:.0f}x |")
+    for label, t_pkg, t_sc, ratio in rows:  # the summary of python -m benchmarks
+        print(f"ROW | relay BVP, 400 km, {label} | {1e3 * t_pkg:.3f} ms (T2 error {err_pkg:.0e} N) | "
+              f"scipy DOP853 + fsolve, rtol {rtol:.0e} | {1e3 * t_sc:.2f} ms | {ratio:.0f}x |")
 
     from studies import load_all
     from studies.runner.engine import CaseEngine

@@ -12,8 +12,9 @@ solver said so *and* the residual is below the tolerance.
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -102,12 +103,13 @@ class RootSolver:
             )
         return self._ipopt_solver
 
-    def _newton(self, z0, q, max_iter: int) -> RootResult:
+    def _newton(self, z0, q, max_iter: int, start: float) -> RootResult:
         """Newton from z0 with at most ``max_iter`` steps, each halved until the residual's 2-norm
         decreases (Armijo, down to 2^-10 of the step); the answer is the last point evaluated,
-        with its residual, Jacobian and extras."""
+        with its residual, Jacobian and extras (in memory of this call's own), and the wall time
+        since ``start`` (``time.perf_counter``)."""
         q = np.ascontiguousarray(q, dtype=float).ravel()
-        outs = [np.zeros(rows * cols) for rows, cols in self._shapes]
+        outs = [np.empty(rows * cols) for rows, cols in self._shapes]
         buf, evaluate = self._fn.buffer()
         z = np.array(z0, dtype=float).ravel()  # the point evaluated into outs
         buf.set_arg(0, memoryview(z))
@@ -119,8 +121,9 @@ class RootSolver:
         steps, status = 0, "max_iteration_reached"
         while True:
             norm = _norm(r)
-            if norm <= self.tol or not np.isfinite(norm) or steps == max_iter:
-                status = "success" if norm <= self.tol else "nonfinite_residual" if norm == np.inf else status
+            if norm <= self.tol or norm == math.inf or steps == max_iter:
+                status = ("success" if norm <= self.tol else "nonfinite_residual" if norm == math.inf
+                          else status)
                 break
             try:
                 step = np.linalg.solve(jac, r)
@@ -143,26 +146,28 @@ class RootSolver:
                 break
             steps += 1
         extra = tuple(out.reshape(shape, order="F") for out, shape in zip(outs[2:], self._shapes[2:]))
-        return RootResult(z.copy(), status == "success", status, "newton", steps, _norm(r), 0.0,
-                          jac.copy(), extra)
+        return RootResult(z, status == "success", status, "newton", steps, _norm(r),
+                          time.perf_counter() - start, jac, extra)
 
     def solve(self, z0, q, *, fallback=True) -> RootResult:
         """Solve G(z, q) = 0 from z0; Ipopt is tried when Newton does not converge."""
         start = time.perf_counter()
-        result = self._newton(z0, q, self.max_iter)
+        result = self._newton(z0, q, self.max_iter, start)
         if not result.success and fallback:
             sol = self._ipopt(x0=z0, p=q, lbx=self.lower, ubx=self.upper, lbg=0, ubg=0)
             stats = self._ipopt.stats()
             # polish Ipopt's answer with Newton, which then converges quadratically (and, damped,
             # never ends at a larger |G|_2 than where it started)
-            polished = self._newton(np.asarray(sol["x"]).ravel(), q, self.max_iter)
+            polished = self._newton(np.asarray(sol["x"]).ravel(), q, self.max_iter, start)
             result = RootResult(polished.z, bool(stats["success"]) and polished.residual_norm <= self.tol,
                                 stats["return_status"], "ipopt",
                                 int(stats["iter_count"]) + polished.iterations,
-                                polished.residual_norm, 0.0, polished.jacobian, polished.extra)
-        return replace(result, wall_time_s=time.perf_counter() - start)
+                                polished.residual_norm, polished.wall_time_s, polished.jacobian,
+                                polished.extra)
+        return result
 
 
 def _norm(r: np.ndarray) -> float:
-    """Infinity norm; inf when any entry is not finite."""
-    return float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else float("inf")
+    """Infinity norm; inf when any entry is not finite (a NaN makes the maximum NaN)."""
+    norm = float(np.abs(r).max())
+    return norm if norm < math.inf else math.inf

@@ -67,7 +67,7 @@ def rk4_tangent(f: ca.Function, steps: int, s_key: tuple, u_key: tuple, d_key: t
     pattern = _pattern(s_key)
     while True:  # the pattern of S: the seeds', grown until one step keeps it
         S = ca.SX.sym("S", pattern)
-        Sn = ca.jtimes(xn, ca.vertcat(x, u, h), ca.vertcat(S, U, H))
+        Sn = ca.sparsify(ca.jtimes(xn, ca.vertcat(x, u, h), ca.vertcat(S, U, H)))  # drop the known zeros
         grown = pattern + Sn.sparsity()
         if grown.nnz() == pattern.nnz():
             break

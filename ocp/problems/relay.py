@@ -53,8 +53,10 @@ RELAY = Relay()
 laws.key(RELAY)
 
 
+@lru_cache(maxsize=None)
 def layout(model: TetherModel, law: TensionLaw = RELAY) -> tuple[dict, int]:
-    """(index map, size) of the numbers ``c`` handed to the residual: p, x0, the scalars, the law's."""
+    """(index map, size) of the numbers ``c`` handed to the residual: p, x0, the scalars, the law's
+    (cached: read it, do not change it)."""
     nx, n_p = model.nx, model.n_params
     c = {"p": slice(0, n_p), "x0": slice(n_p, n_p + nx)}  # then the scalars, then the law's numbers
     scalars = ("T1", "L", "s", "r_e", "cos_t", "sin_t", "w_ref")
@@ -203,7 +205,7 @@ def solve_relay(problem, length_m: float, *, guess=None, law: TensionLaw = RELAY
     stiffness (:func:`models.elastic.steps_for`)."""
     problem.check_length(length_m)
     law.check(problem, length_m)
-    options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
+    options = _steps_for(options, problem)
     c = numbers(problem, length_m, None, law)
     z0 = _guess_z(guess, len(law.unknowns)) if guess is not None else cold_guess(problem, length_m, law)
     if isinstance(guess, RelaySolution) and "r" in law.conditions and np.all(np.isfinite(guess.dz_dL)):
@@ -232,10 +234,16 @@ def design_length(problem, *, target_deg: float | None = None, guess=None, law: 
             length_guess_m = 0.5 * (lo + hi)
         base = solve_relay(problem, length_guess_m, law=law, options=options)
         guess = np.append(base.z, length_guess_m / LENGTH_SCALE)
-    options = replace(options, steps_per_phase=elastic.steps_for(options.steps_per_phase, problem))
+    options = _steps_for(options, problem)
     z0 = _guess_z(guess, nz + 1, length_guess_m)
     res = _solver(options, True, problem.model, laws.key(law)).solve(z0, c)
     return assemble(problem, res, law, options.steps_per_phase, res.z[nz] * LENGTH_SCALE, options.brake_limit)
+
+
+def _steps_for(options: RelayOptions, problem) -> RelayOptions:
+    """The options with the steps an elastic tether's stiffness needs (:func:`models.elastic.steps_for`)."""
+    steps = elastic.steps_for(options.steps_per_phase, problem)
+    return options if steps == options.steps_per_phase else replace(options, steps_per_phase=steps)
 
 
 def _guess_z(guess, n: int, length_guess_m: float | None = None) -> np.ndarray:

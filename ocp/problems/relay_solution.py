@@ -101,13 +101,13 @@ def _validate(problem, res: RootResult, X: np.ndarray, steps: int, payout: list,
     if not res.success:
         return False, (f"root solve did not converge ({res.method}: {res.status}, "
                        f"|res| = {res.residual_norm:.2e})")
-    if np.any(res.z <= 0):
+    if (res.z <= 0).any():
         return False, "a stage duration or a tension is not positive"
     if not problem.scenario.r0_m < length < problem.max_length():
         return False, (f"the tether length {length:.0f} m is outside (r0, {problem.max_length():.0f} m), "
                        "the range this orbit allows")
     last = max(i for i, pays in enumerate(payout) if pays)  # its end is the lock: V_r = 0 imposed there
-    if any(np.any(X[V_R, i * steps + 1:(i + 1) * steps + (i != last)] < 0) for i, pays in enumerate(payout)
+    if any((X[V_R, i * steps + 1:(i + 1) * steps + (i != last)] < 0).any() for i, pays in enumerate(payout)
            if pays):
         return False, "the tether would have to reel in (V_r < 0 during deployment)"
     tmax = problem.scenario.Tmax_N

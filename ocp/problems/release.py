@@ -16,6 +16,7 @@ line co-rotating with the orbit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -75,7 +76,7 @@ def release(problem, x_cut, capsule=None) -> Release:
     radius, speed, gamma = (float(v) for v in (problem.model.capsule_state(x_cut, problem.params,
                                                                            s.capsule_fraction)
                                                if capsule is None else capsule))
-    if np.isfinite([radius, speed, gamma]).all() and radius > s.interface_radius:
+    if math.isfinite(radius + speed + gamma) and radius > s.interface_radius:
         cond = entry.entry_conditions(radius, speed, gamma, s.mu_earth_m3_s2, s.interface_radius)
     else:
         cond = entry.EntryConditions.missing()
@@ -86,7 +87,7 @@ def release(problem, x_cut, capsule=None) -> Release:
 def swing_reason(theta_swing: np.ndarray) -> str | None:
     """Why a swing's cut is not valid (theta leaves its first sign before the end), or None."""
     theta = np.asarray(theta_swing)[:-1]
-    if np.any(np.sign(theta) != np.sign(theta[0])):
+    if (np.sign(theta) != np.sign(theta[0])).any():
         return "the cut is not at the first return to the vertical"
     return None
 
