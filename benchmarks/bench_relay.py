@@ -13,10 +13,10 @@ that solution's unknowns alone).  The package's Newton runs on one compiled func
 residual, Jacobian (carried through the steps, :mod:`ocp.tangent`) and trajectories; its
 compile time is printed apart.  Also times the
 whole ``table1`` study in process, and the elastic tether's relay (1200 RK4 steps a
-phase) in its first call (build of the functions and the solve) and warm, its phases
-folded (a mapaccum of a block of RK4 steps, the package's way above ``UNROLLED_STEPS``)
-against unrolled into one SX expression, and compiled (a mapaccum of one RK4 step in C,
-the package's way up to ``NATIVE_STEPS``).
+phase) in its first call (build of the functions and the solve) and warm, three ways: in the VM
+with the tangent carried through a mapaccum of one RK4 step (:mod:`ocp.tangent`, the package's way
+above ``UNROLLED_STEPS``), in the VM unrolled into one SX expression differentiated by CasADi, and
+the tangent compiled to C (the package's way up to ``NATIVE_STEPS``).
 
 Times are CPU times (``time.process_time``).  The ``ROW |`` lines at the end are the summary
 ``python -m benchmarks`` tabulates.
@@ -115,7 +115,7 @@ def elastic_relay(unrolled_steps, native_steps):
 def main():
     argparse.ArgumentParser(description=__doc__.split("\n")[0]).parse_args()
     defaults = relay.UNROLLED_STEPS, relay.NATIVE_STEPS
-    rows = [("folded", *elastic_relay(*defaults)), ("unrolled SX", *elastic_relay(10**9, defaults[1])),
+    rows = [("tangent, VM", *elastic_relay(*defaults)), ("unrolled SX", *elastic_relay(10**9, defaults[1])),
             ("compiled", *elastic_relay(defaults[0], 10**9))]
     relay.UNROLLED_STEPS, relay.NATIVE_STEPS = defaults
     relay._residual.cache_clear()
@@ -123,9 +123,8 @@ def main():
     print(f"elastic relay, {relay.ELASTIC_STEPS_PER_PHASE} RK4 steps a phase, 400 km, L = 31.2 km:")
     for label, first, warm, t2 in rows:
         print(f"  {label:<12} first call {first:6.2f} s, warm {1e3 * warm:7.1f} ms, T2 = {t2!r} N")
-    print(f"  first call: folded {rows[1][1] / rows[0][1]:.1f}x faster; "
-          f"warm: {rows[1][2] / rows[0][2]:.2f}x; compiled warm {rows[0][2] / rows[2][2]:.0f}x faster "
-          "than folded")
+    print(f"  first call: tangent (VM) {rows[1][1] / rows[0][1]:.1f}x faster than unrolled SX; warm: "
+          f"{rows[1][2] / rows[0][2]:.2f}x; compiled warm {rows[0][2] / rows[2][2]:.0f}x faster than the VM")
 
     problem = DeorbitProblem.circular(Scenario(), 400.0)
     build = time.perf_counter()

@@ -103,11 +103,11 @@ class RootSolver:
             )
         return self._ipopt_solver
 
-    def _newton(self, z0, q, max_iter: int, start: float) -> RootResult:
+    def _newton(self, z0, q, max_iter: int, t0: float) -> RootResult:
         """Newton from z0 with at most ``max_iter`` steps, each halved until the residual's 2-norm
         decreases (Armijo, down to 2^-10 of the step); the answer is the last point evaluated,
         with its residual, Jacobian and extras (in memory of this call's own), and the wall time
-        since ``start`` (``time.perf_counter``)."""
+        since ``t0`` (``time.perf_counter``)."""
         q = np.ascontiguousarray(q, dtype=float).ravel()
         outs = [np.empty(rows * cols) for rows, cols in self._shapes]
         buf, evaluate = self._fn.buffer()
@@ -147,7 +147,7 @@ class RootSolver:
             steps += 1
         extra = tuple(out.reshape(shape, order="F") for out, shape in zip(outs[2:], self._shapes[2:]))
         return RootResult(z, status == "success", status, "newton", steps, _norm(r),
-                          time.perf_counter() - start, jac, extra)
+                          time.perf_counter() - t0, jac, extra)
 
     def solve(self, z0, q, *, fallback=True) -> RootResult:
         """Solve G(z, q) = 0 from z0; Ipopt is tried when Newton does not converge."""

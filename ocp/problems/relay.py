@@ -40,8 +40,9 @@ from ocp.roots import RootSolver
 from ocp.tangent import TangentChain
 
 UNROLLED_STEPS = 200
-"""Up to this many RK4 steps a phase the phases are unrolled SX (fastest to solve); above it they are
-a fold of one step (:func:`ocp.integrators.rk4_fold`), whose build does not grow with the steps."""
+"""Up to this many RK4 steps a phase the phases are unrolled SX (fastest to solve in the VM); above it
+Newton's function is a mapaccum of one step and its tangent (:mod:`ocp.tangent`), whose build does
+not grow with the steps (the elastic tether's 1200 steps: ``python benchmarks/bench_relay.py``)."""
 
 NATIVE_STEPS = 200
 """Up to this many RK4 steps a phase Newton's function (residual, Jacobian, trajectories) is
@@ -109,17 +110,18 @@ def _residual(steps: int, design: bool, model: TetherModel, native: bool, law_ke
               ) -> ca.Function:
     """residual(z, c) -> (res, X, T, C): the scaled conditions, the stages' and the swing's trajectories
     (stacked in time order) and tensions, the capsule's radius, speed and flight-path angle at the
-    cut (C: the release, computed with the rest).  For compiling (``native``) it is Newton's
-    function, (res, J, X, T, C) with J = d res/dz carried through the steps (:mod:`ocp.tangent`: a
-    mapaccum of one RK4 step and its tangent, about 3 s to compile at any step count); otherwise the
-    steps are unrolled SX up to :data:`UNROLLED_STEPS` (fastest in the VM) and folded above."""
+    cut (C: the release, computed with the rest).  For compiling (``native``) and above
+    :data:`UNROLLED_STEPS` it is Newton's function, (res, J, X, T, C) with J = d res/dz carried
+    through the steps (:mod:`ocp.tangent`: a mapaccum of one RK4 step and its tangent, about 3 s to
+    compile at any step count); otherwise the steps are unrolled SX (fastest in the VM)."""
     law = laws.law_of(law_key)
     idx, nc = layout(model, law)
-    sym = ca.MX if native or steps > UNROLLED_STEPS else ca.SX  # SX symbols would unroll the fold again
+    tangent = native or steps > UNROLLED_STEPS
+    sym = ca.MX if tangent else ca.SX  # SX symbols would unroll the mapaccum
     nz = len(law.unknowns)
     z = sym.sym("z", nz + (1 if design else 0))
     c = sym.sym("c", nc)
-    chain = TangentChain(z) if native else None
+    chain = TangentChain(z) if tangent else None
     ends, trajs, tensions = phases(model, z, c, steps, chain, law)
     length = z[nz] * LENGTH_SCALE if design else c[idx["L"]]
     res = condition_residuals(law, ends[-2], ends[-1], length, c[idx["w_ref"]])
@@ -133,7 +135,7 @@ def _residual(steps: int, design: bool, model: TetherModel, native: bool, law_ke
     outs = [*_history(law, z, c, idx, steps, trajs, tensions),
             ca.vertcat(*model.capsule_state(ends[-1], c[idx["p"]], c[idx["s"]]))]
     names = ["X", "T", "t", "T_set", "C"]
-    if native:
+    if tangent:
         return ca.Function(name, [z, c], chain.close([res, ca.densify(chain.derivative(res)), *outs]),
                            ["z", "c"], ["res", "J", *names])
     return ca.Function(name, [z, c], [res, *outs], ["z", "c"], ["res", *names])
@@ -159,7 +161,7 @@ def _history(law: TensionLaw, z, c, idx: dict, steps: int, trajs: list, tensions
 def _solver(options: RelayOptions, design: bool, model: TetherModel, law_key: tuple = RELAY.structure
             ) -> RootSolver:
     """Newton compiled to C up to :data:`NATIVE_STEPS` steps a phase; otherwise (or without a
-    compiler) in the VM, unrolled SX up to :data:`UNROLLED_STEPS` and folded above."""
+    compiler) in the VM, unrolled SX up to :data:`UNROLLED_STEPS` and with the carried tangent above."""
     n = len(laws.law_of(law_key).unknowns) + (1 if design else 0)
     steps = options.steps_per_phase
     bounds = (np.zeros(n), np.full(n, np.inf), options.tol, options.max_iter)
@@ -168,7 +170,8 @@ def _solver(options: RelayOptions, design: bool, model: TetherModel, law_key: tu
                             jacobian=True)
         if solver.native:
             return solver
-    return RootSolver(_residual(steps, design, model, False, law_key), *bounds)
+    residual = _residual(steps, design, model, False, law_key)
+    return RootSolver(residual, *bounds, jacobian=residual.name_out(1) == "J")
 
 
 def numbers(problem, length_m, target_deg, law: TensionLaw = RELAY) -> np.ndarray:
