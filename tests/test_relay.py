@@ -159,3 +159,20 @@ def test_vm_without_compiler_gives_the_same_solution(relay_400, problem_400, mon
     assert vm.converged and not native
     assert vm.T2_N == pytest.approx(relay_400.T2_N, abs=1e-10)
     assert vm.trajectory["x"] == pytest.approx(relay_400.trajectory["x"], rel=1e-8, abs=1e-8)
+
+
+@pytest.mark.parametrize("design", [False, True])
+def test_newton_jacobian_is_the_derivative_of_the_residual(problem_400, relay_400, design):
+    """The Jacobian carried through the RK4 steps (ocp/tangent.py, the compiled Newton function) equals
+    CasADi's AD of the VM's unrolled residual at the answer (the same discrete map: to rounding, 1e-9
+    relative of the largest entry), in fixed-length and design mode."""
+    import casadi as ca
+
+    steps = RelayOptions().steps_per_phase
+    vm = relay._residual(steps, design, problem_400.model, False)
+    z = np.append(relay_400.z, 31200.0 / 1e4) if design else relay_400.z
+    c = relay.numbers(problem_400, None if design else 31200.0, None)
+    zs, cs = ca.SX.sym("z", z.size), ca.SX.sym("c", c.size)
+    want = np.asarray(ca.Function("j", [zs, cs], [ca.jacobian(vm(zs, cs)[0], zs)])(z, c))
+    got = relay._solver(RelayOptions(), design, problem_400.model)._fn(z, c)[1]  # compiled, if gcc is here
+    assert np.asarray(got) == pytest.approx(want, abs=1e-9 * np.max(np.abs(want)))
