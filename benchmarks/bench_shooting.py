@@ -24,7 +24,10 @@ neighbouring case, L + ``NEAR_M`` (a step of the fine L sweep), from the same so
 work of a warm start).  Targets (issue 16): build + first solve <= 1.0 s and <= Opti's; warm solve
 <= 15 ms; (issue 28): warm re-solve <= 2 ms.
 The ``ROW |`` lines (``python -m benchmarks``) compare the package's cached run with each Opti, in CPU time
-of the process: build + first solve, and the two warm re-solves.
+of the process: build + first solve, and the two warm re-solves; and, in a last fresh process,
+``solve_optimal`` with the proof (min-max bound, direct solve, swing, refinement, certificate; its
+builds included, the compiled code cached) against each Opti's build + first solve, which proves
+nothing (issue 28: at least 4x ahead).
 
 ``--split`` instead times, in one process, where a warm call of the package goes (n = ``SPLIT_N``
 calls each, median and bootstrap 95 % interval, CPU): the whole ``solve``, the nlpsol call, the
@@ -51,7 +54,8 @@ TMAX = 2.5
 NEAR_M = 500.0
 REPEATS = 10
 SPLIT_N = 30
-VARIANTS = ("opti", "opti_sx", "vm", "default", "default")
+VARIANTS = ("opti", "opti_sx", "vm", "default", "default", "optimal", "optimal")
+"""Each a fresh process; the package's second run of a kind loads the code its first compiled."""
 
 
 def opti_transcription(problem, guess, warm=False, expand=False, length=L):
@@ -214,6 +218,18 @@ def split() -> None:
             print(f"  {'vm' if native is False else 'default'}, {name}: {result.iterations} it, "
                   f"{result.status}; " + "; ".join(f"{k} {ci(v)}" for k, v in rows.items()))
 
+def _optimal(problem, rel) -> dict:
+    """``solve_optimal`` with the proof (the min-max bound, the direct solve, the swing, the refinement
+    and the certificate), first call in this process: its builds included, the compiled code cached."""
+    from ocp.problems.tether_ocp import TetherOCPOptions, solve_optimal
+
+    start, start_cpu = time.perf_counter(), time.process_time()
+    opt = solve_optimal(problem, L, tmax_N=TMAX, relay_solution=rel, options=TetherOCPOptions(intervals=N))
+    return {"wall": time.perf_counter() - start, "first_cpu": time.process_time() - start_cpu,
+            "iterations": opt.shooting.iterations, "status": opt.ocp_status, "converged": opt.converged,
+            "certificate": opt.certificate.verdict if opt.certificate is not None else "none"}
+
+
 def child(variant: str) -> None:
     from models.deorbit import DeorbitProblem
     from models.scenario import Scenario
@@ -221,8 +237,10 @@ def child(variant: str) -> None:
     from ocp.problems.tether_ocp import relay_guess
 
     problem = DeorbitProblem.circular(Scenario(), 400.0)
-    guess = relay_guess(solve_relay(problem, L))
-    out = (_opti(problem, guess, variant == "opti_sx") if variant.startswith("opti")
+    rel = solve_relay(problem, L)
+    guess = relay_guess(rel)
+    out = (_optimal(problem, rel) if variant == "optimal"
+           else _opti(problem, guess, variant == "opti_sx") if variant.startswith("opti")
            else _shooting(problem, guess, False if variant == "vm" else None))
     print(json.dumps(out))
 
@@ -243,7 +261,8 @@ def main() -> None:
     print(f"N = {N} tether OCP (400 km, L = {L:.0f} m, Tmax = {TMAX} N), one fresh process each, "
           f"warm: fastest of {REPEATS}, from the solution at L (own) and for L + {NEAR_M:.0f} m (near); "
           f"load average {os.getloadavg()[0]:.2f}")
-    for name, r in runs:
+    optimal = runs[-1][1]  # the second: the proof's compiled code cached
+    for name, r in runs[:-2]:
         first = r["build"] + r["cold"]
         extra = f", compiled in {r['compile']:.2f} s (not counted)" if r["compile"] > 0 else ""
         print(f"  {name:9s} build {r['build']:.3f} s + first solve {r['cold']:.3f} s = {first:.3f} s "
@@ -260,7 +279,11 @@ def main() -> None:
                   f"{peer['warm'] / r['warm']:.2f}x, near {peer['near'] / r['near']:.2f}x (Opti restarts "
                   f"lam_x); targets: first <= 1.0 s and <= Opti: {next(met)}, warm <= 15 ms: {next(met)}, "
                   f"warm <= 2 ms CPU: own {next(met)}, near {next(met)}")
-    ours = runs[-1][1]  # the package's second run: its compiled blocks loaded from the cache
+    print(f"  solve_optimal with the proof, first call in a fresh process: {optimal['wall']:.3f} s wall, "
+          f"{optimal['first_cpu']:.3f} s CPU ({optimal['iterations']} it, {optimal['status']}, certificate "
+          f"{optimal['certificate']}); Opti SX / this, CPU: "
+          f"{runs[1][1]['first_cpu'] / optimal['first_cpu']:.2f}x (target >= 4x)")
+    ours = runs[-3][1]  # the package's second run: its compiled blocks loaded from the cache
     for name, r in runs[:2]:
         peer_name = f"casadi.Opti, {'SX expanded' if name == 'opti_sx' else 'MX'}, Ipopt"
         for what, key, it, unit in (("fresh process, build + first solve", "first_cpu", "iterations", "s"),
@@ -271,6 +294,10 @@ def main() -> None:
             peer_cell = peer_name + " (lam_x not warm-started)" * (unit == "ms")
             print(f"ROW | free OCP, N = {N}, {what} | {scale * ours[key]:.3g} {unit} ({ours[it]} it) "
                   f"| {peer_cell} | {scale * r[key]:.3g} {unit} ({r[it]} it) | {r[key] / ours[key]:.1f}x |")
+        print(f"ROW | free OCP, N = {N}, fresh process, solve_optimal with the proof (certificate "
+              f"{optimal['certificate']}) | {optimal['first_cpu']:.3g} s ({optimal['iterations']} it) | "
+              f"{peer_name} (no proof) | {r['first_cpu']:.3g} s ({r['iterations']} it) | "
+              f"{r['first_cpu'] / optimal['first_cpu']:.1f}x |")
 
 
 if __name__ == "__main__":
