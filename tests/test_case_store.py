@@ -7,13 +7,16 @@ to other inputs shows at once.
 """
 
 import dataclasses
+import json
 import shutil
+import sqlite3
 
 import pytest
 
 from models.scenario import Scenario
 from studies.runner import codehash, engine
 from studies.runner.engine import CaseEngine, CaseStore
+from studies.runner.store import PACKED_FORMAT
 
 CALLS = []
 
@@ -132,3 +135,60 @@ def test_fresh_recomputes_and_overwrites(tmp_path):
         with CaseEngine(store, jobs=1, quiet=True, fresh=fresh) as eng:
             eng.map("echo", echo, Scenario(), [CASE])
     assert len(CALLS) == 2
+
+
+# --- the stored form: long float lists packed as float64 bytes -------------------------------------
+RECORD = {"status": "converged", "J": 0.1 + 0.2, "ints": list(range(40)), "short": [1.5, -0.0],
+          "names": ["deploy"] * 20, "mixed": [1, 2.5] * 10, "nested": {"rows": [{"x": [0.0] * 16}]},
+          "timeseries": {"columns": {"t_s": [i / 7 for i in range(50)],
+                                     "r_m": [float("nan"), float("inf"), -float("inf"), -0.0, 5e-324,
+                                             1.7976931348623157e308, *[31e3 + i / 3 for i in range(20)]]}}}
+
+
+def _bits(value):
+    """``value`` with every float as its exact bits (``float.hex``; NaN as 'nan'), so equality is bitwise."""
+    if isinstance(value, float):
+        return ("float", "nan" if value != value else value.hex())
+    if isinstance(value, dict):
+        return {k: _bits(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_bits(v) for v in value]
+    return (type(value).__name__, value)
+
+
+def _stored_text(path, key="k"):
+    with sqlite3.connect(path) as db:
+        return db.execute("SELECT record FROM cases WHERE key = ?", (key,)).fetchone()[0]
+
+
+def test_a_record_reads_back_bit_for_bit_with_its_long_float_lists_packed(tmp_path):
+    """Every float (NaN, infinities, -0.0, subnormal, largest) and every type (int lists stay ints, text,
+    short float lists as JSON numbers) reads back as stored; the stored text is shorter than JSON numbers,
+    and has no top-level ``status``, so older code, which reads records as plain JSON, recomputes the
+    case instead of misreading packed lists."""
+    store = CaseStore(tmp_path / "c.sqlite")
+    store.put("k", "s", RECORD)
+    assert _bits(store.get_many(["k"])["k"]) == _bits(RECORD)
+    text = _stored_text(tmp_path / "c.sqlite")
+    stored = json.loads(text)
+    assert "status" not in stored and stored["format"] == PACKED_FORMAT
+    assert stored["record"]["short"] == [1.5, -0.0] and stored["record"]["ints"] == list(range(40))
+    assert len(text) < len(json.dumps(RECORD))
+
+
+def test_a_record_of_the_older_unpacked_form_is_read_and_stored_again_packed(tmp_path):
+    store = CaseStore(tmp_path / "c.sqlite")
+    with sqlite3.connect(tmp_path / "c.sqlite") as db:
+        db.execute("INSERT INTO cases VALUES (?, ?, ?)", ("k", "s", json.dumps(RECORD)))
+    assert _bits(store.get_many(["k"])["k"]) == _bits(RECORD)
+    assert "format" in json.loads(_stored_text(tmp_path / "c.sqlite"))
+    assert _bits(CaseStore(tmp_path / "c.sqlite").get_many(["k"])["k"]) == _bits(RECORD)
+
+
+def test_a_packed_record_that_cannot_be_decoded_is_recomputed(tmp_path):
+    store = CaseStore(tmp_path / "c.sqlite")
+    store.put("k", "s", RECORD)
+    text = _stored_text(tmp_path / "c.sqlite")
+    with sqlite3.connect(tmp_path / "c.sqlite") as db:
+        db.execute("UPDATE cases SET record = ?", (text.replace('"__float64__": "', '"__float64__": "!', 1),))
+    assert store.get_many(["k"]) == {}

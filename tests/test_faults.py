@@ -26,6 +26,7 @@ from models.scenario import Scenario
 from ocp import jit
 from studies.runner import lifecycle
 from studies.runner.engine import CaseEngine, CaseStore, EnvironmentFault
+from studies.runner.store import read_record
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = ("wall_time_s", "samples_per_s", "mc_wall_time_s", "build_time_s")
@@ -58,7 +59,7 @@ def _records(db: Path) -> list[dict]:
     """The stored records; none while the store's file exists but its table is not created yet."""
     with sqlite3.connect(str(db)) as con:
         try:
-            return [json.loads(r) for (r,) in con.execute("SELECT record FROM cases")]
+            return [read_record(r)[0] for (r,) in con.execute("SELECT record FROM cases")]
         except sqlite3.OperationalError:
             return []
 

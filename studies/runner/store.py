@@ -3,10 +3,16 @@
 Every finished case is recorded at once, keyed by study, scenario, case parameters and code
 version (:meth:`CaseStore.key`), so an interrupted sweep resumes from what it computed; a record
 that cannot be read is recomputed; a store that cannot be read stops the run naming its file.
+
+A record is stored as JSON with its long float lists (time histories, samples) packed as base64 of
+their float64 bytes (:data:`PACKED_FORMAT`): exact, and about 8 times faster to read back than JSON
+numbers (a replot reads 100+ MB of them).  A record of the older, unpacked form is read as it is and
+stored again packed; older code sees a packed record as unreadable, so it recomputes it, never misreads.
 """
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 import os
@@ -94,30 +100,77 @@ class CaseStore:
                 ).fetchall()
             except sqlite3.Error as exc:
                 raise EnvironmentFault(self._fault(exc, "run again with --fresh")) from None
-            found.update({k: r for k, r in ((k, _readable(r)) for k, r in rows) if r is not None})
+            read = {k: read_record(r) for k, r in rows}
+            found.update({k: r for k, (r, _) in read.items() if r is not None})
+            self._put_many([(k, found[k]) for k, (r, packed) in read.items() if r is not None and not packed])
         return found
 
     def put(self, key: str, study: str, record: dict) -> None:
         """Store one finished case at once (committed)."""
         try:
-            self._db.execute("INSERT OR REPLACE INTO cases VALUES (?, ?, ?)",
-                             (key, study, json.dumps(json_ready(record, strict=False))))
+            self._db.execute("INSERT OR REPLACE INTO cases VALUES (?, ?, ?)", (key, study, _packed(record)))
             self._db.commit()
         except sqlite3.Error as exc:
             raise EnvironmentFault(self._fault(exc, self.REMEDY)) from None
+
+    def _put_many(self, records: list[tuple[str, dict]]) -> None:
+        """Store records read in the unpacked form again, packed (one commit; their study unchanged).
+        Best effort: where the store cannot be written now (locked), they stay as they are, still read."""
+        if not records:
+            return
+        try:
+            self._db.executemany("UPDATE cases SET record = ? WHERE key = ?",
+                                 [(_packed(record), key) for key, record in records])
+            self._db.commit()
+        except sqlite3.Error:
+            self._db.rollback()
 
     def close(self) -> None:
         """Close the database connection."""
         self._db.close()
 
 
-def _readable(text) -> dict | None:
-    """A stored record, or None if it is not a JSON object with a status (then it is recomputed)."""
+PACKED_FORMAT = "float64-base64 1"
+"""The stored form of a record: ``{"format": PACKED_FORMAT, "record": ...}`` where every list of at least
+:data:`PACK_MIN` floats is ``{PACKED_KEY: base64 of its little-endian float64 bytes}``."""
+PACKED_KEY = "__float64__"
+PACK_MIN = 16
+"""Shortest float list that is packed (a shorter one stays JSON numbers, readable in the store)."""
+
+
+def _pack(value):
+    """Plain JSON data (:func:`json_ready`) with every list of at least :data:`PACK_MIN` floats packed."""
+    if isinstance(value, dict):
+        return {k: _pack(v) for k, v in value.items()}
+    if isinstance(value, list):
+        if len(value) >= PACK_MIN and all(type(v) is float for v in value):
+            return {PACKED_KEY: base64.b64encode(np.asarray(value, dtype="<f8").tobytes()).decode("ascii")}
+        return [_pack(v) for v in value]
+    return value
+
+
+def _unpack(obj: dict):
+    """A JSON object as read (``json.loads``'s object hook): a packed float list as the list of floats."""
+    if len(obj) == 1 and PACKED_KEY in obj:
+        return np.frombuffer(base64.b64decode(obj[PACKED_KEY], validate=True), dtype="<f8").tolist()
+    return obj
+
+
+def _packed(record: dict) -> str:
+    """``record`` as stored: JSON (NaN and inf kept) in :data:`PACKED_FORMAT`."""
+    return json.dumps({"format": PACKED_FORMAT, "record": _pack(json_ready(record, strict=False))})
+
+
+def read_record(text) -> tuple[dict | None, bool]:
+    """A stored record (None if it is not a JSON object with a status: then it is recomputed), and
+    whether it was stored packed (:data:`PACKED_FORMAT`; else in the older form, JSON numbers)."""
     try:
-        record = json.loads(text)
-    except (TypeError, ValueError):
-        return None
-    return record if isinstance(record, dict) and "status" in record else None
+        stored = json.loads(text, object_hook=_unpack)
+    except (TypeError, ValueError):  # binascii.Error (bad base64) is a ValueError
+        return None, False
+    packed = isinstance(stored, dict) and stored.get("format") == PACKED_FORMAT
+    record = stored.get("record") if packed else stored
+    return (record if isinstance(record, dict) and "status" in record else None), packed
 
 
 def json_ready(value, *, strict: bool = True):
