@@ -228,11 +228,13 @@ def _tabular(part: list[str], cells: dict[str, list[str]], rows: int) -> list[st
             r"\midrule", *body, r"\bottomrule", r"\end{tabular}"]
 
 
-def layout(table: pd.DataFrame) -> tuple[str, float, list[list[str]], bool]:
+def layout(table: pd.DataFrame,
+           cells: dict[str, list[str]] | None = None) -> tuple[str, float, list[list[str]], bool]:
     """How :func:`latex_table` fits ``table``: ('plain' | 'resize' | 'landscape' | 'landscape-resize' |
     'parts'), the scale factor (1 unless resized), the column parts (one unless split), and whether
-    it is a longtable (more than :data:`LONG_ROWS` rows, or a float taller than its page)."""
-    cells = _cells(table)
+    it is a longtable (more than :data:`LONG_ROWS` rows, or a float taller than its page).  ``cells``:
+    the table's formatted cells, when the caller has them (else formatted here)."""
+    cells = _cells(table) if cells is None else cells
     widths = {c: _width_pt(c, cells[c]) for c in table.columns}
     width = sum(widths.values())
     head = max(len(_header_lines(c)) for c in table.columns)
@@ -271,7 +273,7 @@ def _cells(table: pd.DataFrame) -> dict[str, list[str]]:
 def latex_table(table: pd.DataFrame, *, caption: str, label: str) -> str:
     """The LaTeX of one table: one float (or one longtable), one caption, one label (see module doc)."""
     cells = _cells(table)
-    how, scale, parts, long = layout(table)
+    how, scale, parts, long = layout(table, cells)
     landscape = how not in ("plain", "resize")
     cap, lab = escape(caption), f"\\label{{{label}}}"
     out = [f"% Needs {PREAMBLE}. Written by studies.runner.latex ({how}"
