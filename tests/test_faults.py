@@ -313,7 +313,8 @@ def test_a_lost_dask_scheduler_exits_3_with_one_line_naming_it(tmp_path):
     worker = subprocess.Popen([*dask, "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
                                "--no-dashboard"], **quiet)
     try:
-        run = subprocess.Popen([sys.executable, "-m", "studies", "run", "circular_sweep", "--quick",
+        # the whole sweep (151 cases, not --quick's 9): its rest cannot finish before the kill lands
+        run = subprocess.Popen([sys.executable, "-m", "studies", "run", "circular_sweep",
                                 "--quiet", "--out", str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{port}"],
                                cwd=ROOT, env={**os.environ, "MPLBACKEND": "Agg"}, stderr=subprocess.PIPE,
                                text=True)

@@ -253,9 +253,10 @@ class CaseEngine:
         except Exception as exc:  # a closed Dask client raises its own ClosedClientError, not an OSError
             if executor is not self.executor or not (isinstance(exc, OSError) or _client_lost(executor)):
                 raise
-            raise EnvironmentFault(f"the executor was lost ({type(exc).__name__}: {exc}); with --scheduler, "
-                                   "check the Dask scheduler is running; finished cases are stored, run "
-                                   "again to resume") from None
+            where = f", scheduler {executor.address}" if getattr(executor, "address", "") else ""
+            raise EnvironmentFault(f"the executor was lost ({type(exc).__name__}: {exc}{where}); with "
+                                   "--scheduler, check the Dask scheduler is running; finished cases are "
+                                   "stored, run again to resume") from None
 
     def _submit(self, executor, fn, scen, cases, todo, finish) -> tuple[list[int], str]:
         """Run ``todo`` on ``executor``; the indices whose executor (not case) failed, and why.
@@ -282,7 +283,10 @@ class CaseEngine:
                         finish(i, record)
             finally:
                 for fut in futures:
-                    fut.cancel()
+                    try:
+                        fut.cancel()
+                    except Exception:  # noqa: BLE001 - a closed Dask client cannot cancel (ClosedClientError);
+                        pass  # its futures are gone with it, and the fault that is unwinding must show
 
         run([[i] for i in todo[:workers]])
         if lost:  # the pool is broken: the rest go to a fresh one with the lost cases

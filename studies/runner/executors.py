@@ -45,10 +45,14 @@ def dask_executor(address: str):
         logging.getLogger(name).setLevel(logging.CRITICAL)  # a lost scheduler: our one line, not theirs
     with client:
         executor = client.get_executor(pure=False)
+        executor.address = address  # named by the engine's message if the scheduler is lost
         try:
             yield executor
         finally:
-            executor.shutdown(wait=False)
+            try:
+                executor.shutdown(wait=False)
+            except Exception:  # noqa: BLE001 - a client that lost its scheduler cannot cancel its futures
+                pass  # (ClosedClientError), and must not hide the fault that is unwinding
 
 
 class StoredOnly(Executor):
