@@ -112,13 +112,14 @@ def _swing_angle(n: int) -> ca.Function:
 
 
 def flight_history(flight: mf.MassiveFlight, n: int, p: np.ndarray) -> dict:
-    """A massive flight's time history (:data:`HISTORY_UNITS`) as a case record's table: one row per
-    block of :data:`ocp.problems.massive_step.BLOCK` leapfrog steps of ``step_s`` (the flight's table
-    column), the last at the cut.  ``t_s`` from the start of deployment;
+    """A massive flight's time history (:data:`HISTORY_UNITS`) as a case record's table: one row per block of
+    :data:`ocp.problems.massive_step.BLOCK` leapfrog steps, the last at the cut: steps of ``step_s`` (the
+    flight's table column) while the line pays out, and of 0.69 to 1 times it after the final lock (the
+    locked block's step is sized for the exit segment's length). ``t_s`` from the start of deployment;
     ``deployed_length_m`` the unstretched line out of the deployer, ``l0 + k l_seg``; ``chord_m`` the
     base-to-capsule distance; ``theta_rad`` the chord's in-plane angle from the centre of mass's local
     vertical (:func:`models.massive.swing_angle`, negative with the capsule ahead); ``beads`` the active
-    beads k; ``locked`` 1 once the line is locked.  Needs ``fly(..., keep_history=True)``."""
+    beads k; ``locked`` 1 once the line is locked. Needs ``fly(..., keep_history=True)``."""
     X = flight.history["X"]
     nphys = 6 * (n + 2) + 1
     aux = {name: X[:, nphys + i] for i, name in enumerate(mf.AUX)}
