@@ -251,8 +251,8 @@ def parameters(nom, name: str, actuator: Actuator, lock_rate_max_m_s: float = 0.
 
 
 _PARAMETERS: dict = {}  # (id(nominal), controller, actuator, lock rate) -> (nominal, q)
-_FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule, scale) -> compiled sample function;
-# (id(that function), rows) -> it mapped
+_FUNCTIONS: dict = {}  # (plant, grid, controller, actuator, lock rule, scale) -> compiled sample function
+_MAPPED: dict = {}  # (id(a compiled sample function), rows) -> it mapped over the rows
 
 
 def function(nom, name: str, actuator: Actuator, lock_rule: str = "rest",
@@ -273,9 +273,9 @@ def evaluate(nom, name: str, actuator: Actuator, d: np.ndarray, s: np.ndarray, l
     f = function(nom, name, actuator, lock_rule, error_scale)
     q = parameters(nom, name, actuator, lock_rate_max_m_s)
     mapped = (id(f), d.shape[0])  # (a map costs about 20 ms to build)
-    if mapped not in _FUNCTIONS:
-        _FUNCTIONS[mapped] = f.map(d.shape[0])
-    values = _FUNCTIONS[mapped](d.T, s.T, np.tile(q[:, None], (1, d.shape[0])))
+    if mapped not in _MAPPED:
+        _MAPPED[mapped] = f.map(d.shape[0])
+    values = _MAPPED[mapped](d.T, s.T, np.tile(q[:, None], (1, d.shape[0])))
     names = [f.name_out(i) for i in range(f.n_out())]
     out = dict(zip(names, values))
     extra = {k: np.asarray(out.pop(k)).ravel() for k in ("solves", "failed_solves") if k in out}
